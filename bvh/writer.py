@@ -1,0 +1,106 @@
+"""Writing BVH text: `dumps` and `dump`.
+
+The hierarchy is written as it was read: names, offsets (shortest repr that round-trips exactly), channel lists in
+their order, End Sites with their names. Frame Time is written as Python's shortest exact repr of the float.
+Channel values are written with 10 significant digits, so load -> dump -> load reproduces every value within
+1e-6 absolute (and 1e-9 relative for values above 1000). Tabs indent, LF ends lines.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+from .motion import Motion
+from .skeleton import Skeleton
+
+VALUE_FORMAT = "%.10g"
+
+
+def _num(x: float) -> str:
+    r = repr(float(x))
+    return "0" if r in ("0.0", "-0.0") else (r[:-2] if r.endswith(".0") else r)
+
+
+def hierarchy_text(skeleton: Skeleton) -> str:
+    """The ``HIERARCHY`` section of ``skeleton`` as BVH text (ending with a newline)."""
+    out = ["HIERARCHY"]
+    sites: dict[int, list[int]] = {}
+    for n, site in enumerate(skeleton.end_sites):
+        sites.setdefault(site.parent, []).append(n)
+
+    def emit(j: int, depth: int) -> None:
+        pad = "\t" * depth
+        keyword = "ROOT" if skeleton.parents[j] < 0 else "JOINT"
+        out.append(f"{pad}{keyword} {skeleton.names[j]}")
+        out.append(f"{pad}{{")
+        off = skeleton.offsets[j]
+        out.append(f"{pad}\tOFFSET {_num(off[0])} {_num(off[1])} {_num(off[2])}")
+        chans = skeleton.channels[j]
+        if chans or skeleton.parents[j] < 0:
+            out.append(f"{pad}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c in chans))
+        for child in skeleton.children[j]:
+            emit(child, depth + 1)
+        for n in sites.get(j, []):
+            site = skeleton.end_sites[n]
+            name = f" {site.name}" if site.name else ""
+            out.append(f"{pad}\tEnd Site{name}")
+            out.append(f"{pad}\t{{")
+            o = site.offset
+            out.append(f"{pad}\t\tOFFSET {_num(o[0])} {_num(o[1])} {_num(o[2])}")
+            out.append(f"{pad}\t}}")
+        out.append(f"{pad}}}")
+
+    for root in skeleton.roots:
+        emit(root, 0)
+    return "\n".join(out) + "\n"
+
+
+def motion_text(motion: Motion) -> str:
+    """The ``MOTION`` section: frame count, Frame Time and one line of values per frame."""
+    values = np.where(motion.values == 0.0, 0.0, motion.values)  # no "-0"
+    head = f"MOTION\nFrames: {motion.num_frames}\nFrame Time: {motion.frame_time!r}\n"
+    channels = values.shape[1]
+    if motion.num_frames == 0:
+        return head
+    if channels == 0:
+        return head + "\n" * motion.num_frames
+    row = " ".join([VALUE_FORMAT] * channels) + "\n"
+    # One formatting call per block of frames keeps Python overhead per number small.
+    block = max(1, 20000 // channels)
+    parts = [head]
+    for start in range(0, motion.num_frames, block):
+        chunk = values[start : start + block]
+        parts.append((row * chunk.shape[0]) % tuple(chunk.ravel().tolist()))
+    return "".join(parts)
+
+
+def dumps(motion: Motion) -> str:
+    """BVH text for ``motion``."""
+    return hierarchy_text(motion.skeleton) + motion_text(motion)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def dump(motion: Motion, path: str | os.PathLike[str]) -> None:
+    """Write ``motion`` to ``path`` atomically: a temporary file in the same folder, then a rename, so an
+    interrupted write never leaves a half-written file."""
+    target = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(target))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".bvh", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(hierarchy_text(motion.skeleton))
+            f.write(motion_text(motion))
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

@@ -1,0 +1,69 @@
+"""`monocap export FILE.bvh --positions OUT.csv --angles OUT.csv`: motion as spreadsheets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+import bvh
+
+from ..errors import MonocapError
+from ..outputs import atomic_output, check_not_input
+
+
+def write_positions_csv(motion: bvh.Motion, path: str) -> None:
+    """World position of every joint every frame: columns ``frame,time,joint,x,y,z`` (file units)."""
+    pos = motion.world_positions()
+    frames, joints = pos.shape[:2]
+    names = motion.skeleton.names
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write("frame,time,joint,x,y,z\n")
+        row = "%d,%.6f,%s,%.9g,%.9g,%.9g\n"
+        for t in range(frames):
+            time = t * motion.frame_time
+            f.write("".join(row % (t, time, names[j], *pos[t, j]) for j in range(joints)))
+
+
+def write_angles_csv(motion: bvh.Motion, path: str) -> None:
+    """Rotation channel values in degrees, one row per frame: ``frame,time,<joint>.<channel>,...``."""
+    sk = motion.skeleton
+    cols = [c for j in range(sk.num_joints) for c in sk.rotation_columns[j]]
+    labels = sk.channel_labels()
+    header = ["frame", "time"] + [_quote(labels[c]) for c in cols]
+    vals = motion.values[:, cols]
+    times = np.arange(motion.num_frames) * motion.frame_time
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(",".join(header) + "\n")
+        fmt = "%d,%.6f" + ",%.9g" * len(cols) + "\n"
+        for t in range(motion.num_frames):
+            f.write(fmt % (t, times[t], *vals[t]))
+
+
+def _quote(text: str) -> str:
+    return f'"{text}"' if ("," in text or '"' in text) else text
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("export")
+    def export(
+        file: Path = typer.Argument(..., help="A BVH file."),
+        positions: Path | None = typer.Option(None, "--positions", help="CSV of joint world positions."),
+        angles: Path | None = typer.Option(None, "--angles", help="CSV of rotation channel values (degrees)."),
+    ) -> None:
+        """Export world joint positions and/or joint angles of a BVH file to CSV, for spreadsheets."""
+        if positions is None and angles is None:
+            raise MonocapError("nothing to export: pass --positions OUT.csv and/or --angles OUT.csv")
+        for out in (positions, angles):
+            if out is not None:
+                check_not_input(out, [file])
+        motion = bvh.load(file)
+        if positions is not None:
+            with atomic_output(positions) as tmp:
+                write_positions_csv(motion, tmp)
+            typer.echo(f"wrote {positions}")
+        if angles is not None:
+            with atomic_output(angles) as tmp:
+                write_angles_csv(motion, tmp)
+            typer.echo(f"wrote {angles}")

@@ -1,0 +1,3 @@
+"""solver package."""
+
+from .errors import SolverError as SolverError

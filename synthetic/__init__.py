@@ -1,0 +1,3 @@
+"""synthetic package."""
+
+from .errors import SyntheticError as SyntheticError
