@@ -111,7 +111,7 @@ def matrix_to_euler_continuous(matrices: np.ndarray, order: str, reference: np.n
     canonical = matrix_to_euler(m, order)
     a, b, c = canonical[..., 0], canonical[..., 1], canonical[..., 2]
     alt = np.stack([a + np.pi, np.pi - b, c + np.pi], axis=-1)
-    i, j, k = check_order(order)
+    _, j, k = check_order(order)
     locked_all = np.sqrt(m[..., j, k] ** 2 + m[..., k, k] ** 2) < 1e-7
     out = np.empty_like(canonical)
     prev = np.zeros(canonical.shape[1:]) if reference is None else np.broadcast_to(reference, canonical.shape[1:])
