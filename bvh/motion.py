@@ -78,7 +78,8 @@ class Motion:
     Attributes:
         skeleton: the hierarchy.
         frame_time: seconds per frame (the file's ``Frame Time``, kept exactly).
-        values: channel values ``[frames, channels]``, float64, degrees and file units.
+        values: channel values ``[frames, channels]``, float64, degrees and file units. Stored read-only: a
+            read-only float64 array is kept as given, anything else is copied.
     """
 
     skeleton: Skeleton
@@ -86,7 +87,11 @@ class Motion:
     values: np.ndarray
 
     def __post_init__(self) -> None:
-        values = np.array(self.values, dtype=np.float64)
+        given = self.values
+        if isinstance(given, np.ndarray) and given.dtype == np.float64 and not given.flags.writeable:
+            values = given  # already read-only float64 (as the parser hands it over): no copy
+        else:
+            values = np.array(given, dtype=np.float64)
         if values.ndim == 1 and values.size == 0:
             values = values.reshape(0, self.skeleton.num_channels)
         if values.ndim != 2 or values.shape[1] != self.skeleton.num_channels:

@@ -14,6 +14,7 @@ when it does not add up is it re-read line by line to find the faulty place.
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import warnings
@@ -52,13 +53,14 @@ def _decode(raw: bytes) -> str:
 class _Header:
     """Tokens of the hierarchy part, with positions, consumed by a recursive-descent parser."""
 
-    def __init__(self, lines: list[str]):
+    def __init__(self, lines: list[str], motion_line: int | None = None):
         self.tokens: list[_Token] = []
+        self.motion_line = motion_line  # where MOTION stands, if the file has one
         for n, line in enumerate(lines, start=1):
             for m in _TOKEN.finditer(line):
                 self.tokens.append(_Token(m.group(), n, m.start() + 1))
         self.pos = 0
-        self.last_line = len(lines)
+        self.last_line = max(len(lines), 1)
 
     def peek(self) -> _Token | None:
         return self.tokens[self.pos] if self.pos < len(self.tokens) else None
@@ -66,7 +68,9 @@ class _Header:
     def next(self, expected: str) -> _Token:
         tok = self.peek()
         if tok is None:
-            raise BVHError(f"file ends early; expected {expected}", line=self.last_line)
+            if self.motion_line is not None:
+                raise BVHError(f"MOTION comes too early; expected {expected}", line=self.motion_line, column=1)
+            raise BVHError(f"file ends early; expected {expected}", line=self.last_line, column=1)
         self.pos += 1
         return tok
 
@@ -78,8 +82,15 @@ class _Header:
         return out
 
 
+def _is_count(text: str) -> bool:
+    """A whole number written with ASCII digits only (``str.isdigit`` also accepts '²', which int() rejects)."""
+    return text.isascii() and text.isdigit()
+
+
 def _number(tok: _Token, what: str) -> float:
     try:
+        if "_" in tok.text:  # float() accepts 1_000; BVH readers do not
+            raise ValueError
         value = float(tok.text)
     except ValueError:
         raise BVHError(f"bad number {tok.text!r} in {what}", line=tok.line, column=tok.column) from None
@@ -110,8 +121,8 @@ class _HierarchyParser:
             found = repr(tok.text) if tok else "end of file"
             raise BVHError(
                 f"expected ROOT after HIERARCHY, found {found}",
-                line=tok.line if tok else self.h.last_line,
-                column=tok.column if tok else None,
+                line=tok.line if tok else (self.h.motion_line or self.h.last_line),
+                column=tok.column if tok else 1,
             )
         try:
             return Skeleton(
@@ -122,7 +133,7 @@ class _HierarchyParser:
                 tuple(self.end_sites),
             )
         except BVHError as err:
-            raise BVHError(err.message, line=1) from None
+            raise BVHError(err.message, line=1, column=1) from None
 
     def _joint(self, keyword: _Token, parent: int) -> None:
         name_tokens = self.h.rest_of_line(keyword.line)
@@ -181,7 +192,7 @@ class _HierarchyParser:
             return ()  # a joint without CHANNELS is a fixed joint
         self.h.pos += 1
         count_tok = self.h.next(f"channel count after CHANNELS in {owner!r}")
-        if not count_tok.text.isdigit():
+        if not _is_count(count_tok.text):
             raise BVHError(
                 f"expected a channel count (0 to 6) after CHANNELS, found {count_tok.text!r}",
                 line=count_tok.line,
@@ -244,6 +255,7 @@ def _split_header(raw: bytes) -> tuple[list[str], int, int, float, int]:
         raise BVHError(
             "no MOTION section: the file ends after the hierarchy; expected MOTION, Frames, Frame Time",
             line=n,
+            column=1,
         )
     fields = {}
     for key, pattern in (("Frames", _FRAMES), ("Frame Time", _FRAME_TIME)):
@@ -256,21 +268,21 @@ def _split_header(raw: bytes) -> tuple[list[str], int, int, float, int]:
             if line.strip():
                 break
             if pos > len(raw):
-                raise BVHError(f"file ends early; expected '{key}:'", line=n)
+                raise BVHError(f"file ends early; expected '{key}:'", line=n, column=1)
         m = pattern.match(line)
         if not m:
             raise BVHError(f"expected '{key}: <number>', found {_decode(line.strip())!r}", line=n, column=1)
         fields[key] = (m.group(1).decode("latin-1"), n)
     frames_text, frames_line = fields["Frames"]
-    if not frames_text.isdigit():
-        raise BVHError(f"Frames must be a whole number >= 0, found {frames_text!r}", line=frames_line)
+    if not _is_count(frames_text):
+        raise BVHError(f"Frames must be a whole number >= 0, found {frames_text!r}", line=frames_line, column=1)
     time_text, time_line = fields["Frame Time"]
     try:
         frame_time = float(time_text)
     except ValueError:
-        raise BVHError(f"bad Frame Time {time_text!r}; expected seconds per frame", line=time_line) from None
+        raise BVHError(f"bad Frame Time {time_text!r}; expected seconds per frame", line=time_line, column=1) from None
     if not (np.isfinite(frame_time) and frame_time > 0):
-        raise BVHError(f"Frame Time must be positive, found {time_text!r}", line=time_line)
+        raise BVHError(f"Frame Time must be positive, found {time_text!r}", line=time_line, column=1)
     return lines, int(frames_text), min(pos, len(raw)), frame_time, n + 1
 
 
@@ -278,6 +290,7 @@ def _slow_values(data: bytes, first_line: int, channels: int, frames: int, stric
     """Line-by-line read of the motion block, to find and report exactly what is wrong."""
     rows: list[list[float]] = []
     extra = 0
+    next_line = first_line  # the line after the last frame read
     for n, raw_line in enumerate(data.split(b"\n"), start=first_line):
         line = _decode(raw_line)
         tokens = list(re.finditer(r"\S+", line))
@@ -297,6 +310,8 @@ def _slow_values(data: bytes, first_line: int, channels: int, frames: int, stric
         row = []
         for m in tokens:
             try:
+                if "_" in m.group():
+                    raise ValueError
                 value = float(m.group())
             except ValueError:
                 raise BVHError(f"bad number {m.group()!r} in frame {len(rows)}", line=n, column=m.start() + 1) from None
@@ -306,45 +321,63 @@ def _slow_values(data: bytes, first_line: int, channels: int, frames: int, stric
                 )
             row.append(value)
         rows.append(row)
-    last = first_line + data.count(b"\n")
+        next_line = n + 1
     if len(rows) < frames and strict:
         raise BVHError(
-            f"the file declares {frames} frames but has {len(rows)}; the file may be cut short "
-            "(read what is there with strict=False)",
-            line=last,
+            f"frame {len(rows)} is missing: the file declares {frames} frames but has {len(rows)}; it may be cut "
+            "short (read what is there with strict=False)",
+            line=next_line,
+            column=1,
         )
     if extra:
         warnings.warn(f"{extra} data lines after the {frames} declared frames were ignored", BVHWarning, stacklevel=4)
     return np.array(rows, dtype=np.float64).reshape(len(rows), channels)
 
 
+def _fast_values(raw: bytes, data_at: int, channels: int, frames: int) -> np.ndarray | None:
+    """The motion block read by numpy's C reader, or None when it does not add up (then `_slow_values` reports).
+
+    Reads one row more than declared to notice extra lines; every row read must have ``channels`` values.
+    The text is not copied (the reader streams from a view of ``raw``).
+    """
+    stream = io.BytesIO(raw)
+    stream.seek(data_at)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no data" / blank-line notices of loadtxt
+            values = np.loadtxt(stream, dtype=np.float64, comments=None, ndmin=2, max_rows=frames + 1)
+    except ValueError:
+        return None
+    if values.shape[0] < frames or (values.size and values.shape[1] != channels):
+        return None
+    if not np.isfinite(values).all():
+        return None
+    if values.shape[0] > frames:
+        return None  # extra lines: the slow path counts them and warns
+    return values
+
+
 def _parse(raw: bytes, strict: bool) -> Motion:
     lines, frames, data_at, frame_time, data_line = _split_header(raw)
-    skeleton = _HierarchyParser(_Header(lines)).parse()
-    data = raw[data_at:]
+    skeleton = _HierarchyParser(_Header(lines, motion_line=len(lines) + 1)).parse()
     channels = skeleton.num_channels
     values = None
     if channels == 0:
+        if raw[data_at:].strip():
+            warnings.warn(
+                f"the hierarchy has no channels; the values after Frame Time (line {data_line}) were ignored",
+                BVHWarning,
+                stacklevel=3,
+            )
         values = np.zeros((frames, 0))
+    elif frames == 0:
+        values = _slow_values(raw[data_at:], data_line, channels, frames, strict) if raw[data_at:].strip() else None
+        values = np.zeros((0, channels)) if values is None else values
     else:
-        try:
-            flat = np.fromstring(data, dtype=np.float64, sep=" ")
-        except ValueError:
-            flat = None
-        if flat is not None and flat.size >= frames * channels and flat.size % channels == 0:
-            head = flat[: frames * channels]
-            if np.all(np.isfinite(head)):
-                values = head.reshape(frames, channels)
-                if flat.size > frames * channels:
-                    warnings.warn(
-                        f"{(flat.size - frames * channels) // channels} data lines after the {frames} declared "
-                        "frames were ignored",
-                        BVHWarning,
-                        stacklevel=3,
-                    )
-                    values = values.copy()
+        values = _fast_values(raw, data_at, channels, frames)
         if values is None:
-            values = _slow_values(data, data_line, channels, frames, strict)
+            values = _slow_values(raw[data_at:], data_line, channels, frames, strict)
+    values.flags.writeable = False  # handed to Motion without a copy
     return Motion(skeleton, frame_time, values)
 
 

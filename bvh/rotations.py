@@ -24,7 +24,8 @@ from ._xp import namespace
 
 ORDERS: tuple[str, ...] = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
-_GIMBAL_EPS = 1e-9
+_GIMBAL_EPS = 1e-12  # cos(middle angle) below which the first angle is a free choice
+_NEAR_LOCK = 1e-4  # cos(middle angle) below which the third angle is taken from the rest
 
 
 def check_order(order: str) -> tuple[int, int, int]:
@@ -74,14 +75,17 @@ def matrix_to_euler(matrix: np.ndarray, order: str) -> np.ndarray:
     i, j, k = check_order(order)
     m = np.asarray(matrix, dtype=np.float64)
     s = _parity(i, j, k)
-    sin_b = np.clip(s * m[..., i, k], -1.0, 1.0)
-    b = np.arcsin(sin_b)
+    cos_b = np.hypot(m[..., j, k], m[..., k, k])
+    b = np.arctan2(s * m[..., i, k], cos_b)  # not arcsin: accurate near +-pi/2 too
     a = np.arctan2(-s * m[..., j, k], m[..., k, k])
     c = np.arctan2(-s * m[..., i, j], m[..., i, i])
-    locked = np.sqrt(m[..., j, k] ** 2 + m[..., k, k] ** 2) < _GIMBAL_EPS
-    if np.any(locked):
-        a = np.where(locked, 0.0, a)
-        c = np.where(locked, _third_angle(m, np.zeros_like(a), b, order), c)
+    locked = cos_b < _GIMBAL_EPS
+    a = np.where(locked, 0.0, a)
+    near = cos_b < _NEAR_LOCK
+    if np.any(near):
+        # near gimbal lock a and c are each ill-conditioned; take c from what a and b leave, so a, b, c
+        # reproduce the matrix to rounding error.
+        c = np.where(near, _third_angle(m, a, b, order), c)
     return np.stack([a, b, c], axis=-1)
 
 
@@ -112,7 +116,7 @@ def matrix_to_euler_continuous(matrices: np.ndarray, order: str, reference: np.n
     a, b, c = canonical[..., 0], canonical[..., 1], canonical[..., 2]
     alt = np.stack([a + np.pi, np.pi - b, c + np.pi], axis=-1)
     _, j, k = check_order(order)
-    locked_all = np.sqrt(m[..., j, k] ** 2 + m[..., k, k] ** 2) < 1e-7
+    locked_all = np.hypot(m[..., j, k], m[..., k, k]) < _GIMBAL_EPS
     out = np.empty_like(canonical)
     prev = np.zeros(canonical.shape[1:]) if reference is None else np.broadcast_to(reference, canonical.shape[1:])
     for t in range(frames):

@@ -13,6 +13,7 @@ import tempfile
 
 import numpy as np
 
+from .errors import BVHError
 from .motion import Motion
 from .skeleton import Skeleton
 
@@ -67,13 +68,17 @@ def motion_text(motion: Motion) -> str:
         return head
     if channels == 0:
         return head + "\n" * motion.num_frames
-    row = " ".join([VALUE_FORMAT] * channels) + "\n"
-    # One formatting call per block of frames keeps Python overhead per number small.
+    # One formatting call per block of frames keeps Python overhead per number small; a channel that is constant
+    # over the block (common: fixed joints, unused position channels) is formatted once, as a literal.
     block = max(1, 20000 // channels)
     parts = [head]
     for start in range(0, motion.num_frames, block):
         chunk = values[start : start + block]
-        parts.append((row * chunk.shape[0]) % tuple(chunk.ravel().tolist()))
+        const = np.all(chunk == chunk[0], axis=0)
+        fields = [(VALUE_FORMAT % chunk[0, c]) if const[c] else VALUE_FORMAT for c in range(channels)]
+        row = " ".join(fields) + "\n"
+        varying = chunk[:, ~const] if const.any() else chunk
+        parts.append((row * chunk.shape[0]) % tuple(varying.ravel().tolist()) if varying.size else row * len(chunk))
     return "".join(parts)
 
 
@@ -93,7 +98,10 @@ def dump(motion: Motion, path: str | os.PathLike[str]) -> None:
     interrupted write never leaves a half-written file."""
     target = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(target))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".bvh", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".bvh", dir=folder)
+    except OSError as err:
+        raise BVHError(f"cannot write here: {err.strerror}; choose an existing, writable folder", path=target) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(hierarchy_text(motion.skeleton))

@@ -81,6 +81,11 @@ class Camera:
             v = float(getattr(self, name))
             if not (np.isfinite(v) and v > 0):
                 raise CaptureError(f"camera {name} must be a positive number of pixels, got {v!r}")
+        for name in ("cx", "cy"):
+            if not np.isfinite(float(getattr(self, name))):
+                raise CaptureError(f"camera {name} must be a finite number of pixels, got {getattr(self, name)!r}")
+        if not np.all(np.isfinite(t)):
+            raise CaptureError(f"t_cam_world must be 3 finite numbers, got {t.tolist()}")
         if int(self.width) <= 0 or int(self.height) <= 0:
             raise CaptureError(f"camera image size must be positive, got {self.width}x{self.height}")
         dist = None
@@ -229,4 +234,6 @@ class Camera:
             raise CaptureError(f"{p}: no such camera file") from None
         except json.JSONDecodeError as err:
             raise CaptureError(f"{p}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise CaptureError(f"{p}: cannot read the camera file ({err})") from None
         return cls.from_dict(data, source=p)

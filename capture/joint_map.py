@@ -116,8 +116,14 @@ class JointMap:
             raise CaptureError(f"{p}: no such joint map file") from None
         except tomllib.TOMLDecodeError as err:
             raise CaptureError(f"{p}: not valid TOML ({err})") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise CaptureError(f"{p}: cannot read the joint map ({err})") from None
         declared = data.pop("layout", None)
-        if declared is not None and get_layout(str(declared)).name != layout.name:
+        try:
+            declared_name = None if declared is None else get_layout(str(declared)).name
+        except CaptureError as err:
+            raise CaptureError(f"{p}: {err}") from None
+        if declared_name is not None and declared_name != layout.name:
             raise CaptureError(f"{p}: the map is for layout {declared}, but the keypoints are {layout.name}")
         return cls.from_json(data, layout, source=p)
 
@@ -178,11 +184,17 @@ def _side_and_core(name: str) -> tuple[str | None, str]:
     return side, core
 
 
-def _find(cores: tuple[str, ...], side: str | None, parsed: list[tuple[str | None, str]]) -> int | None:
+def _find(
+    cores: tuple[str, ...], side: str | None, parsed: list[tuple[str | None, str]], names: list[str]
+) -> int | None:
     for core in cores:
         hits = [j for j, (s, c) in enumerate(parsed) if s == side and c == core]
-        if hits:  # several joints of one name-core (MakeHuman "__UpLeg_L" above "UpLeg_L"): the deepest
-            return hits[-1]
+        # Several joints of one name-core: MakeHuman helpers ("__UpLeg_L" above "UpLeg_L") are skipped; of split
+        # bones ("upperarm01.L" at the shoulder, "upperarm02.L" a twist joint down the arm; CMU "Neck" at the
+        # base of the neck, "Neck1" half-way up) the first, nearest the root, is the anatomical joint.
+        real = [j for j in hits if not names[j].split(":")[-1].startswith("_")]
+        if hits:
+            return (real or hits)[0]
     return None
 
 
@@ -217,11 +229,11 @@ def joint_map_by_rules(
     found: dict[str, int] = {}
     for side in ("left", "right"):
         for point, cores in _CORES.items():
-            j = _find(cores, side, parsed)
+            j = _find(cores, side, parsed, names)
             if j is not None:
                 found[f"{side}_{point}"] = j
     for point, cores in _CENTRE.items():
-        j = _find(cores, None, parsed)
+        j = _find(cores, None, parsed, names)
         if j is not None:
             found[point] = j
     # "LeftShoulder" is the clavicle when an arm joint exists below it, the shoulder joint otherwise: handled by

@@ -140,7 +140,39 @@ BLAZEPOSE33 = Layout(
     ),
 )
 
-LAYOUTS: dict[str, Layout] = {layout.name: layout for layout in (COCO17, HALPE26, BLAZEPOSE33)}
+# OpenPose's own orders (openpose/doc/02_output.md). Names follow Halpe-26 where the point is the same: OpenPose's
+# "Neck" is Halpe's ``neck`` and "MidHip" is Halpe's mid-hip ``hip``, so converting by name (`capture.keypoint_files`)
+# is exact.
+_OPENPOSE_UPPER = ("nose", "neck") + tuple(f"right_{n}" for n in ("shoulder", "elbow", "wrist"))
+_OPENPOSE_UPPER += tuple(f"left_{n}" for n in ("shoulder", "elbow", "wrist"))
+_OPENPOSE_LEGS = tuple(f"{s}_{n}" for s in ("right", "left") for n in ("hip", "knee", "ankle"))
+_OPENPOSE_FACE = ("right_eye", "left_eye", "right_ear", "left_ear")
+_OPENPOSE_EDGES = (
+    _LIMB_EDGES[:4]
+    + _LIMB_EDGES[5:9]
+    + _FACE_EDGES
+    + (("neck", "nose"), ("neck", "left_shoulder"), ("neck", "right_shoulder"))
+)
+
+BODY25 = Layout(
+    "body25",
+    _OPENPOSE_UPPER
+    + ("hip",)
+    + _OPENPOSE_LEGS
+    + _OPENPOSE_FACE
+    + tuple(f"{s}_{t}" for s in ("left", "right") for t in ("big_toe", "small_toe", "heel")),
+    _OPENPOSE_EDGES
+    + (("neck", "hip"), ("hip", "left_hip"), ("hip", "right_hip"))
+    + tuple((f"{s}_ankle", f"{s}_{t}") for s in ("left", "right") for t in ("big_toe", "small_toe", "heel")),
+)
+
+COCO18 = Layout(
+    "coco18",
+    _OPENPOSE_UPPER + _OPENPOSE_LEGS + _OPENPOSE_FACE,
+    _OPENPOSE_EDGES + (("neck", "left_hip"), ("neck", "right_hip")),
+)
+
+LAYOUTS: dict[str, Layout] = {layout.name: layout for layout in (COCO17, HALPE26, BLAZEPOSE33, BODY25, COCO18)}
 ALIASES = {
     "coco": "coco17",
     "coco-17": "coco17",
@@ -149,6 +181,11 @@ ALIASES = {
     "blazepose": "blazepose33",
     "blazepose-33": "blazepose33",
     "mediapipe": "blazepose33",
+    "body_25": "body25",
+    "body-25": "body25",
+    "openpose": "body25",
+    "coco-18": "coco18",
+    "coco_18": "coco18",
 }
 
 

@@ -1,3 +1,14 @@
-"""solver package."""
+"""Fitting a known BVH skeleton to 2D keypoints with JAX and optimistix.
 
+`fit(track, skeleton, camera=None, joint_map=None, config=FitConfig())` returns a `FitResult` with the motion on
+exactly the given skeleton, the camera used or estimated, and per-frame diagnostics. JAX is imported only when a
+fit runs. Units: the skeleton's; angles in radians inside, degrees in the written BVH.
+"""
+
+from .config import FitConfig as FitConfig
 from .errors import SolverError as SolverError
+from .fit import FitDiagnostics as FitDiagnostics
+from .fit import FitResult as FitResult
+from .fit import fit as fit
+from .model import BodyModel as BodyModel
+from .model import build_model as build_model

@@ -17,7 +17,7 @@ def write_positions_csv(motion: bvh.Motion, path: str) -> None:
     """World position of every joint every frame: columns ``frame,time,joint,x,y,z`` (file units)."""
     pos = motion.world_positions()
     frames, joints = pos.shape[:2]
-    names = motion.skeleton.names
+    names = [_quote(n) for n in motion.skeleton.names]
     with open(path, "w", encoding="utf-8", newline="\n") as f:
         f.write("frame,time,joint,x,y,z\n")
         row = "%d,%.6f,%s,%.9g,%.9g,%.9g\n"
@@ -42,7 +42,10 @@ def write_angles_csv(motion: bvh.Motion, path: str) -> None:
 
 
 def _quote(text: str) -> str:
-    return f'"{text}"' if ("," in text or '"' in text) else text
+    """A CSV field: quoted (inner quotes doubled) when it holds a comma, a quote or a line break."""
+    if any(ch in text for ch in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
 def register(app: typer.Typer) -> None:

@@ -1,0 +1,147 @@
+"""The onnxruntime session every model runs through, with its thread settings chosen on purpose.
+
+Settings (CPU execution provider):
+- ``intra_op_num_threads`` = the number of cores this process may run on (``os.sched_getaffinity``, which honours
+  CPU sets and ``taskset``; ``os.cpu_count()`` where that is missing), or ``threads=``: pose models are a chain of
+  large convolutions, each of which parallelises well inside the operator; more threads than cores only adds
+  context switches.
+- ``inter_op_num_threads = 1`` with sequential execution: these graphs are a single chain, so running independent
+  branches in parallel gains nothing and a second pool would only compete with the first for the same cores.
+- graph optimisation level "all": constant folding, node fusions (Conv+BN+activation) and layout changes, done once
+  at load time.
+- no spinning of idle pool threads (``session.intra_op.allow_spinning = 0``): between inference calls the caller
+  decodes video and tracks people on the same cores; spinning workers would steal that time for a gain of
+  microseconds per call. Measured (YOLO11n-pose 640, 2 threads, busy 2-core machine): 98 ms of CPU per frame
+  without spinning against 179 ms with it, and the wall time fell too (250-356 ms against 484-804 ms).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CaptureError
+
+
+@dataclass(frozen=True)
+class TensorInfo:
+    """One input or output of a model: ``name``, ``shape`` (ints, or a string / None for a dynamic axis) and
+    element ``type`` as onnxruntime spells it (``"tensor(float)"``)."""
+
+    name: str
+    shape: tuple
+    type: str
+
+    def describe(self) -> str:
+        dims = ",".join("?" if not isinstance(d, int) or d < 0 else str(d) for d in self.shape)
+        return f"{self.name} [{dims}] {self.type.removeprefix('tensor(').removesuffix(')')}"
+
+
+def default_threads() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
+def session_options(threads: int | None = None):
+    """The `onnxruntime.SessionOptions` described at the top of this module."""
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = int(threads) if threads else default_threads()
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    so.log_severity_level = 3
+    return so
+
+
+class Session:
+    """An onnxruntime session over a model file (or serialised model bytes) with its I/O described.
+
+    Attributes:
+        source: the file (or ``"<built-in NAME>"``) it was loaded from, for messages.
+        inputs, outputs: `TensorInfo` of each.
+        metadata: the model's custom metadata props (strings).
+    """
+
+    def __init__(self, model: str | Path | bytes, *, threads: int | None = None, source: str | None = None) -> None:
+        import onnxruntime as ort
+
+        if isinstance(model, bytes):
+            self.source = source or "<in-memory model>"
+            data = load = model
+        else:
+            path = Path(model)
+            self.source = source or str(path)
+            if not path.is_file():
+                raise CaptureError(f"model file not found: {path}")
+            data, load = path.read_bytes(), str(path)  # a path lets onnxruntime find external weight files
+        if not _looks_like_onnx(data):
+            raise CaptureError(f"not an ONNX model: {self.source} (pass an .onnx file, 'markers' or a model name)")
+        try:
+            self._session = ort.InferenceSession(load, session_options(threads), providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own pybind exception types
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            if "protobuf" in first.lower() or "parsing" in first.lower():
+                raise CaptureError(f"not an ONNX model: {self.source} ({first})") from None
+            raise CaptureError(f"cannot load ONNX model {self.source}: {first}") from None
+        self.inputs = tuple(TensorInfo(i.name, tuple(i.shape), i.type) for i in self._session.get_inputs())
+        self.outputs = tuple(TensorInfo(o.name, tuple(o.shape), o.type) for o in self._session.get_outputs())
+        self.metadata: dict[str, str] = dict(self._session.get_modelmeta().custom_metadata_map)
+
+    @property
+    def name(self) -> str:
+        return Path(self.source).name if not self.source.startswith("<") else self.source
+
+    def describe(self) -> str:
+        """One line: inputs and outputs with names and shapes."""
+        ins = "; ".join(t.describe() for t in self.inputs)
+        outs = "; ".join(t.describe() for t in self.outputs)
+        return f"inputs: {ins}; outputs: {outs}"
+
+    def batch_axis(self, index: int = 0) -> int | None:
+        """The fixed batch size of input ``index`` (its first axis), or None when that axis is dynamic."""
+        d = self.inputs[index].shape[0] if self.inputs[index].shape else None
+        return d if isinstance(d, int) and d > 0 else None
+
+    def run(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
+        """Outputs, in `outputs` order, of one inference call."""
+        return self._session.run(None, feeds)
+
+    def run_batched(self, name: str, x: np.ndarray, max_batch: int) -> list[np.ndarray]:
+        """Run input ``name`` over ``x`` ``[N, ...]`` in chunks of at most ``max_batch`` and concatenate each output
+        along its first axis (a model with a fixed batch of 1 gets one call per item)."""
+        fixed = self.batch_axis()
+        step = fixed or max(1, max_batch)
+        parts = []
+        for i in range(0, len(x), step):
+            chunk = x[i : i + step]
+            if fixed and len(chunk) < fixed:  # a fixed batch larger than what is left: pad, then drop the padding
+                pad = np.zeros((fixed - len(chunk), *chunk.shape[1:]), dtype=chunk.dtype)
+                parts.append([o[: len(chunk)] for o in self.run({name: np.concatenate([chunk, pad])})])
+            else:
+                parts.append(self.run({name: chunk}))
+        return [np.concatenate([p[j] for p in parts]) for j in range(len(self.outputs))]
+
+
+def _looks_like_onnx(data: bytes) -> bool:
+    """Cheap check that ``data`` is a serialised ModelProto: it starts with a protobuf field key of ModelProto
+    (fields 1-20, wire type 0 or 2) and parses with the `onnx` package when that is installed."""
+    if len(data) < 2 or data[0] not in {(f << 3) | w for f in range(1, 21) for w in (0, 2)}:
+        return False
+    try:
+        import onnx
+    except ImportError:  # pragma: no cover - onnx is a dependency, but onnxruntime alone suffices
+        return True
+    try:
+        model = onnx.load_model_from_string(data)
+    except Exception:  # protobuf DecodeError and friends
+        return False
+    return len(model.graph.node) > 0 or len(model.graph.output) > 0

@@ -1,0 +1,161 @@
+"""`monocap synth [FILE.bvh | --motion NAME] -o DIR`: a synthetic capture folder from a known motion."""
+
+from __future__ import annotations
+
+import math
+import sys
+import warnings
+from pathlib import Path
+
+import typer
+
+import bvh
+
+from ..errors import MonocapError
+from ..outputs import check_not_input
+from ..progress import progress_bar
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(p) for p in parts)
+    except ValueError:
+        w = h = 0
+    if len(parts) != 2 or w < 16 or h < 16:
+        raise MonocapError(f"--size must be WIDTHxHEIGHT in pixels, at least 16x16 (e.g. 1280x720), got {text!r}")
+    return w, h
+
+
+def _source_motion(
+    file: Path | None,
+    motion: str | None,
+    fps: float | None,
+    frames: int | None,
+    duration: float,
+    speed: float,
+    seed: int,
+) -> tuple[bvh.Motion, str]:
+    import synthetic
+
+    if file is not None and motion is not None:
+        raise MonocapError("give either a BVH file or --motion NAME, not both")
+    if file is None:
+        if motion is None:
+            names = ", ".join(synthetic.BUILTIN_MOTIONS)
+            raise MonocapError(f"nothing to film: give a BVH file or --motion NAME; built-in motions: {names}")
+        rate = 30.0 if fps is None else fps
+        length = duration if frames is None else frames / rate
+        made = synthetic.builtin_motion(motion, duration=length, fps=rate, speed=speed, seed=seed)
+        return (made if frames is None else made.slice(0, frames)), motion
+    m = bvh.load(file)
+    if fps is not None:
+        step = m.fps / fps
+        if fps <= 0 or step < 1 - 1e-6 or abs(step - round(step)) > 1e-3:
+            raise MonocapError(
+                f"--fps {fps:g}: a BVH file's frames are kept, so --fps must divide its rate of {m.fps:.6g} fps "
+                f"(valid: {', '.join(f'{m.fps / k:.6g}' for k in range(1, 5))}, ...)"
+            )
+        m = m.slice(step=round(step))
+    if frames is not None:
+        m = m.slice(0, frames)
+    return m, str(file)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("synth")
+    def synth(
+        file: Path | None = typer.Argument(None, help="A BVH file to film (on its own skeleton)."),
+        motion: str | None = typer.Option(None, "--motion", "-m", help="A built-in motion (see --list)."),
+        out: Path | None = typer.Option(None, "--out", "-o", help="Output folder (created)."),
+        list_motions: bool = typer.Option(False, "--list", help="List the built-in motions and exit."),
+        noise: float = typer.Option(0.0, "--noise", help="Gaussian pixel noise, std in pixels."),
+        dropout: float = typer.Option(0.0, "--dropout", help="Share of keypoints missing (0-1)."),
+        outliers: float = typer.Option(0.0, "--outliers", help="Share of keypoints moved to a random place (0-1)."),
+        swaps: float = typer.Option(0.0, "--swaps", help="Share of frames with left/right labels swapped (0-1)."),
+        limb_swaps: float = typer.Option(0.0, "--limb-swaps", help="Share of frames with one limb swapped (0-1)."),
+        no_occlusion: bool = typer.Option(False, "--no-occlusion", help="No low scores behind the torso."),
+        seed: int = typer.Option(0, "--seed", help="Seed of the motion's details and of every noise choice."),
+        azimuth: float = typer.Option(0.0, "--azimuth", help="Camera azimuth in degrees (0 = front, 90 = left)."),
+        distance: float | None = typer.Option(
+            None, "--distance", help="Camera distance in metres (default: frame all)."
+        ),
+        height: float | None = typer.Option(None, "--height", help="Camera height above the floor in metres."),
+        fov: float = typer.Option(50.0, "--fov", help="Horizontal field of view in degrees."),
+        size: str = typer.Option("1280x720", "--size", help="Image size WIDTHxHEIGHT in pixels."),
+        fps: float | None = typer.Option(None, "--fps", help="Frame rate (built-in: default 30; BVH: a divisor)."),
+        frames: int | None = typer.Option(None, "--frames", help="Number of frames (default: 4 s or the whole file)."),
+        duration: float = typer.Option(4.0, "--duration", help="Seconds of a built-in motion (if no --frames)."),
+        speed: float = typer.Option(1.0, "--speed", help="Tempo of a built-in motion (2 = twice as fast)."),
+        body_width: float = typer.Option(1.0, "--body-width", help="Body width in the video (1.0 = normal)."),
+        layout: str = typer.Option("coco17", "--layout", help="Keypoint layout: coco17, halpe26, blazepose33."),
+        map_file: Path | None = typer.Option(None, "--map", help="Joint map MAP.toml (default: by joint names)."),
+        no_video: bool = typer.Option(False, "--no-video", help="Do not render video.mp4."),
+    ) -> None:
+        """Film a known motion with a virtual camera: keypoints (with noise), video, truth BVH and camera."""
+        import synthetic
+        from capture import JointMap, get_layout
+
+        if list_motions:
+            for name in synthetic.BUILTIN_MOTIONS:
+                typer.echo(f"{name:14s} {synthetic.DESCRIPTIONS[name]}")
+            return
+        if out is None:
+            raise MonocapError("no output folder: pass -o DIR")
+        if frames is not None and frames < 1:
+            raise MonocapError(f"--frames must be at least 1, got {frames}")
+        width, height_px = _size(size)
+        lay = get_layout(layout)
+        config = synthetic.NoiseConfig(
+            pixel_sigma=noise,
+            dropout=dropout,
+            outliers=outliers,
+            swaps=swaps,
+            limb_swaps=limb_swaps,
+            occlusion=not no_occlusion,
+            seed=seed,
+        )
+        if file is not None:
+            for name in synthetic.CAPTURE_FILES:
+                check_not_input(out / name, [file])
+        source, name = _source_motion(file, motion, fps, frames, duration, speed, seed)
+        joint_map = None if map_file is None else JointMap.load_toml(map_file, lay)
+        scale = bvh.guess_units(source).metres_per_unit
+        per_metre = 1.0 / scale if math.isfinite(scale) else 1.0
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", synthetic.SyntheticWarning)
+            capture = synthetic.make_capture(
+                source,
+                layout=lay,
+                joint_map=joint_map,
+                azimuth_deg=azimuth,
+                distance=None if distance is None else distance * per_metre,
+                camera_height=None if height is None else height * per_metre,
+                fov_deg=fov,
+                width=width,
+                height=height_px,
+                noise=config,
+                name=name,
+            )
+        for w in caught:
+            if issubclass(w.category, synthetic.SyntheticWarning):
+                print(f"monocap: warning: {w.message}", file=sys.stderr)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if no_video:
+            synthetic.write_capture(capture, out, video=False, body_width=body_width)
+        else:
+            with progress_bar("render", capture.motion.num_frames) as advance:
+                synthetic.write_capture(capture, out, video=True, body_width=body_width, progress=advance)
+        cam = capture.camera
+        frame = synthetic.subject_frame(capture.motion, capture.joint_map, capture.points_world)
+        offset = cam.position - frame.centre
+        horizontal = float(((offset - frame.up * (offset @ frame.up)) ** 2).sum()) ** 0.5
+        seen = synthetic.framing(capture.points_world, cam)
+        inside = "every keypoint inside the image" if seen.keypoints_out == 0 else "some keypoints outside the image"
+        typer.echo(
+            f"wrote {out}: {capture.motion.num_frames} frames of {name} ({lay.name}, {cam.width}x{cam.height}); "
+            f"camera {horizontal * (scale if math.isfinite(scale) else 1.0):.3g} "
+            f"{'m' if math.isfinite(scale) else 'file units'} from the motion's centre at azimuth {azimuth:g} deg; "
+            f"{inside}"
+        )

@@ -1,0 +1,44 @@
+"""`monocap view FILE.bvh [MORE.bvh ...]`: play BVH files in 3D in the browser (a local page, loopback only)."""
+
+from __future__ import annotations
+
+import webbrowser
+from pathlib import Path
+
+import typer
+
+import bvh
+
+from ..progress import progress_bar
+from ..viewer import DEFAULT_PORT, make_server, pack_motion, url_of
+
+_BAR_FROM = 20_000  # frames: a progress bar only for files that take a noticeable time to pack
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("view")
+    def view(
+        files: list[Path] = typer.Argument(..., help="One or more BVH files (shown overlaid, in different colours)."),
+        port: int = typer.Option(DEFAULT_PORT, "--port", help="Port on 127.0.0.1 (0 picks a free one)."),
+        no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL only; do not open a browser."),
+    ) -> None:
+        """Play BVH files in 3D in the browser: orbit, scrub, speed, body fat, joint angles. Ctrl-C stops."""
+        motions = [(path, bvh.load(path)) for path in files]  # every file loads before any server starts
+        packed = []
+        for path, motion in motions:
+            if motion.num_frames < _BAR_FROM:
+                packed.append(pack_motion(path, motion))
+                continue
+            with progress_bar(f"packing {path.name}", motion.num_frames) as advance:
+                packed.append(pack_motion(path, motion, advance))
+        server = make_server(packed, port)
+        url = url_of(server)
+        typer.echo(f"monocap view: serving {len(packed)} file(s) at {url} (Ctrl-C to stop)")
+        if not no_browser:
+            webbrowser.open(url)
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            typer.echo("monocap view: stopped")
+        finally:
+            server.server_close()

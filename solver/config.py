@@ -1,0 +1,66 @@
+"""`FitConfig`: every weight and threshold of the fit, with its meaning and unit.
+
+The objective per frame is a sum of squared residuals (Levenberg-Marquardt minimises their squared norm):
+
+- reprojection: for each keypoint with weight w (its score, 0 when missing or below ``min_score``),
+  ``sqrt(w) * rho(e)`` where ``e`` is the 2D error in pixels and ``rho`` the Cauchy (Lorentzian) robust loss of
+  scale ``robust_scale_px``: an outlier far away pulls with bounded force;
+- pose prior: ``prior_weight * delta`` per joint rotation (axis-angle from the rest pose, radians), with joint-type
+  multipliers: the spine, neck and clavicles are stiffer than the limbs, and the twist of a limb about its own bone
+  (which no keypoint observes) is held near rest;
+- joint limits: knees and elbows bend one way: their rotation is a hinge about an axis found from the skeleton,
+  off-axis parts weigh ``hinge_weight``, and flexion below 0 or above ``max_flexion_deg`` weighs ``limit_weight``;
+- temporal smoothness: while tracking, ``velocity_weight`` pulls each frame toward the prediction from the previous
+  two frames (constant velocity); the refinement pulls toward a zero-phase low-passed trajectory
+  (``smooth_cutoff_hz``) with ``smooth_weight``, which removes jitter without lag.
+
+Weights are relative to a 1-pixel reprojection error. Lengths are in the skeleton's units (bone lengths are those
+of the skeleton, optionally scaled by `FitConfig.height`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Options of `solver.fit`.
+
+    Attributes:
+        min_score: keypoints with a score below this get no weight.
+        min_keypoints: frames with fewer weighted keypoints than this are bridged from their neighbours and flagged.
+        robust_scale_px: Cauchy loss scale in pixels (errors much larger count as outliers).
+        prior_weight: pull of every joint rotation toward the rest pose, per radian.
+        hinge_weight: pull of the off-axis rotation of knees and elbows toward zero, per radian.
+        limit_weight: penalty per radian of knee/elbow flexion outside [0, max_flexion_deg].
+        max_flexion_deg: largest knee/elbow flexion allowed without penalty, degrees.
+        velocity_weight: tracking: pull toward the constant-velocity prediction, per radian (or per skeleton unit /
+            ``bone_scale`` for the root translation).
+        smooth_cutoff_hz: refinement: cutoff of the zero-phase Butterworth low-pass applied to the trajectory;
+            0 disables the refinement.
+        smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
+        tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
+        refine_steps: Levenberg-Marquardt steps per frame in the refinement.
+        init_steps: steps for each start of the multi-start initialisation.
+        height: target stature in metres (scales the skeleton's bone lengths); None keeps the skeleton's own.
+        fix_swaps: detect and undo left/right swaps of the detector before fitting.
+        chunk: frames per compiled tracking call (sequences are padded to a multiple: one compilation per skeleton).
+    """
+
+    min_score: float = 0.3
+    min_keypoints: int = 6
+    robust_scale_px: float = 12.0
+    prior_weight: float = 2.0
+    hinge_weight: float = 60.0
+    limit_weight: float = 200.0
+    max_flexion_deg: float = 150.0
+    velocity_weight: float = 4.0
+    smooth_cutoff_hz: float = 6.0
+    smooth_weight: float = 12.0
+    tracking_steps: int = 8
+    refine_steps: int = 6
+    init_steps: int = 40
+    height: float | None = None
+    fix_swaps: bool = True
+    chunk: int = 128

@@ -1,0 +1,420 @@
+"""`fit`: a 2D keypoint track -> a BVH motion on a given skeleton.
+
+Stages: clean the track (weights, outliers, left/right swaps); choose the camera (given; from a field of view or
+focal length; or the focal length estimated over the sequence); initialise one frame from several starts (root depth
+from the torso's size in the image, facing tried in eight directions, bent knees and elbows) and keep the best;
+track frame to frame (warm start from a constant-velocity prediction: the momentum carries each limb through the
+moments where its forward/backward depth ambiguity is undecided, and the hinge limits forbid the mirrored knee or
+elbow); refine every frame toward a zero-phase low-pass of the tracked trajectory; put the result in a Y-up world
+with the floor at y = 0 (from the camera's extrinsics when given, else from the body's mean up direction and the
+lowest foot points); write channels in each joint's own Euler order.
+
+World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+import bvh
+from bvh.rotations import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_matrix
+from capture import Camera, JointMap, Track2D
+
+from .config import FitConfig
+from .errors import SolverError
+from .model import BodyModel, build_model
+from .preprocess import clean_track
+
+Progress = Callable[[int], None]
+# Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
+_PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class FitDiagnostics:
+    """What the fit saw and did, per frame and keypoint.
+
+    Attributes:
+        keypoints: layout keypoint names ``[keypoints]``.
+        reprojection_px: reprojection error of each mapped keypoint ``[frames, keypoints]`` (NaN: unmapped/missing).
+        weight: weight used ``[frames, keypoints]``.
+        flags: per frame, a tuple of flag names: ``swap_fixed``, ``limb_swap_fixed``, ``bridged`` (too few
+            keypoints: filled from the neighbours), ``poor_fit`` (reprojection error far above the sequence's).
+        focal_px: focal length used; focal_estimated: True when it was estimated from the track.
+        rmse_px: RMS reprojection error over weighted keypoints.
+        timings: seconds per stage.
+    """
+
+    keypoints: tuple[str, ...]
+    reprojection_px: np.ndarray
+    weight: np.ndarray
+    flags: tuple[tuple[str, ...], ...]
+    focal_px: float
+    focal_estimated: bool
+    rmse_px: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def flagged_share(self) -> float:
+        """Share of frames with at least one flag."""
+        return float(np.mean([bool(f) for f in self.flags])) if self.flags else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        def clean(a: np.ndarray) -> list[list[float | None]]:
+            return [[None if not np.isfinite(v) else round(float(v), 3) for v in row] for row in a]
+
+        return {
+            "keypoints": list(self.keypoints),
+            "rmse_px": self.rmse_px,
+            "focal_px": self.focal_px,
+            "focal_estimated": self.focal_estimated,
+            "flagged_share": self.flagged_share,
+            "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
+            "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
+            "reprojection_px": clean(self.reprojection_px),
+            "weight": clean(self.weight),
+        }
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The fitted motion (on exactly the given skeleton), the camera used or estimated, and diagnostics."""
+
+    motion: bvh.Motion
+    camera: Camera
+    diagnostics: FitDiagnostics
+    joint_map: JointMap
+
+
+def _stature(skeleton: bvh.Skeleton) -> float:
+    rest = bvh.Motion(skeleton, 1.0, np.zeros((1, skeleton.num_channels)))
+    guess = bvh.guess_units(rest)
+    return guess.height, guess.metres_per_unit
+
+
+def _prepare_skeleton(skeleton: bvh.Skeleton, config: FitConfig) -> bvh.Skeleton:
+    if config.height is None:
+        return skeleton
+    height_units, metres = _stature(skeleton)
+    if not np.isfinite(metres):
+        raise SolverError("cannot scale to --height: the skeleton's unit is unknown (not m, cm, mm, dm or inches)")
+    return skeleton.scaled((config.height / metres) / height_units)
+
+
+def _torso_indices(track: Track2D) -> list[int]:
+    return [track.layout.index(k) for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")]
+
+
+def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Starting vectors ``[STARTS, dim]`` and root rotations ``[STARTS, 3, 3]`` for one frame of layout points."""
+    from .solve import STARTS
+
+    ls, rs, lh, rh = xy  # the four torso keypoints, pixels
+    shoulder_c, hip_c = 0.5 * (ls + rs), 0.5 * (lh + rh)
+    torso_px = float(np.linalg.norm(shoulder_c - hip_c))
+    f = 0.5 * (camera.fx + camera.fy)
+    depth = f * model.torso_length / max(torso_px, 1.0)
+    ray = np.array([(hip_c[0] - camera.cx) / camera.fx, (hip_c[1] - camera.cy) / camera.fy, 1.0])
+    hip_world = camera.R_cam_world.T @ (ray * depth - camera.t_cam_world)
+    up = np.array([0.0, 1.0, 0.0])
+    to_cam = camera.position - hip_world
+    to_cam = to_cam - up * (to_cam @ up)
+    to_cam /= max(np.linalg.norm(to_cam), 1e-9)
+    side = np.cross(up, to_cam)
+    rest = np.stack([model.rest_left, model.rest_up, model.rest_forward], axis=1)
+    pos, rot = bvh.forward_kinematics(
+        model.parents, np.broadcast_to(np.eye(3), (len(model.parents), 3, 3)), model.offsets
+    )
+    kp_rest = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+    names = list(model.joint_map.as_dict())
+    hip_rest = 0.5 * (kp_rest[names.index("left_hip")] + kp_rest[names.index("right_hip")]) - pos[model.root]
+    x0s, anchors = np.zeros((STARTS, dim)), np.zeros((STARTS, 3, 3))
+    bend = np.zeros((model.num_free, 3))
+    for n, slot in enumerate(model.hinge_slot):
+        if slot >= 0:
+            bend[n] = np.deg2rad(10.0) * model.hinge_axis[slot]
+    for s in range(STARTS):
+        yaw = 2 * np.pi * s / STARTS
+        fwd = np.cos(yaw) * to_cam + np.sin(yaw) * side
+        target = np.stack([np.cross(up, fwd), up, fwd], axis=1)
+        r_root = target @ rest.T
+        anchors[s] = r_root
+        x0s[s, :3] = hip_world - r_root @ hip_rest
+        x0s[s, 6:] = bend.reshape(-1)
+    return x0s, anchors
+
+
+def _butter(x: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth low-pass along axis 0 (filtfilt: 4th order in effect, no lag)."""
+    from scipy.signal import butter, filtfilt
+
+    if cutoff <= 0 or cutoff >= 0.45 * fps or x.shape[0] < 10:
+        return x
+    b, a = butter(2, cutoff / (0.5 * fps))
+    return filtfilt(b, a, x, axis=0, padlen=min(x.shape[0] - 1, 3 * max(len(a), len(b))))
+
+
+def _smooth_rotations(r: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
+    q = matrix_to_quaternion(r)
+    for t in range(1, q.shape[0]):  # sign continuity
+        if q[t] @ q[t - 1] < 0:
+            q[t] = -q[t]
+    q = _butter(q, fps, cutoff)
+    return quaternion_to_matrix(q)
+
+
+def fit(
+    track: Track2D,
+    skeleton: bvh.Skeleton,
+    camera: Camera | None = None,
+    joint_map: JointMap | None = None,
+    config: FitConfig = FitConfig(),  # noqa: B008 - frozen, immutable default
+    *,
+    fov_deg: float | None = None,
+    focal_px: float | None = None,
+    progress: Progress | None = None,
+) -> FitResult:
+    """Fit ``skeleton``'s motion to ``track``.
+
+    Args:
+        track: 2D keypoints (any layout the joint map covers).
+        skeleton: the target hierarchy; the output uses exactly it (names, offsets, channel orders).
+        camera: a calibrated camera (intrinsics and extrinsics; the output is in its world frame). Without one, the
+            camera is a centred pinhole with ``fov_deg`` (horizontal, degrees) or ``focal_px``, or, when neither is
+            given, a focal length estimated over the whole sequence; the world is then estimated: Y up, floor y=0.
+        joint_map: which joint each keypoint observes (default: name rules).
+        config: weights and options (`FitConfig`).
+        progress: called with the number of frames done, for progress bars (tracking, then refinement: the total
+            is twice the frame count).
+    """
+    from .cache import enable_compilation_cache
+
+    enable_compilation_cache()
+    import jax.numpy as jnp
+
+    from .objective import FrameData, Objective, camera_arrays
+    from .solve import REFINE_BATCH, Solves
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if track.num_frames == 0:
+        raise SolverError("the keypoint track has no frames")
+    target_skeleton = _prepare_skeleton(skeleton, config)
+    model = build_model(target_skeleton, track.layout, joint_map)
+    n_frames = track.num_frames
+    cleaned = clean_track(
+        track.xy, track.score, track.layout, min_score=config.min_score, fix_swaps=config.fix_swaps,
+        outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
+    )
+    kp = model.kp_index
+    xy = np.nan_to_num(cleaned.xy[:, kp])
+    w = cleaned.weight[:, kp]
+    usable = np.sum(w > 0, axis=1) >= config.min_keypoints
+    torso = _torso_indices(track)
+    torso_ok = usable & np.all(cleaned.weight[:, torso] > 0, axis=1)
+    if not np.any(torso_ok):
+        raise SolverError(
+            "no frame has enough keypoints to fit (needs both shoulders and hips and at least "
+            f"{config.min_keypoints} keypoints with score >= {config.min_score}); check the keypoint file's scores"
+        )
+    extrinsics_known = camera is not None
+    focal_estimated = False
+    if camera is None:
+        base = (
+            Camera(track.width, track.height, focal_px, focal_px, track.width / 2, track.height / 2)
+            if focal_px
+            else Camera.from_fov(track.width, track.height, fov_deg if fov_deg else 55.0)
+        )
+        camera = replace(base, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
+    obj = Objective(model, config)
+    solves = Solves(obj)
+    dim = obj.dim
+    timings["setup"] = time.perf_counter() - t0
+
+    if not extrinsics_known and not focal_px and not fov_deg:
+        t1 = time.perf_counter()
+        from .focal import estimate_focal
+
+        camera = estimate_focal(solves, model, camera, xy, w, cleaned.xy[:, torso], torso_ok, dim)
+        focal_estimated = True
+        timings["focal"] = time.perf_counter() - t1
+    cam = camera_arrays(camera)
+
+    # --- initialisation: the first frame with a usable torso, from several starts -------------------------------
+    t1 = time.perf_counter()
+    start = int(np.argmax(torso_ok))
+    x0s, anchors = _starts(model, cleaned.xy[start, torso], camera, dim)
+    d0 = FrameData(jnp.asarray(xy[start], jnp.float32), jnp.asarray(w[start], jnp.float32), None, None, None)
+    xs, costs = solves.multistart(jnp.asarray(x0s, jnp.float32), jnp.asarray(anchors, jnp.float32), d0, cam)
+    best = int(np.argmin(np.asarray(costs)))
+    x_start = np.array(xs[best], dtype=np.float64)
+    r_start = np.asarray(axis_angle_to_matrix(x_start[3:6])) @ anchors[best]
+    x_start[3:6] = 0.0
+    timings["init"] = time.perf_counter() - t1
+
+    # --- tracking, forward from the start frame and backward from it ---------------------------------------------
+    t1 = time.perf_counter()
+    vel = np.full(dim, np.sqrt(config.velocity_weight), dtype=np.float32)
+    x_all = np.zeros((n_frames, dim))
+    r_all = np.zeros((n_frames, 3, 3))
+    w_track = np.where(usable[:, None], w, 0.0)
+
+    def run(order: np.ndarray) -> None:
+        carry = (jnp.asarray(x_start, jnp.float32), jnp.asarray(x_start, jnp.float32), jnp.asarray(r_start))
+        carry = tuple(jnp.asarray(c, jnp.float32) for c in carry)
+        chunk = config.chunk
+        for s in range(0, order.size, chunk):
+            idx = order[s : s + chunk]
+            pad = chunk - idx.size
+            sel = np.concatenate([idx, np.full(pad, idx[-1])])
+            active = np.concatenate([np.ones(idx.size, bool), np.zeros(pad, bool)])
+            carry, (xc, rc, _, _) = solves.track(
+                carry, jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w_track[sel], jnp.float32),
+                jnp.asarray(active), cam, jnp.asarray(vel),
+            )
+            x_all[idx] = np.asarray(xc)[: idx.size]
+            r_all[idx] = np.asarray(rc)[: idx.size]
+            if progress:
+                progress(int(idx.size))
+
+    run(np.arange(start, n_frames))
+    if start > 0:
+        run(np.arange(start - 1, -1, -1))
+    timings["tracking"] = time.perf_counter() - t1
+
+    # --- refinement toward the zero-phase smoothed trajectory ----------------------------------------------------
+    t1 = time.perf_counter()
+    fps = track.fps
+    trans = x_all[:, :3]
+    delta = x_all[:, 6:]
+    if config.smooth_cutoff_hz > 0 and n_frames >= 10:
+        trans_s = _butter(trans, fps, config.smooth_cutoff_hz)
+        delta_s = _butter(delta, fps, config.smooth_cutoff_hz)
+        r_s = _smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
+        target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
+        pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
+        x_ref = np.zeros_like(target)
+        for s in range(0, n_frames, REFINE_BATCH):
+            idx = np.arange(s, min(s + REFINE_BATCH, n_frames))
+            sel = np.concatenate([idx, np.full(REFINE_BATCH - idx.size, idx[-1])])
+            xr, _, _ = solves.refine(
+                jnp.asarray(target[sel], jnp.float32), jnp.asarray(r_s[sel], jnp.float32),
+                jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w_track[sel], jnp.float32), jnp.asarray(pull), cam,
+            )
+            x_ref[idx] = np.asarray(xr)[: idx.size]
+            if progress:
+                progress(int(idx.size))
+        r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x_ref[:, 3:6]), r_s)
+        trans, delta = x_ref[:, :3], x_ref[:, 6:]
+    else:
+        r_root = r_all
+        if progress:
+            progress(n_frames)
+    timings["refine"] = time.perf_counter() - t1
+
+    # --- reprojection diagnostics in the solve frame -------------------------------------------------------------
+    t1 = time.perf_counter()
+    local = np.broadcast_to(np.eye(3), (n_frames, target_skeleton.num_joints, 3, 3)).copy()
+    local[:, model.root] = r_root
+    local[:, model.free] = axis_angle_to_matrix(delta.reshape(n_frames, -1, 3))
+    offsets = np.broadcast_to(target_skeleton.offsets, (n_frames, target_skeleton.num_joints, 3)).copy()
+    offsets[:, model.root] = trans
+    pos, rot = bvh.forward_kinematics(target_skeleton.parents, local, offsets)
+    kp_world = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+    uv = camera.project(kp_world)
+    err = np.linalg.norm(uv - cleaned.xy[:, kp], axis=-1)
+    reproj = np.full((n_frames, track.num_keypoints), np.nan)
+    weight = np.zeros((n_frames, track.num_keypoints))
+    reproj[:, kp] = np.where(w > 0, err, np.nan)
+    weight[:, kp] = w
+    rmse = float(np.sqrt(np.nansum(np.where(w > 0, err, 0.0) ** 2) / max(np.sum(w > 0), 1)))
+    with np.errstate(invalid="ignore"):
+        frame_rms = np.sqrt(np.nanmean(np.where(w > 0, err, np.nan) ** 2, axis=1))
+    median_rms = float(np.nanmedian(frame_rms)) if np.any(np.isfinite(frame_rms)) else 0.0
+    poor = np.isfinite(frame_rms) & (frame_rms > max(3.0 * median_rms, 8.0))
+
+    # --- world frame: Y up, floor at y = 0 -----------------------------------------------------------------------
+    if not extrinsics_known:
+        pos, rot, local, camera = _level_and_floor(model, pos, rot, local, camera)
+        trans = pos[:, model.root]
+    motion = bvh.Motion.from_rotations(target_skeleton, trans, local, 1.0 / fps)
+    flags = []
+    for t in range(n_frames):
+        f: list[str] = []
+        if cleaned.swapped[t]:
+            f.append("swap_fixed")
+        if cleaned.limb_swapped[t]:
+            f.append("limb_swap_fixed")
+        if not usable[t]:
+            f.append("bridged")
+        if poor[t]:
+            f.append("poor_fit")
+        flags.append(tuple(f))
+    timings["output"] = time.perf_counter() - t1
+    diag = FitDiagnostics(
+        keypoints=track.layout.keypoints,
+        reprojection_px=reproj,
+        weight=weight,
+        flags=tuple(flags),
+        focal_px=float(camera.fx),
+        focal_estimated=focal_estimated,
+        rmse_px=rmse,
+        timings=timings,
+    )
+    return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)
+
+
+def _level_and_floor(
+    model: BodyModel, pos: np.ndarray, rot: np.ndarray, local: np.ndarray, camera: Camera
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, Camera]:
+    """Rotate the provisional world so the body's mean up is +Y and shift so the lowest foot points are at y=0."""
+    d = model.joint_map.as_dict()
+    names = list(model.skeleton.names)
+
+    def joint(key: str) -> int:
+        return names.index(d[key].joint)
+
+    up_vec = (
+        pos[:, joint("left_shoulder")] + pos[:, joint("right_shoulder")]
+        - pos[:, joint("left_hip")] - pos[:, joint("right_hip")]
+    )
+    up = np.mean(up_vec / np.linalg.norm(up_vec, axis=1, keepdims=True), axis=0)
+    up /= np.linalg.norm(up)
+    target = np.array([0.0, 1.0, 0.0])
+    axis = np.cross(up, target)
+    s, c = np.linalg.norm(axis), float(up @ target)
+    level = np.eye(3) if s < 1e-9 else np.asarray(axis_angle_to_matrix(axis / s * np.arctan2(s, c)))
+    pos = pos @ level.T
+    rot = np.einsum("ij,fkjl->fkil", level, rot)
+    local = local.copy()
+    local[:, model.root] = np.einsum("ij,fjl->fil", level, local[:, model.root])
+    feet = [joint(k) for k in ("left_ankle", "right_ankle")]
+    sk = model.skeleton
+    sites = [s for s in sk.end_sites if s.parent in _descendants(sk, feet)]
+    points = [pos[:, feet, 1]]
+    if sites:
+        site_world = bvh.transform_points(pos, rot, [s.parent for s in sites], np.stack([s.offset for s in sites]))
+        points.append(site_world[..., 1])
+    low = np.min(np.concatenate(points, axis=1), axis=1)
+    rest_pos, _ = bvh.forward_kinematics(sk.parents, np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)), sk.offsets)
+    rest_height = float(rest_pos[:, 1].max() - rest_pos[:, 1].min()) if model.rest_up[1] > 0.9 else 1.0
+    sole = 0.012 * rest_height
+    floor = float(np.percentile(low, 10)) - sole
+    shift = np.array([0.0, -floor, 0.0])
+    pos = pos + shift
+    new_R = camera.R_cam_world @ level.T
+    new_t = camera.t_cam_world - new_R @ shift
+    return pos, rot, local, replace(camera, R_cam_world=new_R, t_cam_world=new_t)
+
+
+def _descendants(skeleton: bvh.Skeleton, joints: list[int]) -> set[int]:
+    out = set(joints)
+    for j, p in enumerate(skeleton.parents):
+        if p in out:
+            out.add(j)
+    return out

@@ -1,0 +1,178 @@
+"""`BodyModel`: a BVH skeleton and a joint map prepared as flat arrays for the solver.
+
+Conventions: lengths in the skeleton's units; rotations as axis-angle 3-vectors in radians, relative to the rest
+pose (all channels zero): ``R_parent_joint = Exp(delta_joint)``. Only joints whose rotation moves some observed
+keypoint are unknowns ("free" joints); the others stay at rest. The root's rotation is stored separately (it is
+tracked frame to frame as ``R_world_root``).
+
+Knees and elbows are found through the joint map (the joints the ``*_knee`` and ``*_elbow`` keypoints sit on) and
+modelled as hinges: the hinge axis, in the joint's local frame, is perpendicular to the distal bone and to the
+direction the limb flexes (knees: shank backward; elbows: forearm forward), read off the rest pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import bvh
+from capture import JointMap, Layout, joint_map_by_rules
+from capture.errors import CaptureError
+
+from .errors import SolverError
+
+_STIFF = ("spine", "chest", "neck", "ab", "back", "collar", "clavicle", "shoulder")
+
+
+@dataclass(frozen=True, eq=False)
+class BodyModel:
+    """Arrays the objective needs.
+
+    Attributes:
+        skeleton: the target skeleton (possibly scaled).
+        parents: ``[joints]``; offsets: ``[joints, 3]`` (skeleton units).
+        free: indices of the joints whose rotation is solved ``[free]`` (root excluded).
+        root: index of the root joint.
+        kp_index: layout index of each mapped keypoint ``[n]``; kp_joint: joint of each ``[n]``;
+        kp_offset: offset in that joint's frame ``[n, 3]``.
+        prior_scale: per free joint and axis multiplier of the pose prior ``[free, 3]`` (in the joint's frame).
+        hinge_slot: per free joint, index into the hinge arrays or -1 ``[free]``.
+        hinge_axis: unit hinge axes in the local frame ``[hinges, 3]``.
+        bone_scale: a typical bone length (skeleton units), used to make translations comparable to radians.
+        torso_length: rest distance between hip centre and shoulder centre (skeleton units).
+        rest_up, rest_left, rest_forward: the body's axes in the rest pose, skeleton coordinates ``[3]``.
+        joint_map: the map used.
+    """
+
+    skeleton: bvh.Skeleton
+    parents: tuple[int, ...]
+    offsets: np.ndarray
+    free: np.ndarray
+    root: int
+    kp_index: np.ndarray
+    kp_joint: np.ndarray
+    kp_offset: np.ndarray
+    prior_scale: np.ndarray
+    hinge_slot: np.ndarray
+    hinge_axis: np.ndarray
+    bone_scale: float
+    torso_length: float
+    rest_up: np.ndarray
+    rest_left: np.ndarray
+    rest_forward: np.ndarray
+    joint_map: JointMap
+
+    @property
+    def num_free(self) -> int:
+        return int(self.free.size)
+
+
+def _rest_pose(skeleton: bvh.Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    eye = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3))
+    return bvh.forward_kinematics(skeleton.parents, eye, skeleton.offsets)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def build_model(skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | None = None) -> BodyModel:
+    """Prepare ``skeleton`` for fitting keypoints of ``layout`` (joint map from name rules unless given)."""
+    if len(skeleton.roots) != 1:
+        raise SolverError(f"the target skeleton has {len(skeleton.roots)} roots; fitting needs exactly one")
+    pos, rot = _rest_pose(skeleton)
+    try:
+        jm = joint_map or joint_map_by_rules(skeleton.names, skeleton.parents, skeleton.offsets, pos, rot, layout)
+        kp_index, kp_joint, kp_offset = jm.resolve(skeleton.names)
+    except CaptureError as err:
+        raise SolverError(str(err)) from None
+    if kp_index.size < 6:
+        raise SolverError(
+            f"only {kp_index.size} keypoints of {layout.name} map to the skeleton; at least 6 are needed. "
+            f"Skeleton joints: {', '.join(skeleton.names)}"
+        )
+    root = skeleton.roots[0]
+    parents = skeleton.parents
+    # A joint is free when its rotation moves an observed keypoint: a keypoint on a strict descendant, or on the
+    # joint itself with a non-zero offset.
+    moves = np.zeros(skeleton.num_joints, dtype=bool)
+    for j, off in zip(kp_joint, kp_offset, strict=True):
+        if np.linalg.norm(off) > 1e-9:
+            moves[j] = True
+        a = parents[j]
+        while a >= 0:
+            moves[a] = True
+            a = parents[a]
+    free = np.array([j for j in range(skeleton.num_joints) if moves[j] and j != root], dtype=np.int64)
+
+    d = jm.as_dict()
+
+    def kp_pos(name: str) -> np.ndarray | None:
+        if name not in d:
+            return None
+        j = skeleton.index(d[name].joint)
+        return pos[j] + rot[j] @ np.asarray(d[name].offset)
+
+    ls, rs, lh, rh = (kp_pos(n) for n in ("left_shoulder", "right_shoulder", "left_hip", "right_hip"))
+    if any(p is None for p in (ls, rs, lh, rh)):
+        raise SolverError("the joint map needs shoulders and hips to orient the body")
+    shoulder_c, hip_c = 0.5 * (ls + rs), 0.5 * (lh + rh)
+    up = _unit(shoulder_c - hip_c)
+    left = _unit((ls - rs) + (lh - rh))
+    left = _unit(left - up * float(left @ up))
+    forward = np.cross(left, up)
+
+    hinge_axes: list[np.ndarray] = []
+    hinge_slot = np.full(free.size, -1, dtype=np.int64)
+    prior = np.ones((free.size, 3))
+    children = skeleton.children
+    hinge_joints: dict[int, np.ndarray] = {}
+    for side in ("left", "right"):
+        for key, bend in (("knee", -forward), ("elbow", forward)):
+            name = f"{side}_{key}"
+            if name not in d:
+                continue
+            j = skeleton.index(d[name].joint)
+            distal = [c for c in children[j] if np.linalg.norm(skeleton.offsets[c]) > 1e-9]
+            if not distal:
+                continue
+            bone = _unit(rot[j] @ skeleton.offsets[distal[0]])
+            axis = np.cross(bone, bend)
+            if np.linalg.norm(axis) < 1e-3:
+                axis = left if key == "knee" else np.cross(bone, up)
+            hinge_joints[j] = rot[j].T @ _unit(axis)
+    for n, j in enumerate(free):
+        name = skeleton.names[j].lower()
+        if j in hinge_joints:
+            hinge_slot[n] = len(hinge_axes)
+            hinge_axes.append(hinge_joints[j])
+        elif any(s in name for s in _STIFF) and not name.endswith(("arm", "uparm")):
+            prior[n] = 3.0
+        # twist about the joint's own distal bone is not observed by keypoints: hold it
+        distal = [c for c in children[j] if np.linalg.norm(skeleton.offsets[c]) > 1e-9]
+        if distal and j not in hinge_joints:
+            b = _unit(skeleton.offsets[distal[0]])
+            # multiplier in the local frame: scale = 1 + k * (b b^T) applied as a diagonal approximation
+            prior[n] = prior[n] * (1.0 + 2.0 * b * b)
+    bones = np.linalg.norm(skeleton.offsets, axis=1)
+    bone_scale = float(np.median(bones[bones > 1e-9]))
+    return BodyModel(
+        skeleton=skeleton,
+        parents=tuple(parents),
+        offsets=np.asarray(skeleton.offsets, dtype=np.float64),
+        free=free,
+        root=root,
+        kp_index=kp_index,
+        kp_joint=kp_joint,
+        kp_offset=kp_offset,
+        prior_scale=prior,
+        hinge_slot=hinge_slot,
+        hinge_axis=np.array(hinge_axes, dtype=np.float64).reshape(-1, 3),
+        bone_scale=bone_scale,
+        torso_length=float(np.linalg.norm(shoulder_c - hip_c)),
+        rest_up=up,
+        rest_left=left,
+        rest_forward=forward,
+        joint_map=jm,
+    )

@@ -1,0 +1,150 @@
+"""The per-frame objective as a residual vector (jax), for Levenberg-Marquardt.
+
+Unknowns of one frame, one flat vector ``x [6 + 3 * free]``: root position ``t`` (skeleton units, world frame),
+root rotation increment ``omega`` (axis-angle, radians; ``R_world_root = Exp(omega) @ anchor``, so it stays small
+and free of wrap-around while the body turns), and the free joints' rotations ``delta [free, 3]`` (axis-angle from
+the rest pose, ``R_parent_joint = Exp(delta)``). Camera: OpenCV axes, ``x_cam = R @ x_world + t``; pixels.
+
+Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, depth guard,
+and a pull toward a target vector (the tracking prediction or the smoothed trajectory).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bvh import forward_kinematics, transform_points
+from bvh.rotations import axis_angle_to_matrix
+from capture.camera import project_points
+
+from .config import FitConfig
+from .model import BodyModel
+
+
+@dataclass(frozen=True)
+class FrameData:
+    """Observations of one frame (a pytree of arrays; batch with a leading axis).
+
+    Attributes:
+        xy: observed keypoints ``[n, 2]`` px (0 where missing); w: weights ``[n]`` (0 = ignore).
+        anchor: ``R_world_root`` the root increment is applied to ``[3, 3]``.
+        target: the vector the pull term pulls toward ``[dim]``; pull: its weight per unknown ``[dim]``.
+    """
+
+    xy: Any
+    w: Any
+    anchor: Any
+    target: Any
+    pull: Any
+
+
+jax.tree_util.register_dataclass(FrameData, data_fields=["xy", "w", "anchor", "target", "pull"], meta_fields=[])
+
+
+@dataclass(frozen=True)
+class CameraArrays:
+    """Camera as arrays for jit: ``f [2]`` (fx, fy), ``c [2]``, ``dist [5]``, ``R [3, 3]``, ``t [3]``."""
+
+    f: Any
+    c: Any
+    dist: Any
+    R: Any
+    t: Any
+
+
+jax.tree_util.register_dataclass(CameraArrays, data_fields=["f", "c", "dist", "R", "t"], meta_fields=[])
+
+
+def camera_arrays(camera: Any, dtype: Any = np.float32) -> CameraArrays:
+    """`CameraArrays` from a `capture.Camera`."""
+    dist = np.zeros(5) if camera.distortion is None else np.asarray(camera.distortion)
+    return CameraArrays(
+        f=jnp.asarray([camera.fx, camera.fy], dtype),
+        c=jnp.asarray([camera.cx, camera.cy], dtype),
+        dist=jnp.asarray(dist, dtype),
+        R=jnp.asarray(camera.R_cam_world, dtype),
+        t=jnp.asarray(camera.t_cam_world, dtype),
+    )
+
+
+class Objective:
+    """Residual functions for one `BodyModel` and `FitConfig` (static: they shape the compiled code)."""
+
+    def __init__(self, model: BodyModel, config: FitConfig, dtype: Any = jnp.float32):
+        self.model = model
+        self.config = config
+        self.dtype = dtype
+        self.dim = 6 + 3 * model.num_free
+        self.offsets = jnp.asarray(model.offsets, dtype)
+        self.kp_offset = jnp.asarray(model.kp_offset, dtype)
+        self.prior = jnp.asarray(model.prior_scale.reshape(-1) * np.sqrt(config.prior_weight), dtype)
+        hinge_free = np.nonzero(model.hinge_slot >= 0)[0]
+        self.hinge_free = hinge_free
+        self.hinge_axis = jnp.asarray(model.hinge_axis[model.hinge_slot[hinge_free]], dtype).reshape(-1, 3)
+        self.max_flex = float(np.deg2rad(config.max_flexion_deg))
+        self.trans_scale = 1.0 / model.bone_scale
+
+    # --- kinematics ---------------------------------------------------------------------------------------------
+    def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
+        """World joint positions ``[joints, 3]`` and rotations ``[joints, 3, 3]`` of unknowns ``x``."""
+        m = self.model
+        t, omega = x[:3], x[3:6]
+        delta = x[6:].reshape(-1, 3)
+        r_free = axis_angle_to_matrix(delta)
+        r_root = axis_angle_to_matrix(omega) @ anchor
+        eye = jnp.eye(3, dtype=self.dtype)
+        slot = {int(j): n for n, j in enumerate(m.free)}
+        local = [r_root if j == m.root else (r_free[slot[j]] if j in slot else eye) for j in range(len(m.parents))]
+        trans = self.offsets.at[m.root].set(t)
+        return forward_kinematics(m.parents, jnp.stack(local), trans)
+
+    def keypoints_world(self, x: Any, anchor: Any) -> Any:
+        """World positions of the mapped keypoints ``[n, 3]``."""
+        pos, rot = self.pose(x, anchor)
+        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset)
+
+    def project(self, x: Any, anchor: Any, cam: CameraArrays) -> tuple[Any, Any]:
+        """Pixels ``[n, 2]`` and camera depth ``[n]`` of the mapped keypoints."""
+        p_cam = self.keypoints_world(x, anchor) @ cam.R.T + cam.t
+        uv = project_points(p_cam, cam.f[0], cam.f[1], cam.c[0], cam.c[1], cam.dist)
+        return uv, p_cam[:, 2]
+
+    # --- residuals ----------------------------------------------------------------------------------------------
+    def residuals(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
+        data, cam = args
+        cfg = self.config
+        uv, depth = self.project(x, data.anchor, cam)
+        err = uv - data.xy
+        s = jnp.sum(err * err, axis=-1)
+        c2 = cfg.robust_scale_px**2
+        safe = jnp.where(s > 1e-12, s, 1.0)
+        scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
+        reproj = (err * (scale * jnp.sqrt(data.w))[:, None]).reshape(-1)
+        delta = x[6:]
+        prior = self.prior * delta
+        parts = [reproj, prior]
+        if self.hinge_free.size:
+            d = delta.reshape(-1, 3)[self.hinge_free]
+            flex = jnp.sum(d * self.hinge_axis, axis=-1)
+            off_axis = d - flex[:, None] * self.hinge_axis
+            lim = np.sqrt(cfg.limit_weight)
+            parts += [
+                np.sqrt(cfg.hinge_weight) * off_axis.reshape(-1),
+                lim * jax.nn.relu(-flex),
+                lim * jax.nn.relu(flex - self.max_flex),
+            ]
+        guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
+        diff = x - data.target
+        diff = diff.at[:3].multiply(self.trans_scale)
+        parts += [guard, data.pull * diff]
+        return jnp.concatenate(parts)
+
+    def data_cost(self, x: Any, data: FrameData, cam: CameraArrays) -> Any:
+        """Sum of squared robust reprojection residuals plus priors and limits (the pull excluded)."""
+        r = self.residuals(x, (data, cam))
+        return jnp.sum(r[: r.shape[0] - self.dim] ** 2)

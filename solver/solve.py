@@ -1,0 +1,100 @@
+"""The compiled solves: multi-start initialisation, frame-to-frame tracking and batched refinement.
+
+Every solve is optimistix's Levenberg-Marquardt with the damped normal equations solved by Cholesky
+(``lx.Normal(lx.Cholesky())`` on the small dense per-frame system: measured faster here than QR, and the damping keeps it
+positive definite). Jacobians are forward mode (about 50 unknowns, about 90 residuals). ``throw=False``
+everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing the batch.
+
+Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for the
+refinement, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache (`solver.cache`)
+makes a second process skip compilation.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+
+from .objective import CameraArrays, FrameData, Objective
+
+REFINE_BATCH = 256
+STARTS = 8
+DAMPING = 0.7  # share of the previous frame's velocity kept in the tracking prediction
+
+
+def _lm() -> optx.LevenbergMarquardt:
+    return optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5, linear_solver=lx.Normal(lx.Cholesky()))
+
+
+def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int) -> tuple[Any, Any, Any]:
+    sol = optx.least_squares(
+        obj.residuals, _lm(), x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
+    )
+    ok = sol.result == optx.RESULTS.successful
+    return sol.value, ok, sol.stats["num_steps"]
+
+
+class Solves:
+    """The jitted functions for one `Objective`."""
+
+    def __init__(self, obj: Objective):
+        self.obj = obj
+        cfg = obj.config
+        self.multistart = jax.jit(partial(self._multistart, steps=cfg.init_steps))
+        self.track = jax.jit(partial(self._track, steps=cfg.tracking_steps))
+        self.refine = jax.jit(partial(self._refine, steps=cfg.refine_steps))
+
+    def _multistart(self, x0s: Any, anchors: Any, data: FrameData, cam: CameraArrays, *, steps: int) -> Any:
+        """Solve one frame from several starts ``[STARTS, dim]`` / ``[STARTS, 3, 3]``; returns values and costs."""
+        obj = self.obj
+
+        def one(x0: Any, anchor: Any) -> tuple[Any, Any]:
+            d = FrameData(data.xy, data.w, anchor, x0, jnp.zeros_like(x0))
+            x, _, _ = _solve(obj, x0, d, cam, steps)
+            return x, obj.data_cost(x, d, cam)
+
+        return jax.vmap(one)(x0s, anchors)
+
+    def _track(self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int) -> Any:
+        """Track a chunk of frames: ``xy [chunk, n, 2]``, ``w [chunk, n]``, ``active [chunk]`` (padding False).
+
+        carry: ``(x_prev [dim], x_prev2 [dim], anchor [3, 3])`` where ``x`` holds the root increment of that frame.
+        Returns the new carry and per frame ``(x [dim], R_world_root [3, 3], ok, steps)``.
+        """
+        obj = self.obj
+
+        def step(carry: Any, inputs: Any) -> tuple[Any, Any]:
+            x1, x2, anchor = carry
+            xy_t, w_t, act = inputs
+            pred = x1 + DAMPING * (x1 - x2)
+            pred = pred.at[3:6].set(DAMPING * x1[3:6])  # angular velocity of the root, damped
+            d = FrameData(xy_t, w_t, anchor, pred, vel_w)
+            x, ok, n = _solve(obj, pred, d, cam, steps)
+            x = jnp.where(act, x, x1)
+            r_root = jax.numpy.where(act, _exp(x[3:6]) @ anchor, anchor)
+            new = (x, jnp.where(act, x1, x2), r_root)
+            return new, (x, r_root, ok, n)
+
+        return jax.lax.scan(step, carry, (xy, w, active))
+
+    def _refine(self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cam: CameraArrays, *, steps: int) -> Any:
+        """Batched per-frame solves pulled toward ``x0`` (the smoothed trajectory): ``[batch, ...]`` inputs."""
+        obj = self.obj
+
+        def one(x0_t: Any, anchor: Any, xy_t: Any, w_t: Any) -> Any:
+            d = FrameData(xy_t, w_t, anchor, x0_t, pull)
+            x, ok, n = _solve(obj, x0_t, d, cam, steps)
+            return x, ok, n
+
+        return jax.vmap(one)(x0, anchors, xy, w)
+
+
+def _exp(omega: Any) -> Any:
+    from bvh.rotations import axis_angle_to_matrix
+
+    return axis_angle_to_matrix(omega)

@@ -1,0 +1,124 @@
+"""`SyntheticCapture`: a known motion seen by a placed camera, its clean and noisy keypoints, and how it was made.
+
+Lengths are in the motion's file units (metres for the built-in motions); pixels as in `capture.Track2D`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import bvh
+from capture import COCO17, Camera, CaptureError, JointMap, Layout, Track2D, joint_map_by_rules
+from capture.markers import marker_colors
+
+from .errors import SyntheticError
+from .noise import NoiseConfig, NoiseTruth, add_noise
+from .placement import place_camera
+from .projection import keypoint_positions, project_points
+
+
+@dataclass(frozen=True, eq=False)
+class SyntheticCapture:
+    """Everything a round trip needs.
+
+    Attributes:
+        motion: the truth motion (file units, its own skeleton).
+        camera: the placed camera (world = the motion's world).
+        joint_map: keypoint -> joint (+ offset) used to make the keypoints.
+        clean: projected keypoints ``[frames, keypoints, 2]``, score 1.
+        noisy: ``clean`` after the noise model.
+        noise: the noise settings; noise_truth: what the noise did.
+        marker_colors: ``[keypoints, 3]`` RGB uint8 marker colour of each keypoint in the video.
+        points_world: ``[frames, keypoints, 3]`` keypoint world positions (NaN where unmapped).
+        name: the built-in motion's name or the source file's path.
+    """
+
+    motion: bvh.Motion
+    camera: Camera
+    joint_map: JointMap
+    clean: Track2D
+    noisy: Track2D
+    noise: NoiseConfig
+    noise_truth: NoiseTruth
+    marker_colors: np.ndarray
+    points_world: np.ndarray
+    name: str = ""
+
+    @property
+    def layout(self) -> Layout:
+        return self.joint_map.layout
+
+
+def default_joint_map(motion: bvh.Motion, layout: Layout = COCO17, *, source: str = "motion") -> JointMap:
+    """The joint map of ``motion``'s skeleton by name rules, with its first frame as the reference pose.
+
+    SyntheticError (naming the unmapped keypoints and the skeleton's joints) when the skeleton cannot be mapped.
+    """
+    first = motion.slice(0, 1) if motion.num_frames else motion
+    if first.num_frames:
+        positions, rotations = first.world_transforms()
+        pos, rot = positions[0], rotations[0]
+    else:
+        pos, rot = motion.skeleton.rest_positions(), np.broadcast_to(np.eye(3), (motion.skeleton.num_joints, 3, 3))
+    sk = motion.skeleton
+    try:
+        return joint_map_by_rules(sk.names, sk.parents, sk.offsets, pos, rot, layout)
+    except CaptureError as err:
+        raise SyntheticError(f"{source}: {err}") from None
+
+
+def make_capture(
+    motion: bvh.Motion,
+    *,
+    layout: Layout = COCO17,
+    joint_map: JointMap | None = None,
+    azimuth_deg: float = 0.0,
+    distance: float | None = None,
+    camera_height: float | None = None,
+    fov_deg: float = 50.0,
+    width: int = 1280,
+    height: int = 720,
+    distortion: np.ndarray | tuple[float, ...] | None = None,
+    noise: NoiseConfig | None = None,
+    name: str = "",
+) -> SyntheticCapture:
+    """Place a camera (`synthetic.place_camera`, same options), project, add noise (`synthetic.add_noise`).
+
+    ``joint_map`` defaults to `default_joint_map` for ``layout``. The motion is passed through BVH text once, so
+    ``capture.motion`` (and every keypoint) is exactly what ``truth.bvh`` holds.
+    """
+    if motion.num_frames == 0:
+        raise SyntheticError(f"{name or 'motion'}: the motion has no frames")
+    motion = bvh.loads(bvh.dumps(motion))  # the truth is exactly what truth.bvh will hold
+    jm = default_joint_map(motion, layout, source=name or "motion") if joint_map is None else joint_map
+    camera = place_camera(
+        motion,
+        jm,
+        azimuth_deg=azimuth_deg,
+        distance=distance,
+        camera_height=camera_height,
+        fov_deg=fov_deg,
+        width=width,
+        height=height,
+        distortion=distortion,
+    )
+    points = keypoint_positions(motion, jm)
+    xy, _ = project_points(points, camera)
+    score = np.where(np.isfinite(xy[..., 0]), 1.0, np.nan)
+    clean = Track2D(jm.layout, xy, score, motion.fps, camera.width, camera.height)
+    config = NoiseConfig() if noise is None else noise
+    noisy, truth = add_noise(clean, config, points_cam=camera.to_camera(points))
+    return SyntheticCapture(
+        motion=motion,
+        camera=camera,
+        joint_map=jm,
+        clean=clean,
+        noisy=noisy,
+        noise=config,
+        noise_truth=truth,
+        marker_colors=marker_colors(jm.layout),
+        points_world=points,
+        name=name,
+    )

@@ -1,0 +1,326 @@
+"""Evaluation metrics of a fitted motion against ground truth.
+
+Conventions:
+
+- Point arrays are ``[frames, points, 3]`` in one length unit (whatever the inputs are in; `compare_motions`
+  reports millimetres when the files' units can be guessed). NaN marks a missing point: every metric ignores the
+  (frame, point) pairs where either side is NaN, and a metric with nothing left to average is NaN.
+- MPJPE: mean Euclidean distance per joint and frame, no alignment. PA-MPJPE: the same after aligning each frame of
+  the prediction to the truth by a similarity transform (rotation, translation, uniform scale; Umeyama 1991,
+  reflections excluded).
+- Acceleration: the second difference ``x[t+1] - 2 x[t] + x[t-1]``, in units per frame^2 (multiplied by ``fps^2``,
+  units per s^2, when ``fps`` is given). The acceleration error is the mean norm of the difference between the
+  prediction's and the truth's accelerations; `mean_acceleration` is one motion's own mean acceleration norm (its
+  jitter).
+- Reprojection RMSE: root mean square of the 2D distance in pixels between projected points and keypoints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import bvh
+from capture import COCO17, HALPE26, Camera, CaptureError, JointMap, Layout, joint_map_by_rules
+
+from .errors import SyntheticError
+from .projection import keypoint_positions
+
+
+# --- point metrics ----------------------------------------------------------------------------------------------
+def _pair(pred: Any, truth: Any) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(pred, dtype=np.float64)
+    t = np.asarray(truth, dtype=np.float64)
+    if p.shape != t.shape or p.ndim != 3 or p.shape[-1] != 3:
+        raise SyntheticError(f"points have shapes {p.shape} and {t.shape}; expected two equal [frames, points, 3]")
+    return p, t
+
+
+def _nanmean(x: np.ndarray, axis: int | tuple[int, ...] | None = None) -> Any:
+    """Mean over finite entries (NaN where there are none), without numpy's empty-slice warning."""
+    ok = np.isfinite(x)
+    total = np.where(ok, x, 0.0).sum(axis=axis)
+    count = ok.sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def joint_errors(pred: Any, truth: Any) -> np.ndarray:
+    """Euclidean distance per frame and point ``[frames, points]`` (NaN where either side is missing)."""
+    p, t = _pair(pred, truth)
+    return np.linalg.norm(p - t, axis=-1)
+
+
+def mpjpe(pred: Any, truth: Any) -> float:
+    """Mean per-joint position error of ``pred [F, N, 3]`` against ``truth [F, N, 3]``, in their units."""
+    return _nanmean(joint_errors(pred, truth))
+
+
+def mpjpe_per_joint(pred: Any, truth: Any) -> np.ndarray:
+    """Mean position error of each point over the frames ``[N]``."""
+    return _nanmean(joint_errors(pred, truth), axis=0)
+
+
+def mpjpe_per_frame(pred: Any, truth: Any) -> np.ndarray:
+    """Mean position error of each frame over the points ``[F]``."""
+    return _nanmean(joint_errors(pred, truth), axis=1)
+
+
+def procrustes_align(pred: Any, truth: Any) -> np.ndarray:
+    """``pred`` aligned to ``truth`` frame by frame by the best similarity transform ``[F, N, 3]``.
+
+    Per frame, ``s R p + t`` minimising the squared distance to the truth over the points present in both
+    (Umeyama's closed form, ``det R = +1``). Frames with fewer than three such points, or all of them at one place,
+    come back as NaN; frames where the points already coincide are returned unchanged (exact zero error).
+    """
+    p, t = _pair(pred, truth)
+    w = (np.all(np.isfinite(p), axis=-1) & np.all(np.isfinite(t), axis=-1)).astype(np.float64)  # [F, N]
+    n = w.sum(axis=1)  # [F]
+    p0, t0 = np.where(w[..., None] > 0, p, 0.0), np.where(w[..., None] > 0, t, 0.0)
+    denom = np.maximum(n, 1.0)[:, None]
+    mu_p = (w[..., None] * p0).sum(axis=1) / denom  # [F, 3]
+    mu_t = (w[..., None] * t0).sum(axis=1) / denom
+    dp = (p0 - mu_p[:, None]) * w[..., None]
+    dt = (t0 - mu_t[:, None]) * w[..., None]
+    cov = np.einsum("fni,fnj->fij", dt, dp) / denom[..., None]  # [F, 3, 3] truth x pred
+    var_p = (dp**2).sum(axis=(1, 2)) / denom[:, 0]
+    u, sing, vt = np.linalg.svd(cov)
+    d = np.ones((p.shape[0], 3))
+    d[:, 2] = np.sign(np.linalg.det(u) * np.linalg.det(vt))
+    d[d == 0] = 1.0
+    rot = np.einsum("fij,fj,fjk->fik", u, d, vt)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = (sing * d).sum(axis=1) / var_p
+    bad = (n < 3) | ~(var_p > 1e-18)
+    trans = mu_t - scale[:, None] * np.einsum("fij,fj->fi", rot, mu_p)
+    out = scale[:, None, None] * np.einsum("fij,fnj->fni", rot, p) + trans[:, None]
+    same = np.all((w[..., None] == 0) | (p == t), axis=(1, 2))  # already aligned: exactly the identity
+    out[same] = p[same]
+    out[bad] = np.nan
+    return out
+
+
+def pa_mpjpe(pred: Any, truth: Any) -> float:
+    """MPJPE after per-frame Procrustes alignment (rotation, translation, uniform scale) of ``pred`` to ``truth``."""
+    _, t = _pair(pred, truth)
+    return mpjpe(procrustes_align(pred, truth), t)
+
+
+def _second_difference(x: np.ndarray) -> np.ndarray:
+    return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+def acceleration_error(pred: Any, truth: Any, fps: float | None = None) -> float:
+    """Mean norm of ``accel(pred) - accel(truth)`` over frames 1..F-2 and points ``[F, N, 3]`` each.
+
+    Units per frame^2, or per s^2 when ``fps`` is given. NaN with fewer than three frames.
+    """
+    p, t = _pair(pred, truth)
+    if p.shape[0] < 3:
+        return float("nan")
+    diff = np.linalg.norm(_second_difference(p) - _second_difference(t), axis=-1)
+    return _nanmean(diff) * (1.0 if fps is None else float(fps) ** 2)
+
+
+def mean_acceleration(x: Any, fps: float | None = None) -> float:
+    """Mean acceleration norm of one motion's points ``[F, N, 3]`` (its jitter); units as `acceleration_error`."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 3 or a.shape[-1] != 3:
+        raise SyntheticError(f"points have shape {a.shape}; expected [frames, points, 3]")
+    if a.shape[0] < 3:
+        return float("nan")
+    return _nanmean(np.linalg.norm(_second_difference(a), axis=-1)) * (1.0 if fps is None else float(fps) ** 2)
+
+
+def reprojection_rmse(points_world: Any, camera: Camera, xy: Any, valid: Any = None) -> float:
+    """RMSE in pixels between ``camera``'s projection of ``points_world [F, N, 3]`` and keypoints ``xy [F, N, 2]``.
+
+    ``points_world`` must be in the camera's world frame and units. Pairs are used where ``valid [F, N]`` (default:
+    all) is true, both sides are finite and the point is in front of the camera. NaN when no pair is left.
+    """
+    pts = np.asarray(points_world, dtype=np.float64)
+    obs = np.asarray(xy, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[-1] != 3 or obs.shape != pts.shape[:2] + (2,):
+        raise SyntheticError(f"points {pts.shape} and keypoints {obs.shape}; expected [F, N, 3] and [F, N, 2]")
+    ok = np.all(np.isfinite(pts), axis=-1) & np.all(np.isfinite(obs), axis=-1)
+    if valid is not None:
+        ok &= np.asarray(valid, dtype=bool)
+    depth = camera.to_camera(np.where(ok[..., None], pts, 0.0))[..., 2]
+    ok &= depth > 0
+    if not ok.any():
+        return float("nan")
+    uv = camera.project(pts[ok])
+    return float(np.sqrt(np.mean(np.sum((uv - obs[ok]) ** 2, axis=-1))))
+
+
+# --- motions ----------------------------------------------------------------------------------------------------
+def rules_joint_map(motion: bvh.Motion, layout: Layout) -> JointMap:
+    """`capture.joint_map_by_rules` for ``motion``'s skeleton, its first frame (or rest pose) as reference."""
+    sk = motion.skeleton
+    ref = motion.slice(0, 1) if motion.num_frames else bvh.Motion(sk, motion.frame_time, np.zeros((1, sk.num_channels)))
+    pos, rot = ref.world_transforms()
+    return joint_map_by_rules(sk.names, sk.parents, sk.offsets, pos[0], rot[0], layout)
+
+
+@dataclass(frozen=True)
+class MotionComparison:
+    """A fitted motion compared with the truth.
+
+    Attributes:
+        mpjpe: mean per-joint position error, no alignment, in ``units``.
+        pa_mpjpe: the same after per-frame Procrustes alignment (rotation, translation, scale), in ``units``.
+        per_joint: point name -> mean error over frames, in ``units`` (joint names of the result, or keypoint
+            names when the skeletons were compared through keypoints).
+        accel_error: mean acceleration error, ``units`` per frame^2.
+        result_accel, truth_accel: each motion's own mean acceleration, ``units`` per frame^2.
+        frames: number of frames compared.
+        joints: the compared points, in order.
+        units: ``"mm"`` when both files' units are known (guessed), else ``"file units"``.
+        method: ``"names"`` (same joint names), ``"map"`` (explicit joint map) or ``"keypoints:<layout>"``.
+        notes: what the comparison had to assume or change (unit conversion, frame counts), one line each.
+    """
+
+    mpjpe: float
+    pa_mpjpe: float
+    per_joint: dict[str, float]
+    accel_error: float
+    result_accel: float
+    truth_accel: float
+    frames: int
+    joints: tuple[str, ...]
+    units: str
+    method: str
+    notes: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (NaN becomes None)."""
+
+        def num(v: float) -> float | None:
+            return float(v) if np.isfinite(v) else None
+
+        return {
+            "mpjpe": num(self.mpjpe),
+            "pa_mpjpe": num(self.pa_mpjpe),
+            "accel_error": num(self.accel_error),
+            "result_accel": num(self.result_accel),
+            "truth_accel": num(self.truth_accel),
+            "per_joint": {k: num(v) for k, v in self.per_joint.items()},
+            "frames": self.frames,
+            "joints": list(self.joints),
+            "units": self.units,
+            "method": self.method,
+            "notes": list(self.notes),
+        }
+
+
+def _points_by_names(
+    result: bvh.Motion, truth: bvh.Motion, pairs: Sequence[tuple[str, str]]
+) -> tuple[np.ndarray, np.ndarray]:
+    rs, ts = result.skeleton, truth.skeleton
+    ri = [rs.index(a) for a, _ in pairs]
+    ti = [ts.index(b) for _, b in pairs]
+    return result.world_positions()[:, ri], truth.world_positions()[:, ti]
+
+
+def _points_by_rules(result: bvh.Motion, truth: bvh.Motion) -> tuple[np.ndarray, np.ndarray, list[str], str]:
+    errors = []
+    for layout in (HALPE26, COCO17):
+        try:
+            map_r, map_t = rules_joint_map(result, layout), rules_joint_map(truth, layout)
+        except CaptureError as err:
+            errors.append(str(err))
+            continue
+        common = [k for k in layout.keypoints if k in map_r.as_dict() and k in map_t.as_dict()]
+        idx = [layout.index(k) for k in common]
+        return keypoint_positions(result, map_r)[:, idx], keypoint_positions(truth, map_t)[:, idx], common, layout.name
+    raise SyntheticError(
+        f"the skeletons have different joint names and no joint map between them could be derived by name rules "
+        f"({errors[-1]}); pass an explicit joint map (result joint -> truth joint)"
+    )
+
+
+def compare_motions(
+    result: bvh.Motion,
+    truth: bvh.Motion,
+    *,
+    joints: Sequence[str] | None = None,
+    joint_map: Mapping[str, str] | None = None,
+) -> MotionComparison:
+    """Compare ``result`` with ``truth`` by world joint positions, frame by frame (frame index, not time).
+
+    Which points: with ``joint_map`` (result joint name -> truth joint name), those pairs; else, when both
+    skeletons have the same joint names, those joints (all, or the subset ``joints``); else the keypoints both
+    skeletons observe through name-rule joint maps to Halpe-26 (or COCO-17), positions in 3D. ``joints`` names
+    result joints, or keypoints (``left_knee``) in the keypoint case.
+
+    Units: each file's unit is guessed (`bvh.guess_units`); when both are known, positions are converted to metres
+    and errors reported in millimetres; otherwise in file units (with a note when only one is known or they look
+    different). Different frame counts: the common prefix is compared, with a note.
+    """
+    notes: list[str] = []
+    if result.num_frames != truth.num_frames:
+        n = min(result.num_frames, truth.num_frames)
+        notes.append(
+            f"frame counts differ (result {result.num_frames}, truth {truth.num_frames}); compared the first {n}"
+        )
+        result, truth = result.slice(0, n), truth.slice(0, n)
+    if result.num_frames == 0:
+        raise SyntheticError("nothing to compare: a motion has no frames")
+    if not np.isclose(result.frame_time, truth.frame_time, rtol=1e-6):
+        notes.append(f"frame rates differ ({result.fps:.4g} vs {truth.fps:.4g} fps); compared frame by frame")
+
+    rs, ts = result.skeleton, truth.skeleton
+    if joint_map is not None:
+        pairs = list(joint_map.items())
+        for a, b in pairs:
+            if a not in rs.names or b not in ts.names:
+                side, name, names = ("result", a, rs.names) if a not in rs.names else ("truth", b, ts.names)
+                raise SyntheticError(
+                    f"joint map names {side} joint {name!r}, which is absent; joints: {', '.join(names)}"
+                )
+        p, t = _points_by_names(result, truth, pairs)
+        names, method = [a for a, _ in pairs], "map"
+    elif set(rs.names) == set(ts.names):
+        names, method = list(rs.names), "names"
+        p, t = _points_by_names(result, truth, [(n, n) for n in names])
+    else:
+        p, t, names, layout_name = _points_by_rules(result, truth)
+        method = f"keypoints:{layout_name}"
+    if joints is not None:
+        unknown = [j for j in joints if j not in names]
+        if unknown:
+            raise SyntheticError(f"unknown joints {', '.join(unknown)}; comparable: {', '.join(names)}")
+        idx = [names.index(j) for j in joints]
+        p, t, names = p[:, idx], t[:, idx], list(joints)
+
+    gr, gt = bvh.guess_units(result), bvh.guess_units(truth)
+    known_r, known_t = gr.unit != "unknown", gt.unit != "unknown"
+    if known_r and known_t:
+        scale_r, scale_t, units = 1000.0 * gr.metres_per_unit, 1000.0 * gt.metres_per_unit, "mm"
+        if gr.unit != gt.unit:
+            notes.append(f"units differ (result {gr.unit}, truth {gt.unit}); both converted to metres")
+    else:
+        scale_r = scale_t = 1.0
+        units = "file units"
+        if known_r != known_t:
+            which = "result" if known_t else "truth"
+            notes.append(f"the {which} file's unit could not be guessed; errors are in file units, unconverted")
+    p, t = p * scale_r, t * scale_t
+    per = mpjpe_per_joint(p, t)
+    return MotionComparison(
+        mpjpe=mpjpe(p, t),
+        pa_mpjpe=pa_mpjpe(p, t),
+        per_joint={n: float(v) for n, v in zip(names, per, strict=True)},
+        accel_error=acceleration_error(p, t),
+        result_accel=mean_acceleration(p),
+        truth_accel=mean_acceleration(t),
+        frames=int(p.shape[0]),
+        joints=tuple(names),
+        units=units,
+        method=method,
+        notes=tuple(notes),
+    )

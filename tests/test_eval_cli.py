@@ -1,0 +1,163 @@
+"""`monocap eval`: a file against itself, displaced and rotated copies, other skeletons, reprojection, errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import SHARED_BVH, require
+
+import bvh
+from bvh.rotations import axis_angle_to_matrix
+from capture import COCO17, Camera, Track2D
+
+
+def animated(frames: int = 16, seed: int = 2) -> bvh.Motion:
+    """The default skeleton moving smoothly (metres): every joint swings, the root walks along +Z."""
+    sk = bvh.default_skeleton()
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames)[:, None, None] / frames
+    amp, phase = rng.uniform(-0.4, 0.4, (1, sk.num_joints, 3)), rng.uniform(0, 6.3, (1, sk.num_joints, 3))
+    rot = axis_angle_to_matrix(amp * np.sin(2 * np.pi * t + phase))
+    root = np.stack([np.zeros(frames), np.full(frames, 0.93), 0.03 * np.arange(frames)], axis=1)
+    return bvh.Motion.from_rotations(sk, root, rot, 1 / 30)
+
+
+def with_root(motion: bvh.Motion, root_positions: np.ndarray, root_rotations: np.ndarray | None = None) -> bvh.Motion:
+    rot = np.array(motion.local_rotations())
+    if root_rotations is not None:
+        rot[:, 0] = root_rotations
+    return bvh.Motion.from_rotations(motion.skeleton, root_positions, rot, motion.frame_time)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("eval")
+    motion = animated()
+    bvh.dump(motion, folder / "truth.bvh")
+    return folder, motion
+
+
+def report(cli, *args):
+    code, out, err = cli("eval", *args, "--json")
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_a_file_against_itself_is_exactly_zero(cli, files):
+    folder, _ = files
+    r = report(cli, folder / "truth.bvh", folder / "truth.bvh")
+    assert (r["mpjpe"], r["pa_mpjpe"], r["accel_error"]) == (0.0, 0.0, 0.0)
+    assert set(r["per_joint"].values()) == {0.0} and r["units"] == "mm"
+    code, out, _ = cli("eval", folder / "truth.bvh", folder / "truth.bvh")
+    assert code == 0 and "MPJPE" in out and "PA-MPJPE" in out and "LeftForeArm" in out
+
+
+def test_a_translated_copy_is_off_by_the_translation(cli, files):
+    folder, motion = files
+    d = np.array([0.12, 0.0, -0.05])  # metres: |d| = 130 mm
+    values = np.array(motion.values)
+    values[:, motion.skeleton.position_columns[0]] += d
+    bvh.dump(bvh.Motion(motion.skeleton, motion.frame_time, values), folder / "moved.bvh")
+    r = report(cli, folder / "moved.bvh", folder / "truth.bvh")
+    assert r["mpjpe"] == pytest.approx(130.0, rel=1e-6)
+    assert all(v == pytest.approx(130.0, rel=1e-6) for v in r["per_joint"].values())
+    assert r["pa_mpjpe"] == pytest.approx(0.0, abs=1e-4)
+    code, out, _ = cli("eval", folder / "moved.bvh", folder / "truth.bvh")
+    assert code == 0 and "130.00 mm" in out
+
+
+def test_a_copy_rotated_about_the_vertical(cli, files):
+    folder, motion = files
+    angle = np.radians(40.0)
+    c, s = np.cos(angle), np.sin(angle)
+    ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    rotated = with_root(motion, motion.local_translations()[:, 0] @ ry.T, ry @ motion.local_rotations()[:, 0])
+    bvh.dump(rotated, folder / "rotated.bvh")
+    x = bvh.load(folder / "truth.bvh").world_positions()
+    expected = 1000 * np.linalg.norm(x @ ry.T - x, axis=-1).mean()
+    r = report(cli, folder / "rotated.bvh", folder / "truth.bvh")
+    assert r["mpjpe"] == pytest.approx(expected, rel=1e-5)
+    assert r["pa_mpjpe"] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_other_skeleton_names_are_compared_through_name_rules(cli, files):
+    folder, motion = files
+    asf = {"LeftUpLeg": "lfemur", "LeftLeg": "ltibia", "LeftFoot": "lfoot", "RightUpLeg": "rfemur"}
+    asf |= {"RightLeg": "rtibia", "RightFoot": "rfoot", "LeftArm": "lhumerus", "LeftForeArm": "lradius"}
+    asf |= {"LeftHand": "lhand", "RightArm": "rhumerus", "RightForeArm": "rradius", "RightHand": "rhand"}
+    sk = motion.skeleton
+    other = bvh.Skeleton([asf.get(n, n) for n in sk.names], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    values = np.array(motion.values)
+    values[:, sk.position_columns[0, 1]] += 0.025
+    bvh.dump(bvh.Motion(other, motion.frame_time, values), folder / "asf.bvh")
+    r = report(cli, folder / "asf.bvh", folder / "truth.bvh")
+    assert r["method"] == "keypoints:halpe26" and "left_knee" in r["joints"]
+    assert r["mpjpe"] == pytest.approx(25.0, rel=1e-6)
+    r = report(cli, folder / "asf.bvh", folder / "truth.bvh", "--joints", "left_knee,right_wrist")
+    assert r["joints"] == ["left_knee", "right_wrist"] and r["mpjpe"] == pytest.approx(25.0, rel=1e-6)
+
+
+def test_reprojection_rmse_of_a_known_pixel_offset(cli, files, tmp_path):
+    from capture.keypoint_files import write_keypoints
+
+    folder, motion = files
+    camera = Camera.from_fov(640, 480, 60).look_at((1.0, 1.2, -3.0), (0.0, 1.0, 0.3))
+    camera.save(tmp_path / "camera.json")
+    # COCO limb keypoints are the joints themselves on the default skeleton; the face is left missing.
+    limbs = {"shoulder": "Arm", "elbow": "ForeArm", "wrist": "Hand", "hip": "UpLeg", "knee": "Leg", "ankle": "Foot"}
+    xy = np.full((motion.num_frames, COCO17.num_keypoints, 2), np.nan)
+    pos = motion.world_positions()
+    for side in ("left", "right"):
+        for point, joint in limbs.items():
+            j = motion.skeleton.index(side.capitalize() + joint)
+            xy[:, COCO17.index(f"{side}_{point}")] = camera.project(pos[:, j]) + np.array([6.0, -8.0])
+    track = Track2D(COCO17, xy, np.where(np.isfinite(xy[..., 0]), 0.9, np.nan), 30.0, 640, 480)
+    write_keypoints(track, tmp_path / "k.csv")
+    args = (folder / "truth.bvh", folder / "truth.bvh", "--camera", tmp_path / "camera.json", "--keypoints")
+    r = report(cli, *args, tmp_path / "k.csv")
+    assert r["reprojection_rmse_px"] == pytest.approx(10.0, rel=1e-6)
+    assert r["reprojection"]["keypoints_used"] == 12 * motion.num_frames
+    code, out, _ = cli("eval", *args, tmp_path / "k.csv")
+    assert code == 0 and "reprojection RMSE" in out and "10.00 px" in out
+
+
+def test_user_errors_are_one_line(cli, files, tmp_path):
+    folder, _ = files
+    code, _, err = cli("eval", folder / "truth.bvh", folder / "truth.bvh", "--joints", "Nope")
+    assert code == 2 and err.startswith("monocap: error:") and "Nope" in err and err.count("\n") == 1
+    code, _, err = cli("eval", folder / "truth.bvh", folder / "truth.bvh", "--camera", tmp_path / "c.json")
+    assert code == 2 and "--keypoints" in err
+    code, _, err = cli("eval", folder / "truth.bvh", tmp_path / "missing.bvh")
+    assert code == 2 and err.startswith("monocap: error:")
+
+
+def test_a_real_file_against_itself_and_a_shifted_copy(cli, tmp_path):
+    path = require(SHARED_BVH / "bvhtoolbox_sample" / "walk01.bvh")
+    motion = bvh.load(path).slice(0, 30)
+    assert bvh.guess_units(motion).unit == "cm"
+    bvh.dump(motion, tmp_path / "walk.bvh")
+    values = np.array(motion.values)
+    values[:, motion.skeleton.position_columns[0, 0]] += 3.0  # 3 cm along x
+    bvh.dump(bvh.Motion(motion.skeleton, motion.frame_time, values), tmp_path / "shifted.bvh")
+    assert report(cli, tmp_path / "walk.bvh", tmp_path / "walk.bvh")["mpjpe"] == 0.0
+    r = report(cli, tmp_path / "shifted.bvh", tmp_path / "walk.bvh")
+    assert r["mpjpe"] == pytest.approx(30.0, rel=1e-6) and r["units"] == "mm"
+
+
+def test_an_explicit_joint_map_file(cli, files, tmp_path):
+    folder, motion = files
+    sk = motion.skeleton
+    other = bvh.Skeleton([f"j{i}" for i in range(sk.num_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    values = np.array(motion.values)
+    values[:, sk.position_columns[0, 2]] += 0.07
+    bvh.dump(bvh.Motion(other, motion.frame_time, values), tmp_path / "odd.bvh")
+    code, _, err = cli("eval", tmp_path / "odd.bvh", folder / "truth.bvh")
+    assert code == 2 and "joint map" in err
+    (tmp_path / "map.toml").write_text(f'j{sk.index("LeftLeg")} = "LeftLeg"\nj4 = "{sk.names[4]}"\n')
+    r = report(cli, tmp_path / "odd.bvh", folder / "truth.bvh", "--map", tmp_path / "map.toml")
+    assert r["method"] == "map" and r["mpjpe"] == pytest.approx(70.0, rel=1e-6)
+    (tmp_path / "bad.toml").write_text("j1 = 3\n")
+    code, _, err = cli("eval", tmp_path / "odd.bvh", folder / "truth.bvh", "--map", tmp_path / "bad.toml")
+    assert code == 2 and "bad.toml" in err and err.count("\n") == 1
