@@ -8,8 +8,9 @@ name, names with ``:``, ``.`` and spaces (kept as written, inner whitespace coll
 Declared frame count vs data lines: the declared count is read; extra lines give a `BVHWarning`; missing lines are
 a `BVHError` unless ``strict=False``, which reads the complete frames that are there.
 
-Errors carry ``path:line:column`` and say what was expected. The motion block is parsed in one numpy call; only
-when it does not add up is it re-read line by line to find the faulty place.
+Errors carry ``path:line:column`` and say what was expected. The motion block is parsed by numpy's C reader
+(``np.loadtxt``, which also checks that every line has the same number of values) straight from the file's bytes;
+only when it does not add up is it re-read line by line to find the faulty place or count the extra lines.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Writing BVH text: `dumps` and `dump`.
 
 The hierarchy is written as it was read: names, offsets (shortest repr that round-trips exactly), channel lists in
-their order, End Sites with their names. Frame Time is written as Python's shortest exact repr of the float.
-Channel values are written with 10 significant digits, so load -> dump -> load reproduces every value within
-1e-6 absolute (and 1e-9 relative for values above 1000). Tabs indent, LF ends lines.
+their order (``CHANNELS 0`` for a joint without channels), End Sites with their names. Frame Time is written as
+Python's shortest exact repr of the float. Channel values are written with 10 significant digits, so
+load -> dump -> load reproduces every value within 1e-6 absolute (and 1e-9 relative for values above 1000).
+Tabs indent, LF ends lines. (End Sites of a joint follow its child joints.)
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ def hierarchy_text(skeleton: Skeleton) -> str:
         off = skeleton.offsets[j]
         out.append(f"{pad}\tOFFSET {_num(off[0])} {_num(off[1])} {_num(off[2])}")
         chans = skeleton.channels[j]
-        if chans or skeleton.parents[j] < 0:
-            out.append(f"{pad}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c in chans))
+        # always a CHANNELS line ("CHANNELS 0" for a fixed joint): some readers (bvhio) require one per joint
+        out.append(f"{pad}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c in chans))
         for child in skeleton.children[j]:
             emit(child, depth + 1)
         for n in sites.get(j, []):

@@ -55,6 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script exits with it)."""
     _register()
     args = list(sys.argv[1:] if argv is None else argv) or ["--help"]
+    told = False  # whether the interruption message was printed already
     try:
         result = app(args=args, prog_name="monocap", standalone_mode=False)
         code = result if isinstance(result, int) else EXIT_OK
@@ -62,13 +63,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = exc.exit_code
     except typer.Abort:
         error("interrupted; no output was written")
-        code = EXIT_INTERRUPTED
+        code, told = EXIT_INTERRUPTED, True
     except typer.TyperException as exc:
         error(exc.format_message() + " (see monocap --help)")
         code = EXIT_USER
     except KeyboardInterrupt:
         error("interrupted; no output was written")
-        code = EXIT_INTERRUPTED
+        code, told = EXIT_INTERRUPTED, True
     except user_errors() as exc:
         error(str(exc))
         code = EXIT_USER
@@ -76,6 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         traceback.print_exc()
         error("internal failure (a bug in monocap: please report it with the traceback above)")
         code = EXIT_INTERNAL
+    if code == EXIT_INTERRUPTED and not told:  # typer turns Ctrl-C inside a command into a silent exit code 130
+        error("interrupted; no output was written")
     if argv is None:
         sys.exit(code)
     return code

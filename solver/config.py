@@ -45,22 +45,25 @@ class FitConfig:
         init_steps: steps for each start of the multi-start initialisation.
         height: target stature in metres (scales the skeleton's bone lengths); None keeps the skeleton's own.
         fix_swaps: detect and undo left/right swaps of the detector before fitting.
+        prefilter_hz: cutoff of a zero-phase Butterworth low-pass applied to the 2D keypoints before the fit
+            (detector noise is white; human motion is mostly below 6 Hz); 0 disables it.
         chunk: frames per compiled tracking call (sequences are padded to a multiple: one compilation per skeleton).
     """
 
     min_score: float = 0.3
     min_keypoints: int = 6
-    robust_scale_px: float = 12.0
-    prior_weight: float = 2.0
+    robust_scale_px: float = 30.0
+    prior_weight: float = 10.0
     hinge_weight: float = 60.0
     limit_weight: float = 200.0
     max_flexion_deg: float = 150.0
-    velocity_weight: float = 4.0
+    velocity_weight: float = 8.0
     smooth_cutoff_hz: float = 6.0
-    smooth_weight: float = 12.0
-    tracking_steps: int = 8
+    smooth_weight: float = 100.0
+    tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40
     height: float | None = None
     fix_swaps: bool = True
+    prefilter_hz: float = 8.0
     chunk: int = 128

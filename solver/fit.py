@@ -2,7 +2,7 @@
 
 Stages: clean the track (weights, outliers, left/right swaps); choose the camera (given; from a field of view or
 focal length; or the focal length estimated over the sequence); initialise one frame from several starts (root depth
-from the torso's size in the image, facing tried in eight directions, bent knees and elbows) and keep the best;
+from the torso's size in the image, facing tried in eight directions, the neutral pose of the prior) and keep the best;
 track frame to frame (warm start from a constant-velocity prediction: the momentum carries each limb through the
 moments where its forward/backward depth ambiguity is undecided, and the hinge limits forbid the mirrored knee or
 elbow); refine every frame toward a zero-phase low-pass of the tracked trajectory; put the result in a Y-up world
@@ -31,6 +31,8 @@ from .model import BodyModel, build_model
 from .preprocess import clean_track
 
 Progress = Callable[[int], None]
+KEY_STEP = 6  # keyframes for the multi-start facing search: every KEY_STEP-th usable frame
+KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
 
@@ -134,10 +136,7 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
     names = list(model.joint_map.as_dict())
     hip_rest = 0.5 * (kp_rest[names.index("left_hip")] + kp_rest[names.index("right_hip")]) - pos[model.root]
     x0s, anchors = np.zeros((STARTS, dim)), np.zeros((STARTS, 3, 3))
-    bend = np.zeros((model.num_free, 3))
-    for n, slot in enumerate(model.hinge_slot):
-        if slot >= 0:
-            bend[n] = np.deg2rad(10.0) * model.hinge_axis[slot]
+    bend = model.prior_mean  # the neutral pose: arms lowered, knees and elbows slightly bent
     for s in range(STARTS):
         yaw = 2 * np.pi * s / STARTS
         fwd = np.cos(yaw) * to_cam + np.sin(yaw) * side
@@ -147,6 +146,45 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
         x0s[s, :3] = hip_world - r_root @ hip_rest
         x0s[s, 6:] = bend.reshape(-1)
     return x0s, anchors
+
+
+def _interpolate_rotations(keys: np.ndarray, r_keys: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Rotations at ``frames`` from rotations at ``keys`` (normalised linear quaternion interpolation)."""
+    q = matrix_to_quaternion(r_keys)
+    for i in range(1, q.shape[0]):
+        if q[i] @ q[i - 1] < 0:
+            q[i] = -q[i]
+    qi = np.stack([np.interp(frames, keys, q[:, c]) for c in range(4)], axis=1)
+    return quaternion_to_matrix(qi)
+
+
+def _batched(fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, pull: np.ndarray,
+             cam: Any, jnp: Any, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """Run a vmapped per-frame solve over all frames in fixed-size batches; returns ``(x, R_world_root)``."""
+    n = x0.shape[0]
+    out = np.zeros_like(x0)
+    for s in range(0, n, batch):
+        idx = np.arange(s, min(s + batch, n))
+        sel = np.concatenate([idx, np.full(batch - idx.size, idx[-1])])
+        xr, _, _ = fn(jnp.asarray(x0[sel], jnp.float32), jnp.asarray(anchors[sel], jnp.float32),
+                      jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), jnp.asarray(pull), cam)
+        out[idx] = np.asarray(xr)[: idx.size]
+    r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(out[:, 3:6]), anchors)
+    out[:, 3:6] = 0.0
+    return out, r
+
+
+def _batched_cost(fn: Any, x: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any, jnp: Any,
+                  batch: int) -> np.ndarray:
+    n = x.shape[0]
+    out = np.zeros(n)
+    for s in range(0, n, batch):
+        idx = np.arange(s, min(s + batch, n))
+        sel = np.concatenate([idx, np.full(batch - idx.size, idx[-1])])
+        c = fn(jnp.asarray(x[sel], jnp.float32), jnp.asarray(anchors[sel], jnp.float32),
+               jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), cam)
+        out[idx] = np.asarray(c)[: idx.size]
+    return out
 
 
 def _butter(x: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
@@ -173,7 +211,7 @@ def fit(
     skeleton: bvh.Skeleton,
     camera: Camera | None = None,
     joint_map: JointMap | None = None,
-    config: FitConfig = FitConfig(),  # noqa: B008 - frozen, immutable default
+    config: FitConfig = FitConfig(),
     *,
     fov_deg: float | None = None,
     focal_px: float | None = None,
@@ -198,21 +236,28 @@ def fit(
     import jax.numpy as jnp
 
     from .objective import FrameData, Objective, camera_arrays
-    from .solve import REFINE_BATCH, Solves
+    from .solve import REFINE_BATCH, solves_for
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if track.num_frames == 0:
         raise SolverError("the keypoint track has no frames")
     target_skeleton = _prepare_skeleton(skeleton, config)
-    model = build_model(target_skeleton, track.layout, joint_map)
+    model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg)
     n_frames = track.num_frames
     cleaned = clean_track(
         track.xy, track.score, track.layout, min_score=config.min_score, fix_swaps=config.fix_swaps,
         outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
     )
     kp = model.kp_index
-    xy = np.nan_to_num(cleaned.xy[:, kp])
+    fit_xy = cleaned.xy
+    if config.prefilter_hz > 0 and track.fps > 2.5 * config.prefilter_hz and n_frames >= 16:
+        from capture.filtering import butterworth
+
+        score = np.where(cleaned.weight > 0, cleaned.weight, np.nan)
+        smooth = butterworth(replace(track, xy=cleaned.xy, score=score), cutoff_hz=config.prefilter_hz)
+        fit_xy = np.where(np.isfinite(cleaned.xy), smooth.xy, np.nan)
+    xy = np.nan_to_num(fit_xy[:, kp])
     w = cleaned.weight[:, kp]
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
     torso = _torso_indices(track)
@@ -232,7 +277,11 @@ def fit(
         )
         camera = replace(base, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
     obj = Objective(model, config)
-    solves = Solves(obj)
+    key = (
+        target_skeleton.names, target_skeleton.offsets.tobytes(), target_skeleton.channels, track.layout.name,
+        repr(model.joint_map.to_json()), config,
+    )
+    solves = solves_for(obj, key)
     dim = obj.dim
     timings["setup"] = time.perf_counter() - t0
 
@@ -245,24 +294,49 @@ def fit(
         timings["focal"] = time.perf_counter() - t1
     cam = camera_arrays(camera)
 
-    # --- initialisation: the first frame with a usable torso, from several starts -------------------------------
+    # --- keyframes: every KEY_STEP-th usable frame solved from eight facings; the best start of each ---------
     t1 = time.perf_counter()
-    start = int(np.argmax(torso_ok))
-    x0s, anchors = _starts(model, cleaned.xy[start, torso], camera, dim)
-    d0 = FrameData(jnp.asarray(xy[start], jnp.float32), jnp.asarray(w[start], jnp.float32), None, None, None)
-    xs, costs = solves.multistart(jnp.asarray(x0s, jnp.float32), jnp.asarray(anchors, jnp.float32), d0, cam)
-    best = int(np.argmin(np.asarray(costs)))
-    x_start = np.array(xs[best], dtype=np.float64)
-    r_start = np.asarray(axis_angle_to_matrix(x_start[3:6])) @ anchors[best]
-    x_start[3:6] = 0.0
+    keys = np.nonzero(torso_ok)[0]
+    keys = np.unique(np.concatenate([keys[::KEY_STEP], keys[-1:]]))
+    starts = [_starts(model, fit_xy[k, torso], camera, dim) for k in keys]
+    x_keys = np.zeros((keys.size, dim))
+    r_keys = np.zeros((keys.size, 3, 3))
+    for s0 in range(0, keys.size, KEY_BATCH):
+        idx = np.arange(s0, min(s0 + KEY_BATCH, keys.size))
+        sel = np.concatenate([idx, np.full(KEY_BATCH - idx.size, idx[-1])])
+        xs, costs = solves.multistart_batch(
+            jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
+            jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
+            jnp.asarray(xy[keys[sel]], jnp.float32), jnp.asarray(w[keys[sel]], jnp.float32), cam,
+        )
+        xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
+        for n, i in enumerate(idx):
+            b = int(np.argmin(costs[n]))
+            x_keys[i] = xs[n, b]
+            r_keys[i] = np.asarray(axis_angle_to_matrix(xs[n, b, 3:6])) @ starts[i][1][b]
+            x_keys[i, 3:6] = 0.0
     timings["init"] = time.perf_counter() - t1
 
-    # --- tracking, forward from the start frame and backward from it ---------------------------------------------
+    # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------
     t1 = time.perf_counter()
+    frames_all = np.arange(n_frames)
+    r_interp = _interpolate_rotations(keys, r_keys, frames_all)
+    t_interp = np.stack([np.interp(frames_all, keys, x_keys[:, i]) for i in range(3)], axis=1)
+    x_init = np.zeros((n_frames, dim))
+    x_init[:, :3] = t_interp
+    x_init[:, 6:] = model.prior_mean.reshape(-1)
+    w_track = np.where(usable[:, None], w, 0.0)
+    zero_pull = np.zeros(dim, dtype=np.float32)
+    x_ind, r_ind = _batched(solves.independent, x_init, r_interp, xy, w_track, zero_pull, cam, jnp, REFINE_BATCH)
+    timings["independent"] = time.perf_counter() - t1
+
+    # --- tracking, forward from the first keyframe and backward from it ---------------------------------------
+    t1 = time.perf_counter()
+    start = int(keys[0])
+    x_start, r_start = x_keys[0], r_keys[0]
     vel = np.full(dim, np.sqrt(config.velocity_weight), dtype=np.float32)
     x_all = np.zeros((n_frames, dim))
     r_all = np.zeros((n_frames, 3, 3))
-    w_track = np.where(usable[:, None], w, 0.0)
 
     def run(order: np.ndarray) -> None:
         carry = (jnp.asarray(x_start, jnp.float32), jnp.asarray(x_start, jnp.float32), jnp.asarray(r_start))
@@ -285,6 +359,12 @@ def fit(
     run(np.arange(start, n_frames))
     if start > 0:
         run(np.arange(start - 1, -1, -1))
+    x_all[:, 3:6] = 0.0
+    # per frame, keep whichever of the tracked and the independent solution explains the frame better
+    c_trk = _batched_cost(solves.costs, x_all, r_all, xy, w_track, cam, jnp, REFINE_BATCH)
+    c_ind = _batched_cost(solves.costs, x_ind, r_ind, xy, w_track, cam, jnp, REFINE_BATCH)
+    take = c_ind < c_trk
+    x_all[take], r_all[take] = x_ind[take], r_ind[take]
     timings["tracking"] = time.perf_counter() - t1
 
     # --- refinement toward the zero-phase smoothed trajectory ----------------------------------------------------

@@ -22,19 +22,20 @@ FOV_GRID_DEG = np.geomspace(25.0, 110.0, 11)
 
 def _cost_for(solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray,
               frames: np.ndarray, dim: int) -> float:
+    """Summed best-start cost of the sample ``frames`` (one batched solve of `SAMPLES` frames)."""
     import jax.numpy as jnp
 
     from .fit import _starts
-    from .objective import FrameData, camera_arrays
+    from .objective import camera_arrays
 
-    cam = camera_arrays(camera)
-    total = 0.0
-    for t in frames:
-        x0s, anchors = _starts(model, torso_xy[t], camera, dim)
-        d = FrameData(jnp.asarray(xy[t], jnp.float32), jnp.asarray(w[t], jnp.float32), None, None, None)
-        _, costs = solves.multistart(jnp.asarray(x0s, jnp.float32), jnp.asarray(anchors, jnp.float32), d, cam)
-        total += float(np.min(np.asarray(costs)))
-    return total
+    sel = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])
+    starts = [_starts(model, torso_xy[t], camera, dim) for t in sel]
+    _, costs = solves.multistart_batch(
+        jnp.asarray(np.stack([s[0] for s in starts]), jnp.float32),
+        jnp.asarray(np.stack([s[1] for s in starts]), jnp.float32),
+        jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), camera_arrays(camera),
+    )
+    return float(np.sum(np.min(np.asarray(costs), axis=1)[: frames.size]))
 
 
 def estimate_focal(solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray,

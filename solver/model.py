@@ -37,8 +37,14 @@ class BodyModel:
         kp_index: layout index of each mapped keypoint ``[n]``; kp_joint: joint of each ``[n]``;
         kp_offset: offset in that joint's frame ``[n, 3]``.
         prior_scale: per free joint and axis multiplier of the pose prior ``[free, 3]`` (in the joint's frame).
+        prior_mean: per free joint, the neutral rotation the prior pulls toward ``[free, 3]`` (axis-angle): arms
+            lowered 65 degrees from a T-pose, knees bent 5 and elbows 15 degrees; zero elsewhere.
         hinge_slot: per free joint, index into the hinge arrays or -1 ``[free]``.
         hinge_axis: unit hinge axes in the local frame ``[hinges, 3]``.
+        limit_free: free-joint index of each one-axis range limit ``[limits]``; limit_axis: the axis in that
+            joint's local frame ``[limits, 3]``; limit_lo, limit_hi: the allowed range of ``delta . axis``, radians
+            ``[limits]``. Knees and elbows: flexion 0 to `max_flexion`; hips (thighs): flexion -20 (extension) to
+            125 degrees and abduction -25 (adduction) to 60 degrees.
         bone_scale: a typical bone length (skeleton units), used to make translations comparable to radians.
         torso_length: rest distance between hip centre and shoulder centre (skeleton units).
         rest_up, rest_left, rest_forward: the body's axes in the rest pose, skeleton coordinates ``[3]``.
@@ -54,8 +60,13 @@ class BodyModel:
     kp_joint: np.ndarray
     kp_offset: np.ndarray
     prior_scale: np.ndarray
+    prior_mean: np.ndarray
     hinge_slot: np.ndarray
     hinge_axis: np.ndarray
+    limit_free: np.ndarray
+    limit_axis: np.ndarray
+    limit_lo: np.ndarray
+    limit_hi: np.ndarray
     bone_scale: float
     torso_length: float
     rest_up: np.ndarray
@@ -77,7 +88,9 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
 
 
-def build_model(skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | None = None) -> BodyModel:
+def build_model(
+    skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | None = None, max_flexion_deg: float = 150.0
+) -> BodyModel:
     """Prepare ``skeleton`` for fitting keypoints of ``layout`` (joint map from name rules unless given)."""
     if len(skeleton.roots) != 1:
         raise SolverError(f"the target skeleton has {len(skeleton.roots)} roots; fitting needs exactly one")
@@ -155,6 +168,42 @@ def build_model(skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | No
             b = _unit(skeleton.offsets[distal[0]])
             # multiplier in the local frame: scale = 1 + k * (b b^T) applied as a diagonal approximation
             prior[n] = prior[n] * (1.0 + 2.0 * b * b)
+    mean = np.zeros((free.size, 3))
+    slot_of = {int(j): n for n, j in enumerate(free)}
+    for n, j in enumerate(free):
+        if hinge_slot[n] >= 0:
+            is_knee = any(skeleton.index(d[f"{s}_knee"].joint) == j for s in ("left", "right") if f"{s}_knee" in d)
+            mean[n] = np.deg2rad(5.0 if is_knee else 15.0) * hinge_axes[hinge_slot[n]]
+    for side in ("left", "right"):
+        if f"{side}_shoulder" not in d or f"{side}_elbow" not in d:
+            continue
+        j = skeleton.index(d[f"{side}_shoulder"].joint)
+        elbow = kp_pos(f"{side}_elbow")
+        if j not in slot_of or elbow is None:
+            continue
+        bone = _unit(elbow - pos[j])
+        drop = np.degrees(np.arcsin(np.clip(-bone @ up, -1, 1)))
+        if drop < 45.0:  # a T-pose-like rest: the neutral arm hangs lowered
+            lateral = _unit(bone - up * float(bone @ up))
+            target = _unit(lateral * np.cos(np.radians(65.0)) - up * np.sin(np.radians(65.0)))
+            axis = np.cross(bone, target)
+            angle = np.arctan2(np.linalg.norm(axis), float(bone @ target))
+            mean[slot_of[j]] = rot[j].T @ (_unit(axis) * angle)
+    limits: list[tuple[int, np.ndarray, float, float]] = []
+    for n, j in enumerate(free):
+        if hinge_slot[n] >= 0:
+            limits.append((n, hinge_axes[hinge_slot[n]], 0.0, np.deg2rad(max_flexion_deg)))
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        if f"{side}_hip" not in d:
+            continue
+        j = skeleton.index(d[f"{side}_hip"].joint)
+        if j not in slot_of:
+            continue
+        n = slot_of[j]
+        # a rotation about +left moves the thigh backward: flexion = -(delta . left); about +forward moves the
+        # left thigh outward (abduction) and the right one inward
+        limits.append((n, rot[j].T @ (-left), np.deg2rad(-20.0), np.deg2rad(125.0)))
+        limits.append((n, rot[j].T @ (sign * forward), np.deg2rad(-25.0), np.deg2rad(60.0)))
     bones = np.linalg.norm(skeleton.offsets, axis=1)
     bone_scale = float(np.median(bones[bones > 1e-9]))
     return BodyModel(
@@ -167,8 +216,13 @@ def build_model(skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | No
         kp_joint=kp_joint,
         kp_offset=kp_offset,
         prior_scale=prior,
+        prior_mean=mean,
         hinge_slot=hinge_slot,
         hinge_axis=np.array(hinge_axes, dtype=np.float64).reshape(-1, 3),
+        limit_free=np.array([x[0] for x in limits], dtype=np.int64),
+        limit_axis=np.array([x[1] for x in limits], dtype=np.float64).reshape(-1, 3),
+        limit_lo=np.array([x[2] for x in limits], dtype=np.float64),
+        limit_hi=np.array([x[3] for x in limits], dtype=np.float64),
         bone_scale=bone_scale,
         torso_length=float(np.linalg.norm(shoulder_c - hip_c)),
         rest_up=up,

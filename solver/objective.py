@@ -83,10 +83,14 @@ class Objective:
         self.offsets = jnp.asarray(model.offsets, dtype)
         self.kp_offset = jnp.asarray(model.kp_offset, dtype)
         self.prior = jnp.asarray(model.prior_scale.reshape(-1) * np.sqrt(config.prior_weight), dtype)
+        self.prior_mean = jnp.asarray(model.prior_mean.reshape(-1), dtype)
         hinge_free = np.nonzero(model.hinge_slot >= 0)[0]
         self.hinge_free = hinge_free
         self.hinge_axis = jnp.asarray(model.hinge_axis[model.hinge_slot[hinge_free]], dtype).reshape(-1, 3)
-        self.max_flex = float(np.deg2rad(config.max_flexion_deg))
+        self.limit_free = model.limit_free
+        self.limit_axis = jnp.asarray(model.limit_axis, dtype)
+        self.limit_lo = jnp.asarray(model.limit_lo, dtype)
+        self.limit_hi = jnp.asarray(model.limit_hi, dtype)
         self.trans_scale = 1.0 / model.bone_scale
 
     # --- kinematics ---------------------------------------------------------------------------------------------
@@ -126,18 +130,17 @@ class Objective:
         scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
         reproj = (err * (scale * jnp.sqrt(data.w))[:, None]).reshape(-1)
         delta = x[6:]
-        prior = self.prior * delta
+        prior = self.prior * (delta - self.prior_mean)
         parts = [reproj, prior]
         if self.hinge_free.size:
             d = delta.reshape(-1, 3)[self.hinge_free]
             flex = jnp.sum(d * self.hinge_axis, axis=-1)
             off_axis = d - flex[:, None] * self.hinge_axis
+            parts.append(np.sqrt(cfg.hinge_weight) * off_axis.reshape(-1))
+        if self.limit_free.size:
+            angle = jnp.sum(delta.reshape(-1, 3)[self.limit_free] * self.limit_axis, axis=-1)
             lim = np.sqrt(cfg.limit_weight)
-            parts += [
-                np.sqrt(cfg.hinge_weight) * off_axis.reshape(-1),
-                lim * jax.nn.relu(-flex),
-                lim * jax.nn.relu(flex - self.max_flex),
-            ]
+            parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
         guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
         diff = x - data.target
         diff = diff.at[:3].multiply(self.trans_scale)

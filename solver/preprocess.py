@@ -53,8 +53,12 @@ def _neighbour_reference(xy: np.ndarray) -> np.ndarray:
 
 
 def _mismatch(xy: np.ndarray, ref: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Mean distance per frame between keypoints and their reference, NaN where none is comparable."""
     d = np.linalg.norm(xy[:, idx] - ref[:, idx], axis=-1)
-    return np.nanmean(np.where(np.isfinite(d), d, np.nan), axis=1)
+    ok = np.isfinite(d)
+    count = ok.sum(axis=1)
+    total = np.where(ok, d, 0.0).sum(axis=1)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
 def _swap_permutations(layout: Layout) -> dict[str, np.ndarray]:
@@ -85,17 +89,16 @@ def clean_track(
         ref = _neighbour_reference(xy)
         all_idx = np.arange(layout.num_keypoints)
         base = _mismatch(xy, ref, all_idx)
-        best, best_cost = None, base
+        best_cost = base
         choice = np.full(frames, "", dtype=object)
         for name, perm in perms.items():
             if name.startswith("right_"):
                 continue
             cost = _mismatch(xy[:, perm], ref, all_idx)
-            better = np.isfinite(cost) & (cost < 0.5 * np.where(np.isfinite(best_cost), best_cost, np.inf))
-            better &= (np.where(np.isfinite(best_cost), best_cost, 0) - cost) > 4.0
+            known = np.where(np.isfinite(best_cost), best_cost, np.inf)
+            better = np.isfinite(cost) & (cost < 0.5 * known) & (known - cost > 4.0)
             choice[better] = name
             best_cost = np.where(better, cost, best_cost)
-            best = perm if best is None else best
         for t in np.nonzero(choice != "")[0]:
             name = choice[t]
             perm = perms[name]

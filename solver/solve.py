@@ -5,8 +5,8 @@ Every solve is optimistix's Levenberg-Marquardt with the damped normal equations
 positive definite). Jacobians are forward mode (about 50 unknowns, about 90 residuals). ``throw=False``
 everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing the batch.
 
-Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for the
-refinement, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache (`solver.cache`)
+Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
+the refinement, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache (`solver.cache`)
 makes a second process skip compilation.
 """
 
@@ -24,7 +24,7 @@ from .objective import CameraArrays, FrameData, Objective
 
 REFINE_BATCH = 256
 STARTS = 8
-DAMPING = 0.7  # share of the previous frame's velocity kept in the tracking prediction
+DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking prediction
 
 
 def _lm() -> optx.LevenbergMarquardt:
@@ -39,6 +39,18 @@ def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: i
     return sol.value, ok, sol.stats["num_steps"]
 
 
+_CACHE: dict[tuple, Solves] = {}
+
+
+def solves_for(obj: Objective, key: tuple) -> Solves:
+    """The jitted functions for ``obj``, reused within the process for the same skeleton, map and config."""
+    if key not in _CACHE:
+        if len(_CACHE) > 8:
+            _CACHE.clear()
+        _CACHE[key] = Solves(obj)
+    return _CACHE[key]
+
+
 class Solves:
     """The jitted functions for one `Objective`."""
 
@@ -48,6 +60,16 @@ class Solves:
         self.multistart = jax.jit(partial(self._multistart, steps=cfg.init_steps))
         self.track = jax.jit(partial(self._track, steps=cfg.tracking_steps))
         self.refine = jax.jit(partial(self._refine, steps=cfg.refine_steps))
+        self.independent = jax.jit(partial(self._refine, steps=cfg.init_steps // 2))
+        self.multistart_batch = jax.jit(jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2),
+                                                 in_axes=(0, 0, 0, 0, None)))
+        self.costs = jax.jit(jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
+
+    def _multistart_frame(self, x0s: Any, anchors: Any, xy: Any, w: Any, cam: CameraArrays, *, steps: int) -> Any:
+        return self._multistart(x0s, anchors, FrameData(xy, w, None, None, None), cam, steps=steps)
+
+    def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
+        return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
 
     def _multistart(self, x0s: Any, anchors: Any, data: FrameData, cam: CameraArrays, *, steps: int) -> Any:
         """Solve one frame from several starts ``[STARTS, dim]`` / ``[STARTS, 3, 3]``; returns values and costs."""

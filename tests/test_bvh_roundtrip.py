@@ -211,6 +211,15 @@ def test_shared_file_roundtrip(path, tmp_path):
     assert list(tmp_path.iterdir()) == [out]  # no temporary file left behind
 
 
+def test_fixed_joints_are_written_with_channels_0():
+    """A joint without CHANNELS comes back without channels; the written file says CHANNELS 0 (bvhio needs it)."""
+    dumped = bvh.dumps(bvh.loads(EDGE_CASES["root_with_zero_channels_and_fixed_joint"]))
+    lines = [ln.strip() for ln in dumped.splitlines()]
+    fixed = lines.index("JOINT Fixed")
+    assert lines[fixed + 2 : fixed + 4] == ["OFFSET 1 0 0", "CHANNELS 0"]
+    assert lines[lines.index("ROOT Base") + 3] == "CHANNELS 0"
+
+
 def test_values_written_to_the_promised_precision():
     sk = bvh.loads(EDGE_CASES["frames_zero"]).skeleton
     rng = np.random.default_rng(0)

@@ -1,0 +1,192 @@
+"""Shared helpers of the solver benchmarks: noise settings, motions from files, one round-trip case, tables.
+
+Units: every reported length is in millimetres (file units converted with `bvh.guess_units`), accelerations in
+mm/frame^2, pixels for the image. Reprojection RMSE is the RMS 2D distance (not per-axis) between the fit's
+projected keypoints and the observed ones; the injected noise level it is compared with is measured the same way
+(the RMS 2D length of the Gaussian noise actually added to the same keypoints, which for isotropic per-axis sigma
+is about ``sigma * sqrt(2)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import bvh
+import synthetic
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_BVH = ROOT.parent / "shared" / "data" / "bvh"
+
+
+@dataclass(frozen=True)
+class Setting:
+    """A noise setting of the round trip: its noise model and its MPJPE goal (mm, overall mean)."""
+
+    name: str
+    noise: synthetic.NoiseConfig
+    goal_mm: float
+
+
+SETTINGS: tuple[Setting, ...] = (
+    Setting("clean", synthetic.NoiseConfig(occlusion=False), 10.0),
+    Setting("realistic", synthetic.NoiseConfig(pixel_sigma=2.0, dropout=0.02), 30.0),
+    Setting("hard", synthetic.NoiseConfig(pixel_sigma=4.0, dropout=0.05, outliers=0.01, limb_swaps=0.01), 60.0),
+)
+REPROJ_RATIO_GOAL = 1.2
+JITTER_GOAL = 1.5
+CASE_FACTOR = 2.0
+CLEAN_REPROJ_FLOOR_PX = 1.0  # no noise is injected in "clean": the RMSE goal is this floor instead
+
+
+def setting(name: str) -> Setting:
+    """The setting called ``name``."""
+    for s in SETTINGS:
+        if s.name == name:
+            return s
+    raise SystemExit(f"unknown noise setting {name!r}; valid: {', '.join(s.name for s in SETTINGS)}")
+
+
+def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:
+    """``seconds`` of a shared BVH file (path relative to ../shared/data/bvh), subsampled to at most ~``max_fps``.
+
+    The window starts a quarter of a second in (some files open on a calibration pose at frame 0).
+    """
+    motion = bvh.load(SHARED_BVH / rel)
+    step = max(1, round(motion.fps / max_fps))
+    skip = min(int(0.25 * motion.fps), max(motion.num_frames - int(seconds * motion.fps), 0))
+    stop = skip + round(seconds * motion.fps)
+    return motion.slice(skip, stop, step)
+
+
+def mm_per_unit(motion: bvh.Motion) -> float:
+    """Millimetres per file unit (from `bvh.guess_units`; 1.0 when the unit is unknown)."""
+    g = bvh.guess_units(motion)
+    return 1000.0 * g.metres_per_unit if math.isfinite(g.metres_per_unit) else 1.0
+
+
+def rigid_align(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``pred [F, N, 3]`` moved by ONE rotation and translation (no scale) that best fits ``truth`` over all frames.
+
+    Kabsch over every (frame, point) pair finite on both sides; reflections excluded.
+    """
+    p, t = pred.reshape(-1, 3), truth.reshape(-1, 3)
+    ok = np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(t), axis=1)
+    mp, mt = p[ok].mean(axis=0), t[ok].mean(axis=0)
+    cov = (t[ok] - mt).T @ (p[ok] - mp)
+    u, _, vt = np.linalg.svd(cov)
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rot = u @ d @ vt
+    return (pred - mp) @ rot.T + mt
+
+
+def _inliers(cap: synthetic.SyntheticCapture) -> np.ndarray:
+    """``[F, K]`` keypoints that hold their own (noisy) position: present, no outlier, no swap."""
+    nt = cap.noise_truth
+    own = nt.source == np.arange(cap.noisy.num_keypoints)[None]
+    return np.isfinite(cap.noisy.xy[..., 0]) & ~nt.outlier & own
+
+
+def run_case(cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same_map: bool = False) -> dict[str, Any]:
+    """Fit ``cap.noisy`` on the truth's own skeleton and measure the result against the truth.
+
+    With ``camera_known`` the capture's camera is given to the fit (MPJPE with no alignment at all); without it the
+    focal length and world frame are estimated, and the MPJPE is reported after one rigid alignment of the whole
+    sequence (``mpjpe_rigid``) beside the unaligned figure. ``same_map`` gives the fit the capture's own joint map
+    (by default the fit derives its own by name rules from the skeleton's rest pose).
+    """
+    import solver
+
+    t0 = time.perf_counter()
+    camera = cap.camera if camera_known else None
+    res = solver.fit(cap.noisy, cap.motion.skeleton, camera, cap.joint_map if same_map else None)
+    seconds = time.perf_counter() - t0
+    scale = mm_per_unit(cap.motion)
+    truth = cap.points_world * scale  # [F, K, 3] mm, NaN where unmapped
+    pred = synthetic.keypoint_positions(res.motion, cap.joint_map) * scale
+    inl = _inliers(cap)
+    cam = res.camera
+    reproj = synthetic.reprojection_rmse(pred / scale, cam, cap.noisy.xy, inl)
+    err = cap.noise_truth.error  # [F, K, 2] the injected Gaussian noise, px
+    sel = inl & np.isfinite(truth[..., 0])
+    injected = float(np.sqrt(np.mean(np.sum(err[sel] ** 2, axis=-1)))) if sel.any() else float("nan")
+    acc_fit, acc_truth = synthetic.mean_acceleration(pred), synthetic.mean_acceleration(truth)
+    out: dict[str, Any] = {
+        "frames": cap.noisy.num_frames,
+        "fps": round(cap.noisy.fps, 3),
+        "camera_known": camera_known,
+        "mpjpe_mm": synthetic.mpjpe(pred, truth),
+        "pa_mpjpe_mm": synthetic.pa_mpjpe(pred, truth),
+        "reproj_rmse_px": reproj,
+        "injected_rmse_px": injected,
+        "accel_error_mm": synthetic.acceleration_error(pred, truth),
+        "jitter_ratio": acc_fit / acc_truth if acc_truth > 0 else float("nan"),
+        "flagged_share": res.diagnostics.flagged_share,
+        "fit_rmse_px": res.diagnostics.rmse_px,
+        "focal_px": res.diagnostics.focal_px,
+        "true_focal_px": float(cap.camera.fx),
+        "fit_s": seconds,
+        "timings_s": dict(res.diagnostics.timings),
+    }
+    # where the error is: along the camera's viewing axis (depth) or across it, per keypoint, per frame
+    diff = (pred - truth) @ np.asarray(cap.camera.R_cam_world).T  # [F, K, 3] mm in camera axes
+    out["depth_error_mm"] = float(np.nanmean(np.abs(diff[..., 2])))
+    out["lateral_error_mm"] = float(np.nanmean(np.linalg.norm(diff[..., :2], axis=-1)))
+    names = cap.layout.keypoints
+    per_kp = synthetic.mpjpe_per_joint(pred, truth)
+    out["per_keypoint_mm"] = {n: float(v) for n, v in zip(names, per_kp, strict=True) if np.isfinite(v)}
+    out["per_frame_mm"] = [round(float(v), 1) for v in synthetic.mpjpe_per_frame(pred, truth)]
+    if not camera_known:
+        out["mpjpe_rigid_mm"] = synthetic.mpjpe(rigid_align(pred, truth), truth)
+        out["focal_error"] = abs(out["focal_px"] / out["true_focal_px"] - 1.0)
+    return out
+
+
+def nanmean(values: Sequence[float]) -> float:
+    v = np.asarray(values, dtype=np.float64)
+    return float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+
+
+def fmt(v: Any, digits: int = 1) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "nan" if not math.isfinite(v) else f"{v:.{digits}f}"
+    return str(v)
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[Any]], markdown: bool) -> str:
+    """A plain fixed-width table, or a Markdown one."""
+    cells = [[str(h) for h in headers]] + [[c if isinstance(c, str) else fmt(c) for c in r] for r in rows]
+    if markdown:
+        lines = ["| " + " | ".join(cells[0]) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in cells[1:]]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = [
+        "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+        for r in cells
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with NaN/inf as None and numpy scalars as Python numbers."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

@@ -1,0 +1,371 @@
+"""The `fit` and `video` pipelines: keypoints (or a video) -> BVH on the target skeleton + the ``.fit.json`` sidecar.
+
+`fit_track` fits a `Track2D` with the options of a `FitSetup` (target skeleton, joint map, camera description,
+stature). `run_video` chains a video through detection, optional 2D filtering and the fit, then writes every output
+(BVH, sidecar, keypoint CSV when asked, preview video when asked) together at the end: each through
+`atomic_output`, so an error or Ctrl-C at any stage leaves none of them. `monocap fit`, `monocap video` and
+`monocap demo` call these; progress goes through a `Bars` factory (`quiet_bars` draws nothing).
+
+Sidecar (``OUT.fit.json`` beside ``OUT.bvh``): the keys of `solver.FitDiagnostics.to_json` (``rmse_px``,
+``focal_px``, ``focal_estimated``, ``flagged_share``, ``flags``, per frame and keypoint ``reprojection_px`` and
+``weight``, ...) plus ``camera`` (`capture.Camera.to_dict`: the camera the BVH's world is seen from),
+``joint_map`` (keypoint -> joint and offset), ``layout``, ``skeleton``, ``frames``, ``fps``, ``inputs``,
+``options``, ``outputs`` and, for videos, ``detection``. Non-finite numbers are written as null.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import bvh
+from capture import Camera, Track2D
+
+from . import __version__
+from .errors import MonocapError
+from .options import apply_filter, check_camera_choice, check_filter, model_path
+from .outputs import atomic_output, check_not_input
+
+Progress = Callable[[int], None]
+Bars = Callable[[str, "int | None"], AbstractContextManager[Progress]]
+
+
+@contextlib.contextmanager
+def quiet_bars(description: str, total: int | None) -> Iterator[Progress]:
+    """A `Bars` factory that shows nothing."""
+    yield lambda n=1: None
+
+
+def fit_sidecar_path(out: str | Path) -> Path:
+    """``OUT.bvh`` -> ``OUT.fit.json`` (same folder)."""
+    p = Path(out)
+    return p.with_name(p.stem + ".fit.json")
+
+
+@dataclass(frozen=True)
+class FitSetup:
+    """What a fit needs besides the keypoints.
+
+    Attributes:
+        skeleton: target BVH file (None: `bvh.default_skeleton`); the output uses its hierarchy unchanged.
+        joint_map: ``MAP.toml`` (keypoint -> joint, optional offset); None: by name rules.
+        camera: calibrated ``camera.json`` (output in its world frame); exclusive with ``fov_deg`` / ``focal_px``.
+        fov_deg: horizontal field of view in degrees; focal_px: focal length in pixels. None of the three: the
+            focal length is estimated from the track.
+        height_m: stature in metres to scale the skeleton to (None: its own).
+    """
+
+    skeleton: Path | None = None
+    joint_map: Path | None = None
+    camera: Path | None = None
+    fov_deg: float | None = None
+    focal_px: float | None = None
+    height_m: float | None = None
+
+    def check(self) -> None:
+        """MonocapError on contradictory or invalid options (before any work is done)."""
+        check_camera_choice(self.camera, self.fov_deg, self.focal_px)
+        if self.height_m is not None and not 0.3 <= self.height_m <= 3.0:
+            raise MonocapError(f"--height {self.height_m:g}: expected a stature in metres, between 0.3 and 3")
+
+    def inputs(self) -> list[Path | None]:
+        return [self.skeleton, self.joint_map, self.camera]
+
+    def to_json(self) -> dict[str, Any]:
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+
+
+def load_skeleton(setup: FitSetup) -> bvh.Skeleton:
+    """The target skeleton of ``setup``."""
+    return bvh.default_skeleton() if setup.skeleton is None else bvh.load(setup.skeleton).skeleton
+
+
+def _camera_for(setup: FitSetup, track: Track2D) -> Camera | None:
+    if setup.camera is None:
+        return None
+    cam = Camera.load(setup.camera)
+    if (cam.width, cam.height) == (track.width, track.height):
+        return cam
+    if abs(cam.width / cam.height - track.width / track.height) > 0.01:
+        raise MonocapError(
+            f"{setup.camera}: the camera is {cam.width}x{cam.height} but the keypoints are {track.width}x"
+            f"{track.height} (another aspect ratio); give the camera of this video, or --fov / --focal"
+        )
+    return cam.with_image_size(track.width, track.height)
+
+
+def check_mappable(skeleton: bvh.Skeleton, setup: FitSetup, layout: Any) -> Any:
+    """The joint map of ``setup`` for ``layout`` (None: by rules), checked against ``skeleton``; SolverError if the
+    skeleton cannot be mapped (raised before any long work)."""
+    from capture import JointMap
+    from solver import build_model
+
+    joint_map = None if setup.joint_map is None else JointMap.load_toml(setup.joint_map, layout)
+    build_model(skeleton, layout, joint_map)
+    return joint_map
+
+
+def check_usable(track: Track2D, source: str) -> None:
+    """MonocapError when no keypoint of any frame has a position and a positive score (nothing to fit)."""
+    with np.errstate(invalid="ignore"):
+        usable = np.all(np.isfinite(track.xy), axis=-1) & (np.nan_to_num(track.score) > 0)
+    if not usable.any():
+        raise MonocapError(
+            f"{source}: no usable keypoint in any of its {track.num_frames} frames (every one is missing or has "
+            "score 0); nothing to fit"
+        )
+
+
+def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None, *, source: str = "keypoints") -> Any:
+    """Fit ``track`` (read from ``source``, named in errors) as ``setup`` says; returns a `solver.FitResult`
+    (progress total: 2 x frames)."""
+    import solver
+
+    setup.check()
+    check_usable(track, source)
+    skeleton = load_skeleton(setup)
+    joint_map = check_mappable(skeleton, setup, track.layout)
+    camera = _camera_for(setup, track)
+    return solver.fit(
+        track,
+        skeleton,
+        camera,
+        joint_map,
+        solver.FitConfig(height=setup.height_m),
+        fov_deg=setup.fov_deg,
+        focal_px=setup.focal_px,
+        progress=progress,
+    )
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.generic):
+        return _finite(value.item())
+    return value
+
+
+def fit_report(result: Any, track: Track2D, setup: FitSetup, **extra: Any) -> dict[str, Any]:
+    """The sidecar's content for ``result`` (a `solver.FitResult`); ``extra`` keys are added as given."""
+    data = dict(result.diagnostics.to_json())
+    data.update(
+        {
+            "monocap_version": __version__,
+            "frames": result.motion.num_frames,
+            "fps": track.fps,
+            "layout": track.layout.name,
+            "skeleton": "default" if setup.skeleton is None else str(setup.skeleton),
+            "camera": result.camera.to_dict(),
+            "joint_map": result.joint_map.to_json(),
+        }
+    )
+    data.update(extra)
+    return _finite(data)
+
+
+def summary(result: Any, outputs: list[Path]) -> str:
+    """One line: frames, reprojection RMSE, focal length, flagged share, outputs."""
+    d = result.diagnostics
+    how = "estimated" if d.focal_estimated else "given"
+    return (
+        f"{result.motion.num_frames} frames fitted: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.1f} px "
+        f"({how}), {100 * d.flagged_share:.1f}% of frames flagged; wrote {', '.join(str(p) for p in outputs)}"
+    )
+
+
+def _write_json(data: dict[str, Any], path: str) -> None:
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=1, allow_nan=False)
+        f.write("\n")
+
+
+def check_outputs(outputs: list[Path | None], inputs: list[Path | None]) -> None:
+    """MonocapError when an output would overwrite an input or another output, or its folder does not exist
+    (checked before any long work)."""
+    given = [p for p in outputs if p is not None]
+    for n, out in enumerate(given):
+        check_not_input(out, [*inputs, *given[:n]])
+        folder = out.parent if str(out.parent) else Path(".")
+        if not folder.is_dir():
+            raise MonocapError(f"{out}: folder {folder} does not exist; create it or choose another output path")
+
+
+def write_fit(result: Any, out: Path, report: dict[str, Any]) -> list[Path]:
+    """Write ``out`` (BVH) and its sidecar together (atomically); returns both paths."""
+    side = fit_sidecar_path(out)
+    with atomic_output(out) as tmp, atomic_output(side) as tmp_side:
+        bvh.dump(result.motion, tmp)
+        _write_json(report, tmp_side)
+    return [out, side]
+
+
+# --- video ------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VideoJob:
+    """A `monocap video` run: input, output and every option (see the command's help for each)."""
+
+    input: Path
+    output: Path
+    model: str = "markers"
+    model_type: str | None = None
+    detector: Path | None = None
+    person: str | None = None
+    start: str | None = None
+    end: str | None = None
+    step: int = 1
+    filter: str = "none"
+    threads: int | None = None
+    setup: FitSetup = field(default_factory=FitSetup)
+    keypoints_out: Path | None = None
+    preview: Path | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        data = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
+        return {**data, **self.setup.to_json()}
+
+
+@dataclass(frozen=True)
+class VideoOutcome:
+    """What `run_video` did: the track, the detection report, the fit, the files written and seconds per stage
+    (``load``, ``detect`` (decode included), ``fit``, ``write``, ``preview``)."""
+
+    track: Track2D
+    report: Any
+    result: Any
+    written: tuple[Path, ...]
+    timings: dict[str, float]
+
+
+def _output_paths(job: VideoJob) -> list[Path | None]:
+    from capture import sidecar_path
+
+    kp = job.keypoints_out
+    return [job.output, fit_sidecar_path(job.output), kp, None if kp is None else sidecar_path(kp), job.preview]
+
+
+def _check_video_job(job: VideoJob) -> None:
+    check_filter(job.filter)
+    job.setup.check()
+    if job.output.suffix.lower() != ".bvh":
+        raise MonocapError(f"{job.output}: the output must be a .bvh file")
+    if job.keypoints_out is not None and job.keypoints_out.suffix.lower() != ".csv":
+        raise MonocapError(f"{job.keypoints_out}: --keypoints-out must be a .csv file (long form)")
+    if job.preview is not None and job.preview.suffix.lower() != ".mp4":
+        raise MonocapError(f"{job.preview}: --preview must be an .mp4 file")
+    inputs = [job.input, job.detector, model_path(job.model), *job.setup.inputs()]
+    check_outputs(_output_paths(job), inputs)
+
+
+def preview_frames(job: VideoJob, frames: int) -> Iterator[np.ndarray]:
+    """The video's frames again (same start/end/step), one per track row ``[height, width, 3]`` BGR; a row whose
+    frame failed to decode repeats the previous frame (black at the start)."""
+    from capture import open_video
+
+    reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
+    row, last = 0, None
+    for index, frame in reader:
+        target = (index - reader.start) // reader.step
+        while row < target and row < frames:
+            yield np.zeros_like(frame) if last is None else last
+            row += 1
+        if row >= frames:
+            return
+        yield frame
+        last, row = frame, row + 1
+
+
+def _write_preview(job: VideoJob, result: Any, track: Track2D, tmp: str, progress: Progress) -> None:
+    from .preview import write_preview
+
+    world = result.motion.world_positions()
+    write_preview(
+        preview_frames(job, track.num_frames),
+        tmp,
+        fps=track.fps,
+        track=track,
+        fitted_xy=result.camera.project(world),
+        parents=result.motion.skeleton.parents,
+        fitted_world=world,
+        progress=progress,
+    )
+
+
+def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
+    """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
+    from capture import detect_video, load_model, open_video, write_keypoints, write_sidecar
+
+    _check_video_job(job)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    skeleton = load_skeleton(job.setup)
+    reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
+    model = load_model(
+        job.model,
+        model_type=job.model_type,
+        detector=None if job.detector is None else str(job.detector),
+        threads=job.threads,
+    )
+    check_mappable(skeleton, job.setup, model.layout)
+    timings["load"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with bars("detect", reader.frame_count) as advance:
+        track, report = detect_video(reader, model, person=job.person, progress=advance)
+    if report.skipped and warn is not None:
+        shown = ", ".join(str(i) for i in report.skipped[:10]) + (" ..." if len(report.skipped) > 10 else "")
+        warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped: {shown}")
+    track = apply_filter(track, job.filter)
+    timings["detect"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with bars("fit", 2 * track.num_frames) as advance:
+        result = fit_track(track, job.setup, advance, source=str(job.input))
+    timings["fit"] = time.perf_counter() - t0
+    paths = _output_paths(job)
+    detection = {
+        "model": report.model,
+        "frames": report.frames,
+        "found": report.found,
+        "person": report.person,
+        "skipped_frames": list(report.skipped),
+        "missing_rows": list(report.missing),
+        "start_frame": reader.start,
+        "step": reader.step,
+    }
+    sidecar = fit_report(
+        result,
+        track,
+        job.setup,
+        command="video",
+        inputs={"video": str(job.input), "model": job.model},
+        options=job.to_json(),
+        detection=detection,
+        outputs=[str(p) for p in paths if p is not None],
+    )
+    t0 = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        tmp = [None if p is None else stack.enter_context(atomic_output(p)) for p in paths]
+        bvh.dump(result.motion, tmp[0])
+        _write_json(sidecar, tmp[1])
+        if tmp[2] is not None:
+            write_keypoints(track, tmp[2], form="long", sidecar=False)
+            write_sidecar(track, tmp[3])
+        timings["write"] = time.perf_counter() - t0
+        if tmp[4] is not None:
+            t1 = time.perf_counter()
+            with bars("preview", track.num_frames) as advance:
+                _write_preview(job, result, track, tmp[4], advance)
+            timings["preview"] = time.perf_counter() - t1
+    return VideoOutcome(track, report, result, tuple(p for p in paths if p is not None), timings)

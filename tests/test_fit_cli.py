@@ -1,0 +1,177 @@
+"""`monocap fit`: a synthetic capture's keypoints -> BVH on the default skeleton, its sidecar, its accuracy against
+the truth (recomputed here from world positions), and one-line errors that leave no output."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED_BVH, require
+
+import bvh
+import synthetic
+
+FRAMES = 45
+CLEAN_GOAL_MM = 10.0  # issue 4: the clean round trip on a short walk meets the clean goal
+
+
+@pytest.fixture(scope="module")
+def capture_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("walk")
+    motion = synthetic.builtin_motion("walk", duration=FRAMES / 30.0, fps=30.0)
+    cap = synthetic.make_capture(motion, width=640, height=480, name="walk")
+    synthetic.write_capture(cap, out, video=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def fitted(capture_dir, tmp_path_factory):
+    """One `monocap fit --camera` run (the JAX compile happens once here): (exit code, stdout, stderr, BVH path)."""
+    from monocap.cli import main
+
+    out = tmp_path_factory.mktemp("fit") / "result.bvh"
+    import contextlib
+    import io
+
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main(
+            ["fit", str(capture_dir / "keypoints.csv"), "-o", str(out), "--camera", str(capture_dir / "camera.json")]
+        )
+    return code, stdout.getvalue(), stderr.getvalue(), out
+
+
+def _one_line_error(code: int, err: str) -> None:
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("monocap: error: "), err
+
+
+def test_writes_a_bvh_on_exactly_the_default_skeleton(fitted):
+    code, _, err, out = fitted
+    assert code == 0, err
+    result = bvh.load(out)
+    ref = bvh.default_skeleton()
+    sk = result.skeleton
+    assert sk.names == ref.names
+    assert list(sk.parents) == list(ref.parents)
+    np.testing.assert_allclose(sk.offsets, ref.offsets, atol=1e-6)
+    assert [tuple(c) for c in sk.channels] == [tuple(c) for c in ref.channels]
+    assert result.num_frames == FRAMES
+    assert math.isclose(result.fps, 30.0, rel_tol=1e-6)
+
+
+def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture_dir):
+    code, out_text, _, out = fitted
+    assert code == 0
+    side = out.with_name("result.fit.json")
+    data = json.loads(side.read_text())
+    for key in (
+        "rmse_px",
+        "focal_px",
+        "focal_estimated",
+        "flagged_share",
+        "flags",
+        "reprojection_px",
+        "weight",
+        "camera",
+        "joint_map",
+        "inputs",
+        "options",
+        "keypoints",
+    ):
+        assert key in data, key
+    assert data["inputs"]["keypoints"] == str(capture_dir / "keypoints.csv")
+    assert data["options"]["camera"] == str(capture_dir / "camera.json")
+    truth_cam = json.loads((capture_dir / "camera.json").read_text())
+    assert data["camera"]["fx"] == pytest.approx(truth_cam["fx"])
+    assert data["focal_estimated"] is False
+    assert set(data["joint_map"]) == set(data["keypoints"])  # every COCO-17 keypoint maps on the default skeleton
+    # the overall RMSE is the RMS of the per-frame, per-keypoint errors of the same file
+    errors = np.array([[np.nan if v is None else v for v in row] for row in data["reprojection_px"]])
+    assert errors.shape == (FRAMES, 17)
+    assert data["rmse_px"] == pytest.approx(float(np.sqrt(np.nanmean(errors**2))), rel=1e-2, abs=1e-3)
+    # the printed summary states the same figures and both paths
+    assert f"{data['rmse_px']:.2f} px" in out_text and str(out) in out_text and str(side) in out_text
+
+
+def test_clean_round_trip_meets_the_clean_goal(fitted, capture_dir):
+    _, _, _, out = fitted
+    result = bvh.load(out)
+    truth = np.load(capture_dir / "truth_joints.npz")
+    names = [str(n) for n in truth["joints"]]
+    assert names == list(result.skeleton.names)
+    err_mm = 1000.0 * np.linalg.norm(result.world_positions() - truth["positions"], axis=-1)
+    mpjpe = float(err_mm.mean())
+    print(f"clean round trip, walk {FRAMES} frames 640x480: MPJPE {mpjpe:.1f} mm")
+    assert mpjpe <= CLEAN_GOAL_MM
+
+
+def _no_outputs(folder: Path) -> None:
+    assert sorted(p.name for p in folder.iterdir()) == []
+
+
+def test_camera_fov_and_focal_are_exclusive(cli, capture_dir, tmp_path):
+    code, _, err = cli(
+        "fit",
+        capture_dir / "keypoints.csv",
+        "-o",
+        tmp_path / "r.bvh",
+        "--camera",
+        capture_dir / "camera.json",
+        "--focal",
+        "700",
+    )
+    _one_line_error(code, err)
+    assert "mutually exclusive" in err
+    _no_outputs(tmp_path)
+
+
+def test_bad_csv_is_one_line_error_and_no_output(cli, tmp_path):
+    bad = tmp_path / "in" / "bad.csv"
+    bad.parent.mkdir()
+    bad.write_text("frame,keypoint,x,y,score\n0,nose,12,oops,1\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    code, _, err = cli("fit", bad, "-o", out / "r.bvh", "--fps", "30", "--size", "640x480")
+    _one_line_error(code, err)
+    assert "bad.csv:2" in err
+    _no_outputs(out)
+
+
+def test_unmappable_skeleton_is_one_line_error_and_no_output(cli, capture_dir, tmp_path):
+    skeleton = require(SHARED_BVH / "fairmotion_writer" / "sinusoidal.bvh")
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--skeleton", skeleton)
+    _one_line_error(code, err)
+    _no_outputs(tmp_path)
+
+
+def test_track_without_keypoints_is_one_line_error_and_no_output(cli, tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    rows = ["frame,keypoint,x,y,score"] + [f"{t},nose,,," for t in range(10)]
+    (folder / "empty.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    code, _, err = cli(
+        "fit", folder / "empty.csv", "-o", out / "r.bvh", "--fps", "30", "--size", "640x480", "--layout", "coco17"
+    )
+    _one_line_error(code, err)
+    _no_outputs(out)
+
+
+def test_ctrl_c_during_the_fit_exits_130_and_writes_nothing(cli, capture_dir, tmp_path, monkeypatch):
+    import solver
+
+    def interrupted(track, *args, progress=None, **kwargs):
+        progress(5)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(solver, "fit", interrupted)
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh")
+    assert code == 130
+    assert err.strip().splitlines()[-1] == "monocap: error: interrupted; no output was written"
+    _no_outputs(tmp_path)

@@ -1,0 +1,157 @@
+"""The solver: objective gradients against finite differences, a clean round trip, the output skeleton, errors.
+
+One short synthetic capture (the built-in walk, 50 frames at 30 fps, azimuth 45, no noise, camera known) is made
+and fitted once per module: the JAX compilation is the cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SHARED_BVH, require
+
+import bvh
+import solver
+import synthetic
+
+CLEAN_GOAL_MM = 10.0
+
+
+@pytest.fixture(scope="module")
+def capture() -> synthetic.SyntheticCapture:
+    motion = synthetic.builtin_motion("walk", duration=50 / 30.0, fps=30.0)
+    return synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+
+
+@pytest.fixture(scope="module")
+def fitted(capture: synthetic.SyntheticCapture) -> solver.FitResult:
+    return solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+
+
+# --- gradients --------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def objective_parts(capture: synthetic.SyntheticCapture):
+    """A float64 objective of frame 10, its frame data, and the true pose there as unknowns ``[dim]``."""
+    import jax
+    import jax.numpy as jnp
+
+    from bvh.rotations import matrix_to_axis_angle
+    from solver.objective import FrameData, Objective, camera_arrays
+
+    with jax.enable_x64(True):
+        skeleton = capture.motion.skeleton
+        model = solver.build_model(skeleton, capture.layout)
+        obj = Objective(model, solver.FitConfig(), dtype=jnp.float64)
+        frame = capture.motion.slice(10, 11)
+        pos, rot = frame.world_transforms()
+        local = frame.local_rotations()[0]
+        x_true = np.zeros(obj.dim)
+        x_true[:3] = pos[0, model.root]
+        x_true[6:] = matrix_to_axis_angle(local[model.free]).reshape(-1)
+        rng = np.random.default_rng(3)
+        n = model.kp_index.size
+        data = FrameData(
+            xy=jnp.asarray(capture.clean.xy[10, model.kp_index] + rng.normal(0.0, 3.0, (n, 2))),
+            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            anchor=jnp.asarray(rot[0, model.root]),
+            target=jnp.asarray(x_true + rng.normal(0.0, 0.05, obj.dim)),
+            pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
+        )
+        cam = camera_arrays(capture.camera, dtype=np.float64)
+
+        def cost(x):
+            r = obj.residuals(x, (data, cam))
+            return jnp.sum(r * r)
+
+        return jax.jit(cost), jax.jit(jax.grad(cost)), x_true
+
+
+def _central_differences(cost, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    out = np.zeros_like(x)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        out[i] = (float(cost(x + e)) - float(cost(x - e))) / (2 * h)
+    return out
+
+
+@pytest.mark.parametrize("where", ["rest", "near_rest", "random"])
+def test_objective_gradient_matches_finite_differences(objective_parts, where: str) -> None:
+    import jax
+
+    cost, grad, x_true = objective_parts
+    rng = np.random.default_rng({"rest": 0, "near_rest": 1, "random": 2}[where])
+    x = x_true.copy()
+    if where == "rest":
+        x[3:] = 0.0  # every rotation exactly zero: the axis-angle map's singular point
+    elif where == "near_rest":
+        x[3:] = rng.normal(0.0, 1e-5, x.size - 3)
+    else:
+        x[:3] += rng.normal(0.0, 0.05, 3)
+        x[3:] = rng.normal(0.0, 0.4, x.size - 3)
+    with jax.enable_x64(True):
+        g = np.asarray(grad(x))
+        fd = _central_differences(cost, x)
+    assert np.all(np.isfinite(g))
+    scale = max(np.abs(fd).max(), 1.0)
+    np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-5 * scale)
+
+
+# --- the round trip ---------------------------------------------------------------------------------------------
+def test_clean_round_trip_meets_the_clean_goal(capture: synthetic.SyntheticCapture, fitted: solver.FitResult) -> None:
+    pred = synthetic.keypoint_positions(fitted.motion, capture.joint_map)
+    error_mm = 1000.0 * synthetic.mpjpe(pred, capture.points_world)  # the default skeleton is in metres
+    assert error_mm <= CLEAN_GOAL_MM, f"clean walk round trip MPJPE {error_mm:.1f} mm > goal {CLEAN_GOAL_MM} mm"
+
+
+def test_fit_keeps_exactly_the_given_skeleton(capture: synthetic.SyntheticCapture, fitted: solver.FitResult) -> None:
+    given, out = capture.motion.skeleton, fitted.motion.skeleton
+    assert out.names == given.names
+    assert out.parents == given.parents
+    assert out.channels == given.channels
+    np.testing.assert_array_equal(out.offsets, given.offsets)
+    assert [(s.parent, tuple(s.offset)) for s in out.end_sites] == [
+        (s.parent, tuple(s.offset)) for s in given.end_sites
+    ]
+    assert fitted.motion.num_frames == capture.clean.num_frames
+    assert fitted.motion.frame_time == pytest.approx(capture.motion.frame_time)
+    # and it survives the BVH text round trip
+    again = bvh.loads(bvh.dumps(fitted.motion))
+    assert again.skeleton.names == given.names and again.skeleton.channels == given.channels
+
+
+def test_euler_curves_are_continuous(fitted: solver.FitResult) -> None:
+    sk = fitted.motion.skeleton
+    cols = [c for group in sk.rotation_columns for c in group]
+    jumps = np.abs(np.diff(fitted.motion.values[:, cols], axis=0))
+    assert jumps.max() <= 90.0, f"an Euler channel jumps {jumps.max():.1f} degrees between frames"
+
+
+def test_diagnostics_cover_every_frame(capture: synthetic.SyntheticCapture, fitted: solver.FitResult) -> None:
+    d = fitted.diagnostics
+    assert d.reprojection_px.shape == capture.clean.xy.shape[:2]
+    assert len(d.flags) == capture.clean.num_frames
+    assert d.focal_px == pytest.approx(capture.camera.fx)
+    assert not d.focal_estimated
+
+
+# --- errors -----------------------------------------------------------------------------------------------------
+def _one_line(err: pytest.ExceptionInfo) -> str:
+    text = str(err.value)
+    assert text and "\n" not in text
+    return text
+
+
+def test_unmappable_skeleton_is_a_one_line_solver_error(capture: synthetic.SyntheticCapture) -> None:
+    skeleton = bvh.load(require(SHARED_BVH / "fairmotion_writer" / "sinusoidal.bvh")).skeleton
+    with pytest.raises(solver.SolverError) as err:
+        solver.fit(capture.clean, skeleton, camera=capture.camera)
+    text = _one_line(err)
+    assert any(name in text for name in skeleton.names)  # lists the skeleton's joints
+
+
+def test_track_without_keypoints_is_a_one_line_solver_error(capture: synthetic.SyntheticCapture) -> None:
+    empty = capture.clean.with_values(np.full_like(capture.clean.xy, np.nan), np.full_like(capture.clean.score, np.nan))
+    with pytest.raises(solver.SolverError) as err:
+        solver.fit(empty, capture.motion.skeleton, camera=capture.camera)
+    _one_line(err)
