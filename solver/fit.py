@@ -158,33 +158,37 @@ def _interpolate_rotations(keys: np.ndarray, r_keys: np.ndarray, frames: np.ndar
     return quaternion_to_matrix(qi)
 
 
-def _batched(fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, pull: np.ndarray,
-             cam: Any, jnp: Any, batch: int) -> tuple[np.ndarray, np.ndarray]:
-    """Run a vmapped per-frame solve over all frames in fixed-size batches; returns ``(x, R_world_root)``."""
-    n = x0.shape[0]
-    out = np.zeros_like(x0)
+def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
+    """Call a vmapped ``fn(*arrays)`` over fixed-size batches of frames (the last padded, so one compilation);
+    returns its outputs for every frame, as float64 numpy arrays."""
+    import jax.numpy as jnp
+
+    n = per_frame[0].shape[0]
+    outs: list[np.ndarray] = []
     for s in range(0, n, batch):
         idx = np.arange(s, min(s + batch, n))
         sel = np.concatenate([idx, np.full(batch - idx.size, idx[-1])])
-        xr, _, _ = fn(jnp.asarray(x0[sel], jnp.float32), jnp.asarray(anchors[sel], jnp.float32),
-                      jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), jnp.asarray(pull), cam)
-        out[idx] = np.asarray(xr)[: idx.size]
-    r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(out[:, 3:6]), anchors)
-    out[:, 3:6] = 0.0
-    return out, r
+        res = fn(*[jnp.asarray(a[sel], jnp.float32) for a in per_frame])
+        res = res if isinstance(res, tuple) else (res,)
+        if not outs:
+            outs = [np.zeros((n, *np.shape(r)[1:])) for r in res]
+        for o, r in zip(outs, res, strict=True):
+            o[idx] = np.asarray(r)[: idx.size]
+    return outs
 
 
-def _batched_cost(fn: Any, x: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any, jnp: Any,
-                  batch: int) -> np.ndarray:
-    n = x.shape[0]
-    out = np.zeros(n)
-    for s in range(0, n, batch):
-        idx = np.arange(s, min(s + batch, n))
-        sel = np.concatenate([idx, np.full(batch - idx.size, idx[-1])])
-        c = fn(jnp.asarray(x[sel], jnp.float32), jnp.asarray(anchors[sel], jnp.float32),
-               jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), cam)
-        out[idx] = np.asarray(c)[: idx.size]
-    return out
+def _solve_frames(
+    fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, pull: np.ndarray, cam: Any, batch: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame solves from ``x0`` with root increments on ``anchors``; returns ``(x, R_world_root)`` with the
+    increment folded into the rotation."""
+    import jax.numpy as jnp
+
+    pull_j = jnp.asarray(pull, jnp.float32)
+    x = _in_batches(lambda a, b, c, d: fn(a, b, c, d, pull_j, cam), [x0, anchors, xy, w], batch)[0]
+    r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
+    x[:, 3:6] = 0.0
+    return x, r
 
 
 def _butter(x: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
@@ -235,7 +239,7 @@ def fit(
     enable_compilation_cache()
     import jax.numpy as jnp
 
-    from .objective import FrameData, Objective, camera_arrays
+    from .objective import Objective, camera_arrays
     from .solve import REFINE_BATCH, solves_for
 
     timings: dict[str, float] = {}
@@ -246,7 +250,11 @@ def fit(
     model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg)
     n_frames = track.num_frames
     cleaned = clean_track(
-        track.xy, track.score, track.layout, min_score=config.min_score, fix_swaps=config.fix_swaps,
+        track.xy,
+        track.score,
+        track.layout,
+        min_score=config.min_score,
+        fix_swaps=config.fix_swaps,
         outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
     )
     kp = model.kp_index
@@ -278,8 +286,12 @@ def fit(
         camera = replace(base, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
     obj = Objective(model, config)
     key = (
-        target_skeleton.names, target_skeleton.offsets.tobytes(), target_skeleton.channels, track.layout.name,
-        repr(model.joint_map.to_json()), config,
+        target_skeleton.names,
+        target_skeleton.offsets.tobytes(),
+        target_skeleton.channels,
+        track.layout.name,
+        repr(model.joint_map.to_json()),
+        config,
     )
     solves = solves_for(obj, key)
     dim = obj.dim
@@ -307,7 +319,9 @@ def fit(
         xs, costs = solves.multistart_batch(
             jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
             jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
-            jnp.asarray(xy[keys[sel]], jnp.float32), jnp.asarray(w[keys[sel]], jnp.float32), cam,
+            jnp.asarray(xy[keys[sel]], jnp.float32),
+            jnp.asarray(w[keys[sel]], jnp.float32),
+            cam,
         )
         xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
         for n, i in enumerate(idx):
@@ -327,7 +341,7 @@ def fit(
     x_init[:, 6:] = model.prior_mean.reshape(-1)
     w_track = np.where(usable[:, None], w, 0.0)
     zero_pull = np.zeros(dim, dtype=np.float32)
-    x_ind, r_ind = _batched(solves.independent, x_init, r_interp, xy, w_track, zero_pull, cam, jnp, REFINE_BATCH)
+    x_ind, r_ind = _solve_frames(solves.independent, x_init, r_interp, xy, w_track, zero_pull, cam, REFINE_BATCH)
     timings["independent"] = time.perf_counter() - t1
 
     # --- tracking, forward from the first keyframe and backward from it ---------------------------------------
@@ -348,8 +362,12 @@ def fit(
             sel = np.concatenate([idx, np.full(pad, idx[-1])])
             active = np.concatenate([np.ones(idx.size, bool), np.zeros(pad, bool)])
             carry, (xc, rc, _, _) = solves.track(
-                carry, jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w_track[sel], jnp.float32),
-                jnp.asarray(active), cam, jnp.asarray(vel),
+                carry,
+                jnp.asarray(xy[sel], jnp.float32),
+                jnp.asarray(w_track[sel], jnp.float32),
+                jnp.asarray(active),
+                cam,
+                jnp.asarray(vel),
             )
             x_all[idx] = np.asarray(xc)[: idx.size]
             r_all[idx] = np.asarray(rc)[: idx.size]
@@ -360,9 +378,12 @@ def fit(
     if start > 0:
         run(np.arange(start - 1, -1, -1))
     x_all[:, 3:6] = 0.0
+
     # per frame, keep whichever of the tracked and the independent solution explains the frame better
-    c_trk = _batched_cost(solves.costs, x_all, r_all, xy, w_track, cam, jnp, REFINE_BATCH)
-    c_ind = _batched_cost(solves.costs, x_ind, r_ind, xy, w_track, cam, jnp, REFINE_BATCH)
+    def cost(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w_track], REFINE_BATCH)[0]
+
+    c_trk, c_ind = cost(x_all, r_all), cost(x_ind, r_ind)
     take = c_ind < c_trk
     x_all[take], r_all[take] = x_ind[take], r_ind[take]
     timings["tracking"] = time.perf_counter() - t1
@@ -378,18 +399,9 @@ def fit(
         r_s = _smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
         target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
         pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
-        x_ref = np.zeros_like(target)
-        for s in range(0, n_frames, REFINE_BATCH):
-            idx = np.arange(s, min(s + REFINE_BATCH, n_frames))
-            sel = np.concatenate([idx, np.full(REFINE_BATCH - idx.size, idx[-1])])
-            xr, _, _ = solves.refine(
-                jnp.asarray(target[sel], jnp.float32), jnp.asarray(r_s[sel], jnp.float32),
-                jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w_track[sel], jnp.float32), jnp.asarray(pull), cam,
-            )
-            x_ref[idx] = np.asarray(xr)[: idx.size]
-            if progress:
-                progress(int(idx.size))
-        r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x_ref[:, 3:6]), r_s)
+        x_ref, r_root = _solve_frames(solves.refine, target, r_s, xy, w_track, pull, cam, REFINE_BATCH)
+        if progress:
+            progress(n_frames)
         trans, delta = x_ref[:, :3], x_ref[:, 6:]
     else:
         r_root = r_all
@@ -460,8 +472,10 @@ def _level_and_floor(
         return names.index(d[key].joint)
 
     up_vec = (
-        pos[:, joint("left_shoulder")] + pos[:, joint("right_shoulder")]
-        - pos[:, joint("left_hip")] - pos[:, joint("right_hip")]
+        pos[:, joint("left_shoulder")]
+        + pos[:, joint("right_shoulder")]
+        - pos[:, joint("left_hip")]
+        - pos[:, joint("right_hip")]
     )
     up = np.mean(up_vec / np.linalg.norm(up_vec, axis=1, keepdims=True), axis=0)
     up /= np.linalg.norm(up)

@@ -20,8 +20,16 @@ SAMPLES = 16
 FOV_GRID_DEG = np.geomspace(25.0, 110.0, 11)
 
 
-def _cost_for(solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray,
-              frames: np.ndarray, dim: int) -> float:
+def _cost_for(
+    solves: Any,
+    model: Any,
+    camera: Camera,
+    xy: np.ndarray,
+    w: np.ndarray,
+    torso_xy: np.ndarray,
+    frames: np.ndarray,
+    dim: int,
+) -> float:
     """Summed best-start cost of the sample ``frames`` (one batched solve of `SAMPLES` frames)."""
     import jax.numpy as jnp
 
@@ -33,13 +41,23 @@ def _cost_for(solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.nda
     _, costs = solves.multistart_batch(
         jnp.asarray(np.stack([s[0] for s in starts]), jnp.float32),
         jnp.asarray(np.stack([s[1] for s in starts]), jnp.float32),
-        jnp.asarray(xy[sel], jnp.float32), jnp.asarray(w[sel], jnp.float32), camera_arrays(camera),
+        jnp.asarray(xy[sel], jnp.float32),
+        jnp.asarray(w[sel], jnp.float32),
+        camera_arrays(camera),
     )
     return float(np.sum(np.min(np.asarray(costs), axis=1)[: frames.size]))
 
 
-def estimate_focal(solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray,
-                   torso_ok: np.ndarray, dim: int) -> Camera:
+def estimate_focal(
+    solves: Any,
+    model: Any,
+    camera: Camera,
+    xy: np.ndarray,
+    w: np.ndarray,
+    torso_xy: np.ndarray,
+    torso_ok: np.ndarray,
+    dim: int,
+) -> Camera:
     """The camera with its focal length (fx = fy) estimated; principal point at the image centre.
 
     Args: ``xy [frames, n, 2]`` and ``w [frames, n]`` the mapped keypoints; ``torso_xy [frames, 4, 2]`` the

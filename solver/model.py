@@ -190,7 +190,7 @@ def build_model(
             angle = np.arctan2(np.linalg.norm(axis), float(bone @ target))
             mean[slot_of[j]] = rot[j].T @ (_unit(axis) * angle)
     limits: list[tuple[int, np.ndarray, float, float]] = []
-    for n, j in enumerate(free):
+    for n in range(free.size):
         if hinge_slot[n] >= 0:
             limits.append((n, hinge_axes[hinge_slot[n]], 0.0, np.deg2rad(max_flexion_deg)))
     for side, sign in (("left", 1.0), ("right", -1.0)):

@@ -1,8 +1,8 @@
 """The compiled solves: multi-start initialisation, frame-to-frame tracking and batched refinement.
 
 Every solve is optimistix's Levenberg-Marquardt with the damped normal equations solved by Cholesky
-(``lx.Normal(lx.Cholesky())`` on the small dense per-frame system: measured faster here than QR, and the damping keeps it
-positive definite). Jacobians are forward mode (about 50 unknowns, about 90 residuals). ``throw=False``
+(``lx.Normal(lx.Cholesky())`` on the small dense per-frame system: measured faster here than QR, and the damping
+keeps it positive definite). Jacobians are forward mode (about 50 unknowns, about 90 residuals). ``throw=False``
 everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing the batch.
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
@@ -61,8 +61,9 @@ class Solves:
         self.track = jax.jit(partial(self._track, steps=cfg.tracking_steps))
         self.refine = jax.jit(partial(self._refine, steps=cfg.refine_steps))
         self.independent = jax.jit(partial(self._refine, steps=cfg.init_steps // 2))
-        self.multistart_batch = jax.jit(jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2),
-                                                 in_axes=(0, 0, 0, 0, None)))
+        self.multistart_batch = jax.jit(
+            jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2), in_axes=(0, 0, 0, 0, None))
+        )
         self.costs = jax.jit(jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
 
     def _multistart_frame(self, x0s: Any, anchors: Any, xy: Any, w: Any, cam: CameraArrays, *, steps: int) -> Any:

@@ -12,19 +12,9 @@ import typer
 import bvh
 
 from ..errors import MonocapError
+from ..options import parse_size
 from ..outputs import check_not_input
 from ..progress import progress_bar
-
-
-def _size(text: str) -> tuple[int, int]:
-    parts = text.lower().split("x")
-    try:
-        w, h = (int(p) for p in parts)
-    except ValueError:
-        w = h = 0
-    if len(parts) != 2 or w < 16 or h < 16:
-        raise MonocapError(f"--size must be WIDTHxHEIGHT in pixels, at least 16x16 (e.g. 1280x720), got {text!r}")
-    return w, h
 
 
 def _source_motion(
@@ -104,7 +94,7 @@ def register(app: typer.Typer) -> None:
             raise MonocapError("no output folder: pass -o DIR")
         if frames is not None and frames < 1:
             raise MonocapError(f"--frames must be at least 1, got {frames}")
-        width, height_px = _size(size)
+        width, height_px = parse_size(size)
         lay = get_layout(layout)
         config = synthetic.NoiseConfig(
             pixel_sigma=noise,
