@@ -40,6 +40,7 @@ class FitConfig:
         smooth_cutoff_hz: refinement: cutoff of the zero-phase Butterworth low-pass applied to the trajectory;
             0 disables the refinement.
         smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
+        final_smoothing: low-pass the refined trajectory once more (same cutoff), so the output carries no jitter.
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
@@ -60,6 +61,7 @@ class FitConfig:
     velocity_weight: float = 8.0
     smooth_cutoff_hz: float = 6.0
     smooth_weight: float = 100.0
+    final_smoothing: bool = True
     tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40

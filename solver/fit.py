@@ -403,6 +403,10 @@ def fit(
         if progress:
             progress(n_frames)
         trans, delta = x_ref[:, :3], x_ref[:, 6:]
+        if config.final_smoothing:  # what the refinement let through of the noise, removed without lag
+            trans = _butter(trans, fps, config.smooth_cutoff_hz)
+            delta = _butter(delta, fps, config.smooth_cutoff_hz)
+            r_root = _smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
     else:
         r_root = r_all
         if progress:

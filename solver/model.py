@@ -160,6 +160,8 @@ def build_model(
         if j in hinge_joints:
             hinge_slot[n] = len(hinge_axes)
             hinge_axes.append(hinge_joints[j])
+            # flexion is what keypoints see best (the hinge term holds the rest): a light prior along the axis
+            prior[n] = 1.0 - 0.8 * hinge_joints[j] ** 2
         elif any(s in name for s in _STIFF) and not name.endswith(("arm", "uparm")):
             prior[n] = 3.0
         # twist about the joint's own distal bone is not observed by keypoints: hold it
