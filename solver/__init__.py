@@ -6,8 +6,8 @@ fit runs. Units: the skeleton's; angles in radians inside, degrees in the writte
 """
 
 from .config import FitConfig as FitConfig
+from .diagnostics import FitDiagnostics as FitDiagnostics
 from .errors import SolverError as SolverError
-from .fit import FitDiagnostics as FitDiagnostics
 from .fit import FitResult as FitResult
 from .fit import fit as fit
 from .model import BodyModel as BodyModel

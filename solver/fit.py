@@ -16,71 +16,28 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 import bvh
-from bvh.rotations import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_matrix
+from bvh.rotations import axis_angle_to_matrix
 from capture import Camera, JointMap, Track2D
 
 from .config import FitConfig
+from .diagnostics import FitDiagnostics
 from .errors import SolverError
 from .model import BodyModel, build_model
 from .preprocess import clean_track
+from .smoothing import butter, interpolate_rotations, smooth_rotations
+from .world import level_and_floor
 
 Progress = Callable[[int], None]
 KEY_STEP = 6  # keyframes for the multi-start facing search: every KEY_STEP-th usable frame
 KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
-
-
-@dataclass(frozen=True)
-class FitDiagnostics:
-    """What the fit saw and did, per frame and keypoint.
-
-    Attributes:
-        keypoints: layout keypoint names ``[keypoints]``.
-        reprojection_px: reprojection error of each mapped keypoint ``[frames, keypoints]`` (NaN: unmapped/missing).
-        weight: weight used ``[frames, keypoints]``.
-        flags: per frame, a tuple of flag names: ``swap_fixed``, ``limb_swap_fixed``, ``bridged`` (too few
-            keypoints: filled from the neighbours), ``poor_fit`` (reprojection error far above the sequence's).
-        focal_px: focal length used; focal_estimated: True when it was estimated from the track.
-        rmse_px: RMS reprojection error over weighted keypoints.
-        timings: seconds per stage.
-    """
-
-    keypoints: tuple[str, ...]
-    reprojection_px: np.ndarray
-    weight: np.ndarray
-    flags: tuple[tuple[str, ...], ...]
-    focal_px: float
-    focal_estimated: bool
-    rmse_px: float
-    timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def flagged_share(self) -> float:
-        """Share of frames with at least one flag."""
-        return float(np.mean([bool(f) for f in self.flags])) if self.flags else 0.0
-
-    def to_json(self) -> dict[str, Any]:
-        def clean(a: np.ndarray) -> list[list[float | None]]:
-            return [[None if not np.isfinite(v) else round(float(v), 3) for v in row] for row in a]
-
-        return {
-            "keypoints": list(self.keypoints),
-            "rmse_px": self.rmse_px,
-            "focal_px": self.focal_px,
-            "focal_estimated": self.focal_estimated,
-            "flagged_share": self.flagged_share,
-            "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
-            "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
-            "reprojection_px": clean(self.reprojection_px),
-            "weight": clean(self.weight),
-        }
 
 
 @dataclass(frozen=True)
@@ -93,7 +50,8 @@ class FitResult:
     joint_map: JointMap
 
 
-def _stature(skeleton: bvh.Skeleton) -> float:
+def _stature(skeleton: bvh.Skeleton) -> tuple[float, float]:
+    """(height in skeleton units, metres per unit) of the rest pose."""
     rest = bvh.Motion(skeleton, 1.0, np.zeros((1, skeleton.num_channels)))
     guess = bvh.guess_units(rest)
     return guess.height, guess.metres_per_unit
@@ -148,16 +106,6 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
     return x0s, anchors
 
 
-def _interpolate_rotations(keys: np.ndarray, r_keys: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """Rotations at ``frames`` from rotations at ``keys`` (normalised linear quaternion interpolation)."""
-    q = matrix_to_quaternion(r_keys)
-    for i in range(1, q.shape[0]):
-        if q[i] @ q[i - 1] < 0:
-            q[i] = -q[i]
-    qi = np.stack([np.interp(frames, keys, q[:, c]) for c in range(4)], axis=1)
-    return quaternion_to_matrix(qi)
-
-
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
     """Call a vmapped ``fn(*arrays)`` over fixed-size batches of frames (the last padded, so one compilation);
     returns its outputs for every frame, as float64 numpy arrays."""
@@ -189,25 +137,6 @@ def _solve_frames(
     r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     x[:, 3:6] = 0.0
     return x, r
-
-
-def _butter(x: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
-    """Zero-phase 2nd-order Butterworth low-pass along axis 0 (filtfilt: 4th order in effect, no lag)."""
-    from scipy.signal import butter, filtfilt
-
-    if cutoff <= 0 or cutoff >= 0.45 * fps or x.shape[0] < 10:
-        return x
-    b, a = butter(2, cutoff / (0.5 * fps))
-    return filtfilt(b, a, x, axis=0, padlen=min(x.shape[0] - 1, 3 * max(len(a), len(b))))
-
-
-def _smooth_rotations(r: np.ndarray, fps: float, cutoff: float) -> np.ndarray:
-    q = matrix_to_quaternion(r)
-    for t in range(1, q.shape[0]):  # sign continuity
-        if q[t] @ q[t - 1] < 0:
-            q[t] = -q[t]
-    q = _butter(q, fps, cutoff)
-    return quaternion_to_matrix(q)
 
 
 def fit(
@@ -334,7 +263,7 @@ def fit(
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------
     t1 = time.perf_counter()
     frames_all = np.arange(n_frames)
-    r_interp = _interpolate_rotations(keys, r_keys, frames_all)
+    r_interp = interpolate_rotations(keys, r_keys, frames_all)
     t_interp = np.stack([np.interp(frames_all, keys, x_keys[:, i]) for i in range(3)], axis=1)
     x_init = np.zeros((n_frames, dim))
     x_init[:, :3] = t_interp
@@ -394,9 +323,9 @@ def fit(
     trans = x_all[:, :3]
     delta = x_all[:, 6:]
     if config.smooth_cutoff_hz > 0 and n_frames >= 10:
-        trans_s = _butter(trans, fps, config.smooth_cutoff_hz)
-        delta_s = _butter(delta, fps, config.smooth_cutoff_hz)
-        r_s = _smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
+        trans_s = butter(trans, fps, config.smooth_cutoff_hz)
+        delta_s = butter(delta, fps, config.smooth_cutoff_hz)
+        r_s = smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
         target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
         pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
         x_ref, r_root = _solve_frames(solves.refine, target, r_s, xy, w_track, pull, cam, REFINE_BATCH)
@@ -404,9 +333,9 @@ def fit(
             progress(n_frames)
         trans, delta = x_ref[:, :3], x_ref[:, 6:]
         if config.final_smoothing:  # what the refinement let through of the noise, removed without lag
-            trans = _butter(trans, fps, config.smooth_cutoff_hz)
-            delta = _butter(delta, fps, config.smooth_cutoff_hz)
-            r_root = _smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
+            trans = butter(trans, fps, config.smooth_cutoff_hz)
+            delta = butter(delta, fps, config.smooth_cutoff_hz)
+            r_root = smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
     else:
         r_root = r_all
         if progress:
@@ -436,7 +365,7 @@ def fit(
 
     # --- world frame: Y up, floor at y = 0 -----------------------------------------------------------------------
     if not extrinsics_known:
-        pos, rot, local, camera = _level_and_floor(model, pos, rot, local, camera)
+        pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera)
         trans = pos[:, model.root]
     motion = bvh.Motion.from_rotations(target_skeleton, trans, local, 1.0 / fps)
     flags = []
@@ -463,56 +392,3 @@ def fit(
         timings=timings,
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)
-
-
-def _level_and_floor(
-    model: BodyModel, pos: np.ndarray, rot: np.ndarray, local: np.ndarray, camera: Camera
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, Camera]:
-    """Rotate the provisional world so the body's mean up is +Y and shift so the lowest foot points are at y=0."""
-    d = model.joint_map.as_dict()
-    names = list(model.skeleton.names)
-
-    def joint(key: str) -> int:
-        return names.index(d[key].joint)
-
-    up_vec = (
-        pos[:, joint("left_shoulder")]
-        + pos[:, joint("right_shoulder")]
-        - pos[:, joint("left_hip")]
-        - pos[:, joint("right_hip")]
-    )
-    up = np.mean(up_vec / np.linalg.norm(up_vec, axis=1, keepdims=True), axis=0)
-    up /= np.linalg.norm(up)
-    target = np.array([0.0, 1.0, 0.0])
-    axis = np.cross(up, target)
-    s, c = np.linalg.norm(axis), float(up @ target)
-    level = np.eye(3) if s < 1e-9 else np.asarray(axis_angle_to_matrix(axis / s * np.arctan2(s, c)))
-    pos = pos @ level.T
-    rot = np.einsum("ij,fkjl->fkil", level, rot)
-    local = local.copy()
-    local[:, model.root] = np.einsum("ij,fjl->fil", level, local[:, model.root])
-    feet = [joint(k) for k in ("left_ankle", "right_ankle")]
-    sk = model.skeleton
-    sites = [s for s in sk.end_sites if s.parent in _descendants(sk, feet)]
-    points = [pos[:, feet, 1]]
-    if sites:
-        site_world = bvh.transform_points(pos, rot, [s.parent for s in sites], np.stack([s.offset for s in sites]))
-        points.append(site_world[..., 1])
-    low = np.min(np.concatenate(points, axis=1), axis=1)
-    rest_pos, _ = bvh.forward_kinematics(sk.parents, np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)), sk.offsets)
-    rest_height = float(rest_pos[:, 1].max() - rest_pos[:, 1].min()) if model.rest_up[1] > 0.9 else 1.0
-    sole = 0.012 * rest_height
-    floor = float(np.percentile(low, 10)) - sole
-    shift = np.array([0.0, -floor, 0.0])
-    pos = pos + shift
-    new_R = camera.R_cam_world @ level.T
-    new_t = camera.t_cam_world - new_R @ shift
-    return pos, rot, local, replace(camera, R_cam_world=new_R, t_cam_world=new_t)
-
-
-def _descendants(skeleton: bvh.Skeleton, joints: list[int]) -> set[int]:
-    out = set(joints)
-    for j, p in enumerate(skeleton.parents):
-        if p in out:
-            out.add(j)
-    return out

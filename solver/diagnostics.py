@@ -1,0 +1,54 @@
+"""`FitDiagnostics`: what the fit saw and did, per frame and keypoint (pixels; flags by name)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FitDiagnostics:
+    """What the fit saw and did, per frame and keypoint.
+
+    Attributes:
+        keypoints: layout keypoint names ``[keypoints]``.
+        reprojection_px: reprojection error of each mapped keypoint ``[frames, keypoints]`` (NaN: unmapped/missing).
+        weight: weight used ``[frames, keypoints]``.
+        flags: per frame, a tuple of flag names: ``swap_fixed``, ``limb_swap_fixed``, ``bridged`` (too few
+            keypoints: filled from the neighbours), ``poor_fit`` (reprojection error far above the sequence's).
+        focal_px: focal length used; focal_estimated: True when it was estimated from the track.
+        rmse_px: RMS reprojection error over weighted keypoints.
+        timings: seconds per stage.
+    """
+
+    keypoints: tuple[str, ...]
+    reprojection_px: np.ndarray
+    weight: np.ndarray
+    flags: tuple[tuple[str, ...], ...]
+    focal_px: float
+    focal_estimated: bool
+    rmse_px: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def flagged_share(self) -> float:
+        """Share of frames with at least one flag."""
+        return float(np.mean([bool(f) for f in self.flags])) if self.flags else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        def clean(a: np.ndarray) -> list[list[float | None]]:
+            return [[None if not np.isfinite(v) else round(float(v), 3) for v in row] for row in a]
+
+        return {
+            "keypoints": list(self.keypoints),
+            "rmse_px": self.rmse_px,
+            "focal_px": self.focal_px,
+            "focal_estimated": self.focal_estimated,
+            "flagged_share": self.flagged_share,
+            "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
+            "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
+            "reprojection_px": clean(self.reprojection_px),
+            "weight": clean(self.weight),
+        }
