@@ -70,21 +70,14 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
     import solver
     from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
     from solver.objective import FrameData, Objective, camera_arrays
-    from solver.preprocess import clean_track
+    from solver.preprocess import clean_for_fit
 
     config = solver.FitConfig()
     track, truth = cap.noisy.slice(0, frames), cap.motion.slice(0, frames)
     skeleton = truth.skeleton
     model = solver.build_model(skeleton, track.layout)
     obj = Objective(model, config)
-    cleaned = clean_track(
-        track.xy,
-        track.score,
-        track.layout,
-        min_score=config.min_score,
-        fix_swaps=config.fix_swaps,
-        outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
-    )
+    cleaned = clean_for_fit(track, config)
     xy = np.nan_to_num(cleaned.xy[:, model.kp_index]).astype(np.float32)
     w = cleaned.weight[:, model.kp_index].astype(np.float32)
     cam = camera_arrays(cap.camera)

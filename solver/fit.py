@@ -29,7 +29,7 @@ from .config import FitConfig
 from .diagnostics import FitDiagnostics
 from .errors import SolverError
 from .model import BodyModel, build_model
-from .preprocess import clean_track
+from .preprocess import clean_for_fit
 from .smoothing import butter, interpolate_rotations, smooth_rotations
 from .world import level_and_floor
 
@@ -178,14 +178,7 @@ def fit(
     target_skeleton = _prepare_skeleton(skeleton, config)
     model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg)
     n_frames = track.num_frames
-    cleaned = clean_track(
-        track.xy,
-        track.score,
-        track.layout,
-        min_score=config.min_score,
-        fix_swaps=config.fix_swaps,
-        outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
-    )
+    cleaned = clean_for_fit(track, config)
     kp = model.kp_index
     fit_xy = cleaned.xy
     if config.prefilter_hz > 0 and track.fps > 2.5 * config.prefilter_hz and n_frames >= 16:

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from capture import Layout
+from capture import Layout, Track2D
+
+from .config import FitConfig
 
 LIMBS = {
     "left_arm": ("left_shoulder", "left_elbow", "left_wrist"),
@@ -121,6 +123,19 @@ def clean_track(
         xy[outliers] = np.nan
         weight[outliers] = 0.0
     return Cleaned(xy, weight, swapped, limb_swapped, outliers)
+
+
+def clean_for_fit(track: Track2D, config: FitConfig) -> Cleaned:
+    """`clean_track` with the fit's settings: `FitConfig` score threshold and swap fixing, and an outlier distance
+    of 4% of the image's larger side (at least 25 px)."""
+    return clean_track(
+        track.xy,
+        track.score,
+        track.layout,
+        min_score=config.min_score,
+        fix_swaps=config.fix_swaps,
+        outlier_px=max(25.0, 0.04 * max(track.width, track.height)),
+    )
 
 
 class _quiet:
