@@ -96,6 +96,9 @@ def _inliers(cap: synthetic.SyntheticCapture) -> np.ndarray:
 def run_case(cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same_map: bool = False) -> dict[str, Any]:
     """Fit ``cap.noisy`` on the truth's own skeleton and measure the result against the truth.
 
+    The fit is given the truth file's content as its skeleton file (as ``monocap fit --skeleton truth.bvh`` does),
+    so a skeleton with a degenerate rest pose gets the same reference pose as the capture's joint map.
+
     With ``camera_known`` the capture's camera is given to the fit (MPJPE with no alignment at all); without it the
     focal length and world frame are estimated, and the MPJPE is reported after one rigid alignment of the whole
     sequence (``mpjpe_rigid``) beside the unaligned figure. ``same_map`` gives the fit the capture's own joint map
@@ -105,7 +108,7 @@ def run_case(cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same
 
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
-    res = solver.fit(cap.noisy, cap.motion.skeleton, camera, cap.joint_map if same_map else None)
+    res = solver.fit(cap.noisy, cap.motion, camera, cap.joint_map if same_map else None)
     seconds = time.perf_counter() - t0
     scale = mm_per_unit(cap.motion)
     truth = cap.points_world * scale  # [F, K, 3] mm, NaN where unmapped

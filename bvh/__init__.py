@@ -15,6 +15,8 @@ from .kinematics import transform_points as transform_points
 from .motion import Motion as Motion
 from .motion import local_rotations_from_values as local_rotations_from_values
 from .motion import local_translations_from_values as local_translations_from_values
+from .motion import reference_rotations as reference_rotations
+from .motion import rest_pose_spreads as rest_pose_spreads
 from .parser import BVHWarning as BVHWarning
 from .parser import load as load
 from .parser import loads as loads

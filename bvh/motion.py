@@ -71,6 +71,61 @@ def _xp_of(x: Any) -> Any:
     return namespace(x)
 
 
+REST_SPREAD_MIN = 0.2  # the root must lie at least this share of the figure's extent from either end
+
+
+def rest_pose_spreads(skeleton: Skeleton) -> bool:
+    """Whether the rest pose (all rotations zero) looks like a figure posed about its root.
+
+    A standing or T-posed character has limbs on both sides of its root along its longest extent (feet below,
+    head above); a skeleton whose OFFSETs all point one way (some exporters, e.g. Rokoko, keep the whole pose in
+    the rotations) has its pelvis at one end. True when, along the axis of largest extent of the positions of the
+    pelvis (the first joint with three or more children) and its descendants, the pelvis lies at least
+    `REST_SPREAD_MIN` of that extent from both ends.
+    """
+    pos = skeleton.rest_positions()
+    children = skeleton.children
+    # the body's centre: the first joint where three or more chains branch (the pelvis), else the first root; a
+    # floor-level root above it (joint_Root -> Hips) is left out
+    centre = next((j for j in range(skeleton.num_joints) if len(children[j]) >= 3), skeleton.roots[0])
+    body = [j for j in range(skeleton.num_joints) if _descends(skeleton.parents, j, centre)]
+    if len(body) < 3:
+        return True
+    pts = pos[body]
+    axis = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][0]
+    along = pts @ axis
+    lo, hi = float(along.min()), float(along.max())
+    if hi - lo < 1e-9:
+        return True
+    r = (float(pos[centre] @ axis) - lo) / (hi - lo)
+    return REST_SPREAD_MIN <= r <= 1.0 - REST_SPREAD_MIN
+
+
+def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:
+    while joint >= 0:
+        if joint == ancestor:
+            return True
+        joint = parents[joint]
+    return False
+
+
+def reference_rotations(motion: Motion) -> np.ndarray:
+    """Local rotations ``[joints, 3, 3]`` of the pose that stands for "neutral" on ``motion``'s skeleton.
+
+    The rest pose (identity everywhere) when it is posed about its root (`rest_pose_spreads`), or when the motion
+    has no frames; otherwise the first frame's local rotations with the roots' rotations reset to identity (so it
+    describes the body's shape, not where it faces). Solvers and joint-map rules read body directions (up, left,
+    forward, how knees bend) off this pose.
+    """
+    sk = motion.skeleton
+    eye = np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)).copy()
+    if motion.num_frames == 0 or rest_pose_spreads(sk):
+        return eye
+    local = np.array(local_rotations_from_values(sk, motion.values[:1])[0])
+    local[list(sk.roots)] = np.eye(3)
+    return local
+
+
 @dataclass(frozen=True, eq=False)
 class Motion:
     """A BVH animation.

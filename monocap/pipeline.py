@@ -84,9 +84,15 @@ class FitSetup:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
 
 
+def load_target(setup: FitSetup) -> bvh.Motion:
+    """The target skeleton file of ``setup`` as loaded (its skeleton, and frames that may give its reference pose;
+    see `bvh.reference_rotations`)."""
+    return bvh.default_motion() if setup.skeleton is None else bvh.load(setup.skeleton)
+
+
 def load_skeleton(setup: FitSetup) -> bvh.Skeleton:
     """The target skeleton of ``setup``."""
-    return bvh.default_skeleton() if setup.skeleton is None else bvh.load(setup.skeleton).skeleton
+    return load_target(setup).skeleton
 
 
 def _camera_for(setup: FitSetup, track: Track2D) -> Camera | None:
@@ -103,14 +109,17 @@ def _camera_for(setup: FitSetup, track: Track2D) -> Camera | None:
     return cam.with_image_size(track.width, track.height)
 
 
-def check_mappable(skeleton: bvh.Skeleton, setup: FitSetup, layout: Any) -> Any:
-    """The joint map of ``setup`` for ``layout`` (None: by rules), checked against ``skeleton``; SolverError if the
-    skeleton cannot be mapped (raised before any long work)."""
+def check_mappable(target: bvh.Skeleton | bvh.Motion, setup: FitSetup, layout: Any) -> Any:
+    """The joint map of ``setup`` for ``layout`` (None: by rules), checked against ``target`` (a skeleton, or a
+    skeleton file as loaded); SolverError if the skeleton cannot be mapped (raised before any long work)."""
     from capture import JointMap
     from solver import build_model
 
     joint_map = None if setup.joint_map is None else JointMap.load_toml(setup.joint_map, layout)
-    build_model(skeleton, layout, joint_map)
+    if isinstance(target, bvh.Motion):
+        build_model(target.skeleton, layout, joint_map, reference=bvh.reference_rotations(target))
+    else:
+        build_model(target, layout, joint_map)
     return joint_map
 
 
@@ -132,12 +141,12 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
 
     setup.check()
     check_usable(track, source)
-    skeleton = load_skeleton(setup)
-    joint_map = check_mappable(skeleton, setup, track.layout)
+    target = load_target(setup)
+    joint_map = check_mappable(target, setup, track.layout)
     camera = _camera_for(setup, track)
     return solver.fit(
         track,
-        skeleton,
+        target,
         camera,
         joint_map,
         solver.FitConfig(height=setup.height_m),
@@ -311,7 +320,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     _check_video_job(job)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    skeleton = load_skeleton(job.setup)
+    target = load_target(job.setup)
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
     model = load_model(
         job.model,
@@ -319,7 +328,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
         detector=None if job.detector is None else str(job.detector),
         threads=job.threads,
     )
-    check_mappable(skeleton, job.setup, model.layout)
+    check_mappable(target, job.setup, model.layout)
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     with bars("detect", reader.frame_count) as advance:

@@ -41,6 +41,10 @@ class FitConfig:
             0 disables the refinement.
         smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
         final_smoothing: low-pass the refined trajectory once more (same cutoff), so the output carries no jitter.
+        accel_scale: the whole-sequence solve (`solver.sequence`): the joint acceleration, rad/s^2 (bone lengths/s^2
+            for the root), that weighs as much as a 1-pixel reprojection error on a track with 2 px of noise (the
+            weight follows the noise level measured on the track: cleaner tracks are smoothed less); smaller is
+            smoother. 0 turns it off (the per-frame refinement toward a low-pass runs instead).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
@@ -62,6 +66,7 @@ class FitConfig:
     smooth_cutoff_hz: float = 6.0
     smooth_weight: float = 100.0
     final_smoothing: bool = True
+    accel_scale: float = 20.0
     tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40

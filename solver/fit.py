@@ -35,6 +35,7 @@ from .world import level_and_floor
 
 Progress = Callable[[int], None]
 KEY_STEP = 6  # keyframes for the multi-start facing search: every KEY_STEP-th usable frame
+REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale is set for
 KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
@@ -87,9 +88,7 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
     to_cam /= max(np.linalg.norm(to_cam), 1e-9)
     side = np.cross(up, to_cam)
     rest = np.stack([model.rest_left, model.rest_up, model.rest_forward], axis=1)
-    pos, rot = bvh.forward_kinematics(
-        model.parents, np.broadcast_to(np.eye(3), (len(model.parents), 3, 3)), model.offsets
-    )
+    pos, rot = bvh.forward_kinematics(model.parents, model.reference, model.offsets)
     kp_rest = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     names = list(model.joint_map.as_dict())
     hip_rest = 0.5 * (kp_rest[names.index("left_hip")] + kp_rest[names.index("right_hip")]) - pos[model.root]
@@ -139,9 +138,94 @@ def _solve_frames(
     return x, r
 
 
+def _noise_level(residual: np.ndarray, weight: np.ndarray, cutoff_ratio: float) -> float:
+    """Robust per-axis standard deviation (px) of white keypoint noise from what a low-pass of relative cutoff
+    ``cutoff_ratio`` (cutoff / fps) removed: ``residual [frames, keypoints, 2]``, used where ``weight > 0``."""
+    d = residual[(weight > 0) & np.all(np.isfinite(residual), axis=-1)].reshape(-1)
+    if d.size < 20:
+        return REFERENCE_NOISE_PX
+    kept = max(1.0 - 2.0 * cutoff_ratio, 0.1)  # share of white noise power above the cutoff
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(kept))
+
+
+def _sequence_solve(
+    solves: Any,
+    model: BodyModel,
+    config: FitConfig,
+    x_all: np.ndarray,
+    r_all: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+    cam: Any,
+    fps: float,
+    timings: dict[str, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`solver.sequence.solve_sequence` from the tracked trajectory; returns ``(trans, delta, R_world_root)``."""
+    from bvh.rotations import matrix_to_axis_angle
+
+    from .sequence import solve_sequence
+    from .solve import REFINE_BATCH
+
+    n = x_all.shape[0]
+    anchors = smooth_rotations(r_all, fps, config.smooth_cutoff_hz) if n >= 10 else r_all.copy()
+    x0 = x_all.copy()
+    x0[:, 3:6] = matrix_to_axis_angle(np.einsum("fij,fkj->fik", r_all, anchors))  # r_all = Exp(omega) @ anchor
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        per_frame = [x, anchors[frames], xy[frames], w[frames]]
+        r, jac = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
+        return r, jac
+
+    # accel_scale is set for REFERENCE_NOISE_PX of keypoint noise: noisier tracks are smoothed more, clean less
+    noise = float(np.clip(timings.get("noise_px", REFERENCE_NOISE_PX) / REFERENCE_NOISE_PX, 0.25, 3.0))
+    weights = np.full(x0.shape[1], noise * fps**2 / config.accel_scale)
+    weights[:3] /= model.bone_scale
+    x, info = solve_sequence(linearize, x0, weights)
+    timings["sequence_iterations"] = info["iterations"]
+    r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
+    return x[:, :3], x[:, 6:], r_root
+
+
+def _refine_to_lowpass(
+    solves: Any,
+    config: FitConfig,
+    x_all: np.ndarray,
+    r_all: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+    cam: Any,
+    fps: float,
+    progress: Progress | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-frame solves pulled toward a zero-phase low-pass of the tracked trajectory (then low-passed once more);
+    returns ``(trans, delta, R_world_root)``."""
+    from .solve import REFINE_BATCH
+
+    n_frames, dim = x_all.shape
+    trans, delta = x_all[:, :3], x_all[:, 6:]
+    if config.smooth_cutoff_hz <= 0 or n_frames < 10:
+        if progress:
+            progress(n_frames)
+        return trans, delta, r_all
+    trans_s = butter(trans, fps, config.smooth_cutoff_hz)
+    delta_s = butter(delta, fps, config.smooth_cutoff_hz)
+    r_s = smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
+    target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
+    pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
+    x_ref, r_root = _solve_frames(solves.refine, target, r_s, xy, w, pull, cam, REFINE_BATCH)
+    if progress:
+        progress(n_frames)
+    trans, delta = x_ref[:, :3], x_ref[:, 6:]
+    if config.final_smoothing:  # what the refinement let through of the noise, removed without lag
+        trans = butter(trans, fps, config.smooth_cutoff_hz)
+        delta = butter(delta, fps, config.smooth_cutoff_hz)
+        r_root = smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
+    return trans, delta, r_root
+
+
 def fit(
     track: Track2D,
-    skeleton: bvh.Skeleton,
+    skeleton: bvh.Skeleton | bvh.Motion,
     camera: Camera | None = None,
     joint_map: JointMap | None = None,
     config: FitConfig = FitConfig(),
@@ -154,7 +238,9 @@ def fit(
 
     Args:
         track: 2D keypoints (any layout the joint map covers).
-        skeleton: the target hierarchy; the output uses exactly it (names, offsets, channel orders).
+        skeleton: the target hierarchy; the output uses exactly it (names, offsets, channel orders). A `bvh.Motion`
+            (a skeleton file as loaded) gives its skeleton and, through `bvh.reference_rotations`, the pose that
+            directions (up, facing, how knees bend) are read from when the rest pose is degenerate.
         camera: a calibrated camera (intrinsics and extrinsics; the output is in its world frame). Without one, the
             camera is a centred pinhole with ``fov_deg`` (horizontal, degrees) or ``focal_px``, or, when neither is
             given, a focal length estimated over the whole sequence; the world is then estimated: Y up, floor y=0.
@@ -175,8 +261,12 @@ def fit(
     t0 = time.perf_counter()
     if track.num_frames == 0:
         raise SolverError("the keypoint track has no frames")
+    reference = None
+    if isinstance(skeleton, bvh.Motion):
+        reference = bvh.reference_rotations(skeleton)
+        skeleton = skeleton.skeleton
     target_skeleton = _prepare_skeleton(skeleton, config)
-    model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg)
+    model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg, reference)
     n_frames = track.num_frames
     cleaned = clean_for_fit(track, config)
     kp = model.kp_index
@@ -187,6 +277,10 @@ def fit(
         score = np.where(cleaned.weight > 0, cleaned.weight, np.nan)
         smooth = butterworth(replace(track, xy=cleaned.xy, score=score), cutoff_hz=config.prefilter_hz)
         fit_xy = np.where(np.isfinite(cleaned.xy), smooth.xy, np.nan)
+        noise_px = _noise_level(cleaned.xy - smooth.xy, cleaned.weight, config.prefilter_hz / track.fps)
+    else:
+        noise_px = REFERENCE_NOISE_PX
+    timings["noise_px"] = noise_px
     xy = np.nan_to_num(fit_xy[:, kp])
     w = cleaned.weight[:, kp]
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
@@ -211,6 +305,7 @@ def fit(
         target_skeleton.names,
         target_skeleton.offsets.tobytes(),
         target_skeleton.channels,
+        model.reference.tobytes(),
         track.layout.name,
         repr(model.joint_map.to_json()),
         config,
@@ -310,36 +405,22 @@ def fit(
     x_all[take], r_all[take] = x_ind[take], r_ind[take]
     timings["tracking"] = time.perf_counter() - t1
 
-    # --- refinement toward the zero-phase smoothed trajectory ----------------------------------------------------
+    # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
-    trans = x_all[:, :3]
-    delta = x_all[:, 6:]
-    if config.smooth_cutoff_hz > 0 and n_frames >= 10:
-        trans_s = butter(trans, fps, config.smooth_cutoff_hz)
-        delta_s = butter(delta, fps, config.smooth_cutoff_hz)
-        r_s = smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
-        target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
-        pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
-        x_ref, r_root = _solve_frames(solves.refine, target, r_s, xy, w_track, pull, cam, REFINE_BATCH)
+    if config.accel_scale > 0 and n_frames >= 3:
+        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps, timings)
         if progress:
             progress(n_frames)
-        trans, delta = x_ref[:, :3], x_ref[:, 6:]
-        if config.final_smoothing:  # what the refinement let through of the noise, removed without lag
-            trans = butter(trans, fps, config.smooth_cutoff_hz)
-            delta = butter(delta, fps, config.smooth_cutoff_hz)
-            r_root = smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
     else:
-        r_root = r_all
-        if progress:
-            progress(n_frames)
+        trans, delta, r_root = _refine_to_lowpass(solves, config, x_all, r_all, xy, w_track, cam, fps, progress)
     timings["refine"] = time.perf_counter() - t1
 
     # --- reprojection diagnostics in the solve frame -------------------------------------------------------------
     t1 = time.perf_counter()
-    local = np.broadcast_to(np.eye(3), (n_frames, target_skeleton.num_joints, 3, 3)).copy()
+    local = np.broadcast_to(model.reference, (n_frames, target_skeleton.num_joints, 3, 3)).copy()
     local[:, model.root] = r_root
-    local[:, model.free] = axis_angle_to_matrix(delta.reshape(n_frames, -1, 3))
+    local[:, model.free] = model.reference[model.free] @ axis_angle_to_matrix(delta.reshape(n_frames, -1, 3))
     offsets = np.broadcast_to(target_skeleton.offsets, (n_frames, target_skeleton.num_joints, 3)).copy()
     offsets[:, model.root] = trans
     pos, rot = bvh.forward_kinematics(target_skeleton.parents, local, offsets)

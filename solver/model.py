@@ -1,7 +1,8 @@
 """`BodyModel`: a BVH skeleton and a joint map prepared as flat arrays for the solver.
 
-Conventions: lengths in the skeleton's units; rotations as axis-angle 3-vectors in radians, relative to the rest
-pose (all channels zero): ``R_parent_joint = Exp(delta_joint)``. Only joints whose rotation moves some observed
+Conventions: lengths in the skeleton's units; rotations as axis-angle 3-vectors in radians, relative to the
+reference pose (`bvh.reference_rotations`: the rest pose, all channels zero, unless the skeleton's rest pose is
+degenerate): ``R_parent_joint = R_ref_joint @ Exp(delta_joint)``. Only joints whose rotation moves some observed
 keypoint are unknowns ("free" joints); the others stay at rest. The root's rotation is stored separately (it is
 tracked frame to frame as ``R_world_root``).
 
@@ -31,6 +32,8 @@ class BodyModel:
 
     Attributes:
         skeleton: the target skeleton (possibly scaled).
+        reference: local rotations of the reference pose ``[joints, 3, 3]`` (identity: the rest pose); every
+            direction below (body axes, hinge axes, limits, the neutral pose) is read off this pose.
         parents: ``[joints]``; offsets: ``[joints, 3]`` (skeleton units).
         free: indices of the joints whose rotation is solved ``[free]`` (root excluded).
         root: index of the root joint.
@@ -52,6 +55,7 @@ class BodyModel:
     """
 
     skeleton: bvh.Skeleton
+    reference: np.ndarray
     parents: tuple[int, ...]
     offsets: np.ndarray
     free: np.ndarray
@@ -79,9 +83,11 @@ class BodyModel:
         return int(self.free.size)
 
 
-def _rest_pose(skeleton: bvh.Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    eye = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3))
-    return bvh.forward_kinematics(skeleton.parents, eye, skeleton.offsets)
+def reference_pose(skeleton: bvh.Skeleton, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """World positions ``[joints, 3]`` and rotations ``[joints, 3, 3]`` of the reference pose (local rotations
+    ``reference [joints, 3, 3]``, identity when None: the rest pose), roots at their OFFSETs."""
+    local = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3)) if reference is None else reference
+    return bvh.forward_kinematics(skeleton.parents, local, skeleton.offsets)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -89,12 +95,19 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def build_model(
-    skeleton: bvh.Skeleton, layout: Layout, joint_map: JointMap | None = None, max_flexion_deg: float = 150.0
+    skeleton: bvh.Skeleton,
+    layout: Layout,
+    joint_map: JointMap | None = None,
+    max_flexion_deg: float = 150.0,
+    reference: np.ndarray | None = None,
 ) -> BodyModel:
-    """Prepare ``skeleton`` for fitting keypoints of ``layout`` (joint map from name rules unless given)."""
+    """Prepare ``skeleton`` for fitting keypoints of ``layout`` (joint map from name rules unless given), with
+    ``reference [joints, 3, 3]`` (local rotations; None: the rest pose) as the pose directions are read from."""
     if len(skeleton.roots) != 1:
         raise SolverError(f"the target skeleton has {len(skeleton.roots)} roots; fitting needs exactly one")
-    pos, rot = _rest_pose(skeleton)
+    ref = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3)).copy() if reference is None else reference.copy()
+    ref[skeleton.roots[0]] = np.eye(3)
+    pos, rot = reference_pose(skeleton, ref)
     try:
         jm = joint_map or joint_map_by_rules(skeleton.names, skeleton.parents, skeleton.offsets, pos, rot, layout)
         kp_index, kp_joint, kp_offset = jm.resolve(skeleton.names)
@@ -141,6 +154,7 @@ def build_model(
     prior = np.ones((free.size, 3))
     children = skeleton.children
     hinge_joints: dict[int, np.ndarray] = {}
+    flex0: dict[int, float] = {}
     for side in ("left", "right"):
         for key, bend in (("knee", -forward), ("elbow", forward)):
             name = f"{side}_{key}"
@@ -155,6 +169,15 @@ def build_model(
             if np.linalg.norm(axis) < 1e-3:
                 axis = left if key == "knee" else np.cross(bone, up)
             hinge_joints[j] = rot[j].T @ _unit(axis)
+            # the reference pose's own flexion (0 for a straight limb: rest poses), so that limits and the neutral
+            # pose are anatomical angles whatever the reference
+            prox_kp, dist_kp = (
+                (f"{side}_hip", f"{side}_ankle") if key == "knee" else (f"{side}_shoulder", f"{side}_wrist")
+            )
+            a, b, c = kp_pos(prox_kp), kp_pos(name), kp_pos(dist_kp)
+            if a is not None and b is not None and c is not None:
+                prox, dist = _unit(b - a), _unit(c - b)
+                flex0[j] = float(np.arctan2(_unit(axis) @ np.cross(prox, dist), prox @ dist))
     for n, j in enumerate(free):
         name = skeleton.names[j].lower()
         if j in hinge_joints:
@@ -175,7 +198,7 @@ def build_model(
     for n, j in enumerate(free):
         if hinge_slot[n] >= 0:
             is_knee = any(skeleton.index(d[f"{s}_knee"].joint) == j for s in ("left", "right") if f"{s}_knee" in d)
-            mean[n] = np.deg2rad(5.0 if is_knee else 15.0) * hinge_axes[hinge_slot[n]]
+            mean[n] = (np.deg2rad(5.0 if is_knee else 15.0) - flex0.get(int(j), 0.0)) * hinge_axes[hinge_slot[n]]
     for side in ("left", "right"):
         if f"{side}_shoulder" not in d or f"{side}_elbow" not in d:
             continue
@@ -192,9 +215,10 @@ def build_model(
             angle = np.arctan2(np.linalg.norm(axis), float(bone @ target))
             mean[slot_of[j]] = rot[j].T @ (_unit(axis) * angle)
     limits: list[tuple[int, np.ndarray, float, float]] = []
-    for n in range(free.size):
+    for n, j in enumerate(free):
         if hinge_slot[n] >= 0:
-            limits.append((n, hinge_axes[hinge_slot[n]], 0.0, np.deg2rad(max_flexion_deg)))
+            f0 = flex0.get(int(j), 0.0)
+            limits.append((n, hinge_axes[hinge_slot[n]], -f0, np.deg2rad(max_flexion_deg) - f0))
     for side, sign in (("left", 1.0), ("right", -1.0)):
         if f"{side}_hip" not in d:
             continue
@@ -203,13 +227,21 @@ def build_model(
             continue
         n = slot_of[j]
         # a rotation about +left moves the thigh backward: flexion = -(delta . left); about +forward moves the
-        # left thigh outward (abduction) and the right one inward
-        limits.append((n, rot[j].T @ (-left), np.deg2rad(-20.0), np.deg2rad(125.0)))
-        limits.append((n, rot[j].T @ (sign * forward), np.deg2rad(-25.0), np.deg2rad(60.0)))
+        # left thigh outward (abduction) and the right one inward. Angles of the reference's thigh from straight
+        # down are subtracted, so the ranges are anatomical.
+        hip, knee = kp_pos(f"{side}_hip"), kp_pos(f"{side}_knee")
+        f0 = a0 = 0.0
+        if hip is not None and knee is not None:
+            thigh = _unit(knee - hip)
+            f0 = float(np.arctan2(thigh @ forward, -thigh @ up))
+            a0 = float(np.arctan2(sign * (thigh @ left), -thigh @ up))
+        limits.append((n, rot[j].T @ (-left), np.deg2rad(-20.0) - f0, np.deg2rad(125.0) - f0))
+        limits.append((n, rot[j].T @ (sign * forward), np.deg2rad(-25.0) - a0, np.deg2rad(60.0) - a0))
     bones = np.linalg.norm(skeleton.offsets, axis=1)
     bone_scale = float(np.median(bones[bones > 1e-9]))
     return BodyModel(
         skeleton=skeleton,
+        reference=ref,
         parents=tuple(parents),
         offsets=np.asarray(skeleton.offsets, dtype=np.float64),
         free=free,

@@ -3,7 +3,9 @@
 Unknowns of one frame, one flat vector ``x [6 + 3 * free]``: root position ``t`` (skeleton units, world frame),
 root rotation increment ``omega`` (axis-angle, radians; ``R_world_root = Exp(omega) @ anchor``, so it stays small
 and free of wrap-around while the body turns), and the free joints' rotations ``delta [free, 3]`` (axis-angle from
-the rest pose, ``R_parent_joint = Exp(delta)``). Camera: OpenCV axes, ``x_cam = R @ x_world + t``; pixels.
+the model's reference pose, ``R_parent_joint = R_ref @ Exp(delta)``; the reference is the rest pose for most
+skeletons). Joints that are not free keep their reference rotation. Camera: OpenCV axes,
+``x_cam = R @ x_world + t``; pixels.
 
 Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, depth guard,
 and a pull toward a target vector (the tracking prediction or the smoothed trajectory).
@@ -81,6 +83,8 @@ class Objective:
         self.dtype = dtype
         self.dim = 6 + 3 * model.num_free
         self.offsets = jnp.asarray(model.offsets, dtype)
+        self.reference = jnp.asarray(model.reference, dtype)
+        self.has_reference = not np.allclose(model.reference, np.eye(3))
         self.kp_offset = jnp.asarray(model.kp_offset, dtype)
         self.prior = jnp.asarray(model.prior_scale.reshape(-1) * np.sqrt(config.prior_weight), dtype)
         self.prior_mean = jnp.asarray(model.prior_mean.reshape(-1), dtype)
@@ -100,10 +104,13 @@ class Objective:
         t, omega = x[:3], x[3:6]
         delta = x[6:].reshape(-1, 3)
         r_free = axis_angle_to_matrix(delta)
+        if self.has_reference:
+            r_free = self.reference[m.free] @ r_free
         r_root = axis_angle_to_matrix(omega) @ anchor
         eye = jnp.eye(3, dtype=self.dtype)
         slot = {int(j): n for n, j in enumerate(m.free)}
-        local = [r_root if j == m.root else (r_free[slot[j]] if j in slot else eye) for j in range(len(m.parents))]
+        rest = [self.reference[j] if self.has_reference else eye for j in range(len(m.parents))]
+        local = [r_root if j == m.root else (r_free[slot[j]] if j in slot else rest[j]) for j in range(len(m.parents))]
         trans = self.offsets.at[m.root].set(t)
         return forward_kinematics(m.parents, jnp.stack(local), trans)
 

@@ -65,6 +65,17 @@ class Solves:
             jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2), in_axes=(0, 0, 0, 0, None))
         )
         self.costs = jax.jit(jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
+        self.linearize = jax.jit(jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
+
+    def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
+        """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (forward mode)."""
+        d = FrameData(xy, w, anchor, x, jnp.zeros_like(x))
+        dim = self.obj.dim
+
+        def f(v: Any) -> Any:
+            return self.obj.residuals(v, (d, cam))[:-dim]
+
+        return f(x), jax.jacfwd(f)(x)
 
     def _multistart_frame(self, x0s: Any, anchors: Any, xy: Any, w: Any, cam: CameraArrays, *, steps: int) -> Any:
         return self._multistart(x0s, anchors, FrameData(xy, w, None, None, None), cam, steps=steps)

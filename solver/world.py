@@ -48,7 +48,7 @@ def level_and_floor(
         site_world = bvh.transform_points(pos, rot, [s.parent for s in sites], np.stack([s.offset for s in sites]))
         points.append(site_world[..., 1])
     low = np.min(np.concatenate(points, axis=1), axis=1)
-    rest_pos, _ = bvh.forward_kinematics(sk.parents, np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)), sk.offsets)
+    rest_pos, _ = bvh.forward_kinematics(sk.parents, model.reference, sk.offsets)
     rest_height = float(rest_pos[:, 1].max() - rest_pos[:, 1].min()) if model.rest_up[1] > 0.9 else 1.0
     sole = 0.012 * rest_height
     floor = float(np.percentile(low, 10)) - sole

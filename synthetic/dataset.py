@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 
 import bvh
-from capture import COCO17, Camera, CaptureError, JointMap, Layout, Track2D, joint_map_by_rules
+from capture import COCO17, Camera, CaptureError, JointMap, Layout, Track2D
 from capture.markers import marker_colors
 
 from .errors import SyntheticError
+from .metrics import rules_joint_map
 from .noise import NoiseConfig, NoiseTruth, add_noise
 from .placement import place_camera
 from .projection import keypoint_positions, project_points
@@ -52,19 +53,14 @@ class SyntheticCapture:
 
 
 def default_joint_map(motion: bvh.Motion, layout: Layout = COCO17, *, source: str = "motion") -> JointMap:
-    """The joint map of ``motion``'s skeleton by name rules, with its first frame as the reference pose.
+    """The joint map of ``motion``'s skeleton by name rules, with its rest pose (all channels zero) as reference.
 
-    SyntheticError (naming the unmapped keypoints and the skeleton's joints) when the skeleton cannot be mapped.
+    This is the map `solver.fit` derives by default from the same skeleton, so a round trip fits exactly the points
+    the capture was made of. SyntheticError (naming the unmapped keypoints and the skeleton's joints) when the
+    skeleton cannot be mapped.
     """
-    first = motion.slice(0, 1) if motion.num_frames else motion
-    if first.num_frames:
-        positions, rotations = first.world_transforms()
-        pos, rot = positions[0], rotations[0]
-    else:
-        pos, rot = motion.skeleton.rest_positions(), np.broadcast_to(np.eye(3), (motion.skeleton.num_joints, 3, 3))
-    sk = motion.skeleton
     try:
-        return joint_map_by_rules(sk.names, sk.parents, sk.offsets, pos, rot, layout)
+        return rules_joint_map(motion, layout)
     except CaptureError as err:
         raise SyntheticError(f"{source}: {err}") from None
 

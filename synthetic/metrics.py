@@ -159,11 +159,11 @@ def reprojection_rmse(points_world: Any, camera: Camera, xy: Any, valid: Any = N
 
 # --- motions ----------------------------------------------------------------------------------------------------
 def rules_joint_map(motion: bvh.Motion, layout: Layout) -> JointMap:
-    """`capture.joint_map_by_rules` for ``motion``'s skeleton, its first frame (or rest pose) as reference."""
+    """`capture.joint_map_by_rules` for ``motion``'s skeleton in its reference pose (`bvh.reference_rotations`:
+    the rest pose unless that is degenerate): the map `solver.fit` derives by default from the same file."""
     sk = motion.skeleton
-    ref = motion.slice(0, 1) if motion.num_frames else bvh.Motion(sk, motion.frame_time, np.zeros((1, sk.num_channels)))
-    pos, rot = ref.world_transforms()
-    return joint_map_by_rules(sk.names, sk.parents, sk.offsets, pos[0], rot[0], layout)
+    pos, rot = bvh.forward_kinematics(sk.parents, bvh.reference_rotations(motion), sk.offsets)
+    return joint_map_by_rules(sk.names, sk.parents, sk.offsets, pos, rot, layout)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,151 @@
+"""The whole-sequence solve: every frame's objective plus an acceleration penalty, solved together.
+
+Minimises ``sum_t |r_t(x_t)|^2 + sum_t |S (x_{t+1} - 2 x_t + x_{t-1})|^2`` over all frames at once, where ``r_t`` is
+the per-frame residual vector of `solver.objective` (robust reprojection, pose prior, hinges and limits; no pull)
+and ``S`` is diagonal: ``sqrt(accel_weight)`` per radian for rotations, the same per ``bone_scale`` for the root
+translation, so that an acceleration of `FitConfig.accel_scale` rad/s^2 (or bone lengths/s^2) weighs as much as
+a 1-pixel reprojection error at any frame rate. The root rotation is ``Exp(omega_t) @ anchor_t`` with smooth
+anchors, so ``omega`` is a small increment whose acceleration stands for the root's.
+
+Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (the jitted, vmapped Jacobian of
+the per-frame residuals), adds the acceleration term, and solves the block-banded normal equations exactly with a
+banded Cholesky (`scipy.linalg.solveh_banded`: half bandwidth ``2 * dim``; cost linear in the frame count).
+Long sequences are solved in overlapping windows of `WINDOW` frames, each keeping its interior.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.linalg import LinAlgError, solveh_banded
+
+WINDOW = 600  # frames per banded solve (memory: about 2 * dim^2 * 8 bytes per frame)
+OVERLAP = 40  # frames of context on each side of a window's kept part
+ITERATIONS = 8
+
+
+def _second_difference_gram(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonals 0, 1 and 2 of ``D^T D`` for the second-difference operator ``D [(n - 2), n]``."""
+    d0, d1, d2 = np.zeros(n), np.zeros(max(n - 1, 0)), np.zeros(max(n - 2, 0))
+    for t in range(n - 2):  # row t of D: (1, -2, 1) on columns t, t+1, t+2
+        c = (1.0, -2.0, 1.0)
+        for a in range(3):
+            d0[t + a] += c[a] * c[a]
+        d1[t] += c[0] * c[1]
+        d1[t + 1] += c[1] * c[2]
+        d2[t] += c[0] * c[2]
+    return d0, d1, d2
+
+
+class _Banded:
+    """Index arrays that scatter per-frame ``[dim, dim]`` blocks into LAPACK lower banded storage."""
+
+    def __init__(self, n: int, dim: int):
+        self.n, self.dim, self.bw = n, dim, 2 * dim
+        a, b = np.tril_indices(dim)
+        t = np.arange(n)[:, None]
+        self.rows = np.broadcast_to(a - b, (n, a.size))
+        self.cols = t * dim + b
+        self.a, self.b = a, b
+
+    def assemble(self, h_data: np.ndarray, smooth: np.ndarray, gram: tuple, damping: np.ndarray) -> np.ndarray:
+        n, dim = self.n, self.dim
+        ab = np.zeros((self.bw + 1, n * dim))
+        ab[self.rows, self.cols] = h_data[:, self.a, self.b]
+        d0, d1, d2 = gram
+        diag = np.arange(n * dim)
+        ab[0, diag] += (d0[:, None] * smooth[None, :]).reshape(-1) + damping
+        if n > 1:
+            ab[dim, : (n - 1) * dim] += (d1[:, None] * smooth[None, :]).reshape(-1)
+        if n > 2:
+            ab[2 * dim, : (n - 2) * dim] += (d2[:, None] * smooth[None, :]).reshape(-1)
+        return ab
+
+
+def _accel(x: np.ndarray) -> np.ndarray:
+    return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+def solve_sequence(
+    linearize: Any, x0: np.ndarray, weights: np.ndarray, iterations: int = ITERATIONS, tol: float = 1e-5
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Levenberg-Marquardt over a whole trajectory.
+
+    Args:
+        linearize: ``linearize(x [k, dim], frames [k]) -> (r [k, m], J [k, m, dim])``: the residuals and their
+            Jacobians (numpy arrays) of the given frames (indices into the sequence) at ``x``.
+        x0: the starting trajectory ``[frames, dim]``.
+        weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate).
+        iterations: at most this many accepted steps per window.
+        tol: stop when an accepted step lowers the cost by less than this share of it.
+
+    Returns the trajectory and a summary (``cost0``, ``cost``, ``iterations``).
+    """
+    n = x0.shape[0]
+    if n < 3:
+        return x0, {"cost0": float("nan"), "cost": float("nan"), "iterations": 0}
+    out = x0.copy()
+    info = {"cost0": 0.0, "cost": 0.0, "iterations": 0}
+    kept = 0
+    while kept < n:
+        s = max(kept - OVERLAP, 0)
+        e = min(kept + WINDOW, n)
+        e_ctx = min(e + OVERLAP, n) if e < n else n
+        xw, part = _solve_window(linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol)
+        out[kept:e] = xw[kept - s : e - s]
+        for k in info:
+            info[k] += part[k]
+        kept = e
+    return out, info
+
+
+def _solve_window(
+    linearize: Any, x0: np.ndarray, frames: np.ndarray, weights: np.ndarray, iterations: int, tol: float
+) -> tuple[np.ndarray, dict[str, float]]:
+    n, dim = x0.shape
+    smooth = weights**2
+    gram = _second_difference_gram(n)
+    band = _Banded(n, dim)
+
+    def total(x: np.ndarray, r: np.ndarray) -> float:
+        return float(np.sum(r**2) + np.sum((_accel(x) * weights) ** 2))
+
+    x = x0.copy()
+    r, jac = linearize(x, frames)
+    cost = cost0 = total(x, r)
+    mu = 1e-3
+    done = 0
+    for _ in range(iterations):
+        h = np.einsum("fmi,fmj->fij", jac, jac)
+        g = np.einsum("fmi,fm->fi", jac, r)
+        acc = _accel(x) * smooth
+        g_s = np.zeros_like(x)  # D^T (S^2 D x)
+        g_s[:-2] += acc
+        g_s[1:-1] -= 2.0 * acc
+        g_s[2:] += acc
+        grad = (g + g_s).reshape(-1)
+        diag_h = np.einsum("fii->fi", h).reshape(-1)
+        improved = False
+        for _try in range(6):
+            ab = band.assemble(h, smooth, gram, mu * (diag_h + 1e-6))
+            try:
+                step = solveh_banded(ab, -grad, lower=True, check_finite=False)
+            except (LinAlgError, ValueError):
+                mu *= 10.0
+                continue
+            x_new = x + step.reshape(n, dim)
+            r_new, jac_new = linearize(x_new, frames)
+            c_new = total(x_new, r_new)
+            if np.isfinite(c_new) and c_new < cost:
+                x, r, jac = x_new, r_new, jac_new
+                rel = (cost - c_new) / max(cost, 1e-12)
+                cost = c_new
+                mu = max(mu / 3.0, 1e-7)
+                improved = True
+                done += 1
+                break
+            mu *= 10.0
+        if not improved or rel < tol:
+            break
+    return x, {"cost0": cost0, "cost": cost, "iterations": float(done)}

@@ -1,0 +1,147 @@
+"""The whole-sequence solve and the reference pose.
+
+`solver.sequence.solve_sequence` on problems whose minimiser is known independently (a linear least-squares
+problem solved densely with numpy; a nonlinear one against scipy's `least_squares` on the stacked residuals);
+`bvh.reference_rotations` on real files (Rokoko keeps its whole pose in the rotations); the model's limits measured
+from a straight limb whatever the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SHARED_BVH, require
+from scipy.optimize import least_squares
+
+import bvh
+import solver
+from capture import COCO17
+from solver import sequence
+
+
+def _dense_second_difference(n: int, dim: int, weights: np.ndarray) -> np.ndarray:
+    d = np.zeros((n - 2, n))
+    for t in range(n - 2):
+        d[t, t : t + 3] = (1.0, -2.0, 1.0)
+    return np.kron(d, np.diag(weights))
+
+
+def test_linear_problem_matches_the_dense_least_squares_solution() -> None:
+    rng = np.random.default_rng(0)
+    n, m, dim = 23, 7, 4
+    a = rng.normal(size=(n, m, dim))
+    b = rng.normal(size=(n, m))
+    weights = rng.uniform(0.5, 3.0, dim)
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames]
+
+    x, info = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
+    # the same problem stacked densely: block-diagonal data rows and the second-difference rows
+    big = np.zeros((n * m, n * dim))
+    for t in range(n):
+        big[t * m : (t + 1) * m, t * dim : (t + 1) * dim] = a[t]
+    stacked = np.vstack([big, _dense_second_difference(n, dim, weights)])
+    rhs = np.concatenate([b.reshape(-1), np.zeros((n - 2) * dim)])
+    exact = np.linalg.lstsq(stacked, rhs, rcond=None)[0].reshape(n, dim)
+    np.testing.assert_allclose(x, exact, atol=1e-6)
+    assert info["cost"] < info["cost0"]
+
+
+def test_windows_of_a_long_sequence_agree_with_one_solve(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(1)
+    n, m, dim = 90, 5, 3
+    a = rng.normal(size=(n, m, dim))
+    b = np.cumsum(rng.normal(size=(n, m)), axis=0)
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames]
+
+    weights = np.full(dim, 2.0)
+    whole, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
+    monkeypatch.setattr(sequence, "WINDOW", 30)
+    monkeypatch.setattr(sequence, "OVERLAP", 15)
+    windowed, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
+    # the banded solve's influence decays fast along time: 15 frames of context leave a tiny difference
+    assert np.max(np.abs(windowed - whole)) < 1e-3 * np.max(np.abs(whole))
+
+
+def test_nonlinear_problem_reaches_scipy_least_squares_minimum() -> None:
+    rng = np.random.default_rng(2)
+    n, dim = 15, 2
+    target = rng.normal(size=(n, 2))
+    weights = np.array([1.5, 0.7])
+
+    def residual(x: np.ndarray) -> np.ndarray:  # [n, 3] per frame: a smooth nonlinear map of x_t
+        return np.stack([np.sin(x[:, 0]) + x[:, 1] - target[:, 0], x[:, 0] * x[:, 1] - target[:, 1], 0.3 * x[:, 0]], 1)
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        assert frames.size == n  # one window
+        jac = np.zeros((n, 3, dim))
+        jac[:, 0, 0], jac[:, 0, 1] = np.cos(x[:, 0]), 1.0
+        jac[:, 1, 0], jac[:, 1, 1] = x[:, 1], x[:, 0]
+        jac[:, 2, 0] = 0.3
+        return residual(x), jac
+
+    x0 = np.full((n, dim), 0.3)
+    x, _ = sequence.solve_sequence(linearize, x0, weights, iterations=100, tol=1e-14)
+
+    def stacked(v: np.ndarray) -> np.ndarray:
+        v = v.reshape(n, dim)
+        acc = (v[2:] - 2 * v[1:-1] + v[:-2]) * weights
+        return np.concatenate([residual(v).reshape(-1), acc.reshape(-1)])
+
+    ref = least_squares(stacked, x0.reshape(-1), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    assert np.sum(stacked(x.reshape(-1)) ** 2) <= np.sum(ref.fun**2) * (1 + 1e-6) + 1e-9
+    np.testing.assert_allclose(x.reshape(-1), ref.x, atol=1e-4)
+
+
+# --- reference pose ---------------------------------------------------------------------------------------------
+def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
+    require(SHARED_BVH)
+    assert bvh.rest_pose_spreads(bvh.default_skeleton())
+    for rel in ("cmu_cgspeed/01_01.bvh", "mixamo/test_freebvh.bvh", "bandai_namco/dataset-1_bow_old_001.bvh"):
+        assert bvh.rest_pose_spreads(bvh.load(SHARED_BVH / rel).skeleton), rel
+    rokoko = bvh.load(SHARED_BVH / "rokoko" / "jesse_dance.bvh")
+    # Rokoko's OFFSETs all point along +x from the hips: the figure is in the rotations
+    assert not bvh.rest_pose_spreads(rokoko.skeleton)
+    ref = bvh.reference_rotations(rokoko)
+    first = rokoko.local_rotations()[0]
+    root = rokoko.skeleton.roots[0]
+    np.testing.assert_allclose(ref[root], np.eye(3))
+    others = [j for j in range(rokoko.skeleton.num_joints) if j != root]
+    np.testing.assert_allclose(ref[others], first[others])
+    # in that pose the head is above the hips and the feet below them (y up in the file)
+    pos, _ = bvh.forward_kinematics(rokoko.skeleton.parents, ref, rokoko.skeleton.offsets)
+    names = rokoko.skeleton.names
+    hips = pos[names.index("Hips"), 1]
+    assert pos[names.index("Head"), 1] > hips + 30 and pos[names.index("LeftFoot"), 1] < hips - 50
+
+
+def test_reference_of_a_file_with_a_good_rest_pose_is_the_rest_pose() -> None:
+    motion = bvh.default_motion()
+    np.testing.assert_allclose(
+        bvh.reference_rotations(motion), np.broadcast_to(np.eye(3), (motion.skeleton.num_joints, 3, 3))
+    )
+
+
+def test_limits_are_anatomical_whatever_the_reference() -> None:
+    """A reference with the left knee bent 40 degrees: its knee range becomes [-40, max - 40] degrees, so that the
+    total flexion (reference + solved) keeps its anatomical range; the straight right knee keeps [0, max]."""
+    skeleton = bvh.default_skeleton()
+    straight = solver.build_model(skeleton, COCO17)
+    ref = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3)).copy()
+    j = skeleton.index("LeftLeg")
+    slot = int(np.nonzero(straight.free == j)[0][0])
+    axis = straight.hinge_axis[straight.hinge_slot[slot]]
+    angle = np.deg2rad(40.0)
+    ref[j] = bvh.rotations.axis_angle_to_matrix(axis * angle)
+    bent = solver.build_model(skeleton, COCO17, reference=ref)
+    rows = [i for i, f in enumerate(bent.limit_free) if f == slot and np.allclose(bent.limit_axis[i], axis, atol=1e-6)]
+    assert len(rows) == 1
+    assert np.degrees(bent.limit_lo[rows[0]]) == pytest.approx(-40.0, abs=0.5)
+    assert np.degrees(bent.limit_hi[rows[0]]) == pytest.approx(150.0 - 40.0, abs=0.5)
+    other = skeleton.index("RightLeg")
+    oslot = int(np.nonzero(bent.free == other)[0][0])
+    orow = [i for i, f in enumerate(bent.limit_free) if f == oslot]
+    assert np.degrees(bent.limit_lo[orow[0]]) == pytest.approx(0.0, abs=0.5)
