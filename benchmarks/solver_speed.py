@@ -1,7 +1,9 @@
 """Solver speed: `solver.fit` against a plain per-frame scipy baseline of the same objective, in one run.
 
-The capture: 1,000 frames of the built-in walk at 30 fps on the default skeleton, COCO-17, 1280x720, azimuth 45,
-realistic noise (2 px Gaussian per axis, 2% dropout, torso occlusion), camera known.
+The capture: 1,000 frames of the built-in walk at 30 fps on the default skeleton, walked on a treadmill (its
+forward travel, 28 m over 1,000 frames, removed from the root's position channels so that the camera stays at the
+usual 4-5 m instead of 27-46 m), COCO-17, 1280x720, azimuth 45, realistic noise (2 px Gaussian per axis, 2%
+dropout, torso occlusion), camera known.
 
 - ``solver.fit``: the first call runs in a fresh, empty persistent cache (a temporary ``MONOCAP_CACHE_DIR``), so
   it compiles; then two more calls; steady = the faster of those two; compile = first call - steady.
@@ -51,8 +53,22 @@ GOAL_COMPILE_S = 20.0
 GOAL_SECOND_PROCESS_S = 5.0
 
 
+def _treadmill(motion: bvh.Motion) -> bvh.Motion:
+    """``motion`` with the straight-line drift of its root's horizontal position channels (x and z) removed."""
+    sk = motion.skeleton
+    root = sk.roots[0]
+    values = np.array(motion.values)
+    t = np.arange(motion.num_frames, dtype=np.float64)
+    for axis in ("Xposition", "Zposition"):
+        if axis in sk.channels[root]:
+            c = sk.channel_start[root] + sk.channels[root].index(axis)
+            slope, icpt = np.polyfit(t, values[:, c], 1)
+            values[:, c] -= slope * t + icpt - values[0, c]
+    return bvh.Motion(sk, motion.frame_time, values)
+
+
 def _capture(frames: int) -> synthetic.SyntheticCapture:
-    motion = synthetic.builtin_motion("walk", duration=frames / 30.0, fps=30.0)
+    motion = _treadmill(synthetic.builtin_motion("walk", duration=frames / 30.0, fps=30.0))
     return synthetic.make_capture(motion, azimuth_deg=45.0, noise=setting("realistic").noise, name="walk")
 
 

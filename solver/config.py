@@ -6,13 +6,18 @@ The objective per frame is a sum of squared residuals (Levenberg-Marquardt minim
   ``sqrt(w) * rho(e)`` where ``e`` is the 2D error in pixels and ``rho`` the Cauchy (Lorentzian) robust loss of
   scale ``robust_scale_px``: an outlier far away pulls with bounded force;
 - pose prior: ``prior_weight * delta`` per joint rotation (axis-angle from the rest pose, radians), with joint-type
-  multipliers: the spine, neck and clavicles are stiffer than the limbs, and the twist of a limb about its own bone
-  (which no keypoint observes) is held near rest;
+  multipliers: the spine, neck and clavicles are stiffer than the limbs, knees, elbows and hips are light along
+  their flexion, and the twist of a limb about its own bone (which no keypoint observes) is held near rest;
 - joint limits: knees and elbows bend one way: their rotation is a hinge about an axis found from the skeleton,
   off-axis parts weigh ``hinge_weight``, and flexion below 0 or above ``max_flexion_deg`` weighs ``limit_weight``;
+- joint limits also bound the hips (flexion -20..125 degrees, abduction -25..60) and the arms (an upper arm may not
+  point within 35 degrees of straight backward), all measured from a straight standing pose;
 - temporal smoothness: while tracking, ``velocity_weight`` pulls each frame toward the prediction from the previous
-  two frames (constant velocity); the refinement pulls toward a zero-phase low-passed trajectory
-  (``smooth_cutoff_hz``) with ``smooth_weight``, which removes jitter without lag.
+  two frames (constant velocity); the whole-sequence solve then penalises every joint's acceleration
+  (``accel_scale``) over all frames at once (or, with ``accel_scale = 0``, a refinement pulls each frame toward a
+  zero-phase low-passed trajectory with ``smooth_weight``);
+- noise: the reprojection term is weighed by the noise level measured on the track (``noise_weighting``), so that
+  clean tracks lean on the data and noisy ones on the priors.
 
 Weights are relative to a 1-pixel reprojection error. Lengths are in the skeleton's units (bone lengths are those
 of the skeleton, optionally scaled by `FitConfig.height`).
@@ -42,9 +47,17 @@ class FitConfig:
         smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
         final_smoothing: low-pass the refined trajectory once more (same cutoff), so the output carries no jitter.
         accel_scale: the whole-sequence solve (`solver.sequence`): the joint acceleration, rad/s^2 (bone lengths/s^2
-            for the root), that weighs as much as a 1-pixel reprojection error on a track with 2 px of noise (the
-            weight follows the noise level measured on the track: cleaner tracks are smoothed less); smaller is
-            smoother. 0 turns it off (the per-frame refinement toward a low-pass runs instead).
+            for the root), that weighs as much as a 1-pixel reprojection error on a track with 2 px of noise;
+            smaller is smoother. 0 turns it off (the per-frame refinement toward a low-pass runs instead).
+        noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
+            [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
+            track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
+            (whose weights are set for 2 px of noise) count less on clean tracks and more on noisy ones; the
+            tracking pull keeps its weight relative to the data.
+        tracking: run the frame-to-frame tracking pass (per frame, the better of it and the independent solve is
+            kept); without it the independent per-frame solves go straight to the temporal solve.
+        bidirectional: track twice, from the first keyframe and (backward) from the last one: a limb that tracking
+            carried into a wrong depth in one direction is usually right in the other; per frame the better is kept.
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
@@ -60,13 +73,16 @@ class FitConfig:
     robust_scale_px: float = 30.0
     prior_weight: float = 10.0
     hinge_weight: float = 60.0
-    limit_weight: float = 200.0
+    limit_weight: float = 2000.0
     max_flexion_deg: float = 150.0
     velocity_weight: float = 8.0
     smooth_cutoff_hz: float = 6.0
     smooth_weight: float = 100.0
     final_smoothing: bool = True
-    accel_scale: float = 20.0
+    accel_scale: float = 40.0
+    noise_weighting: float = 0.5
+    tracking: bool = True
+    bidirectional: bool = True
     tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40

@@ -21,6 +21,8 @@ class FitDiagnostics:
         focal_px: focal length used; focal_estimated: True when it was estimated from the track.
         rmse_px: RMS reprojection error over weighted keypoints.
         timings: seconds per stage.
+        noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
+            data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`).
     """
 
     keypoints: tuple[str, ...]
@@ -31,6 +33,8 @@ class FitDiagnostics:
     focal_estimated: bool
     rmse_px: float
     timings: dict[str, float] = field(default_factory=dict)
+    noise_px: float = float("nan")
+    data_gain: float = 1.0
 
     @property
     def flagged_share(self) -> float:
@@ -47,6 +51,8 @@ class FitDiagnostics:
             "focal_px": self.focal_px,
             "focal_estimated": self.focal_estimated,
             "flagged_share": self.flagged_share,
+            "noise_px": None if not np.isfinite(self.noise_px) else round(self.noise_px, 3),
+            "data_gain": round(self.data_gain, 3),
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
             "reprojection_px": clean(self.reprojection_px),

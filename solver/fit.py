@@ -1,13 +1,15 @@
 """`fit`: a 2D keypoint track -> a BVH motion on a given skeleton.
 
-Stages: clean the track (weights, outliers, left/right swaps); choose the camera (given; from a field of view or
-focal length; or the focal length estimated over the sequence); initialise one frame from several starts (root depth
-from the torso's size in the image, facing tried in eight directions, the neutral pose of the prior) and keep the best;
-track frame to frame (warm start from a constant-velocity prediction: the momentum carries each limb through the
-moments where its forward/backward depth ambiguity is undecided, and the hinge limits forbid the mirrored knee or
-elbow); refine every frame toward a zero-phase low-pass of the tracked trajectory; put the result in a Y-up world
-with the floor at y = 0 (from the camera's extrinsics when given, else from the body's mean up direction and the
-lowest foot points); write channels in each joint's own Euler order.
+Stages: clean the track (weights, outliers, left/right swaps) and low-pass it, measuring its noise level on the way
+(it sets the weight of the reprojection term); choose the camera (given; from a field of view or focal length; or
+the focal length estimated over the sequence); solve keyframes from several starts (root depth from the torso's size
+in the image, facing tried in eight directions, the neutral pose of the prior) and keep the best; solve every frame
+independently from the interpolated keyframes; track frame to frame from the first keyframe and, backward, from the
+last one (warm start from a constant-velocity prediction: the momentum carries each limb through the moments where
+its forward/backward depth ambiguity is undecided, and the limits forbid the mirrored knee or elbow), keeping per
+frame the best of the three; solve the whole sequence at once with an acceleration penalty (`solver.sequence`); put
+the result in a Y-up world with the floor at y = 0 (from the camera's extrinsics when given, else from the body's
+mean up direction and the lowest foot points); write channels in each joint's own Euler order.
 
 World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
 """
@@ -158,7 +160,6 @@ def _sequence_solve(
     w: np.ndarray,
     cam: Any,
     fps: float,
-    timings: dict[str, float],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`solver.sequence.solve_sequence` from the tracked trajectory; returns ``(trans, delta, R_world_root)``."""
     from bvh.rotations import matrix_to_axis_angle
@@ -176,12 +177,9 @@ def _sequence_solve(
         r, jac = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
         return r, jac
 
-    # accel_scale is set for REFERENCE_NOISE_PX of keypoint noise: noisier tracks are smoothed more, clean less
-    noise = float(np.clip(timings.get("noise_px", REFERENCE_NOISE_PX) / REFERENCE_NOISE_PX, 0.25, 3.0))
-    weights = np.full(x0.shape[1], noise * fps**2 / config.accel_scale)
+    weights = np.full(x0.shape[1], fps**2 / config.accel_scale)
     weights[:3] /= model.bone_scale
-    x, info = solve_sequence(linearize, x0, weights)
-    timings["sequence_iterations"] = info["iterations"]
+    x, _ = solve_sequence(linearize, x0, weights)
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     return x[:, :3], x[:, 6:], r_root
 
@@ -280,9 +278,13 @@ def fit(
         noise_px = _noise_level(cleaned.xy - smooth.xy, cleaned.weight, config.prefilter_hz / track.fps)
     else:
         noise_px = REFERENCE_NOISE_PX
-    timings["noise_px"] = noise_px
     xy = np.nan_to_num(fit_xy[:, kp])
     w = cleaned.weight[:, kp]
+    # the reprojection term in units of the measured noise (MAP weighting): relative to the priors, limits and
+    # temporal terms (set for REFERENCE_NOISE_PX), a clean track counts more and a noisy one less
+    gain = (REFERENCE_NOISE_PX / max(noise_px, 1e-9)) ** config.noise_weighting
+    gain = float(np.clip(gain, 1.0 / 9.0, 16.0))
+    w_fit = w * gain
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
     torso = _torso_indices(track)
     torso_ok = usable & np.all(cleaned.weight[:, torso] > 0, axis=1)
@@ -318,7 +320,7 @@ def fit(
         t1 = time.perf_counter()
         from .focal import estimate_focal
 
-        camera = estimate_focal(solves, model, camera, xy, w, cleaned.xy[:, torso], torso_ok, dim)
+        camera = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], torso_ok, dim)
         focal_estimated = True
         timings["focal"] = time.perf_counter() - t1
     cam = camera_arrays(camera)
@@ -337,7 +339,7 @@ def fit(
             jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
             jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
             jnp.asarray(xy[keys[sel]], jnp.float32),
-            jnp.asarray(w[keys[sel]], jnp.float32),
+            jnp.asarray(w_fit[keys[sel]], jnp.float32),
             cam,
         )
         xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
@@ -356,20 +358,20 @@ def fit(
     x_init = np.zeros((n_frames, dim))
     x_init[:, :3] = t_interp
     x_init[:, 6:] = model.prior_mean.reshape(-1)
-    w_track = np.where(usable[:, None], w, 0.0)
+    w_track = np.where(usable[:, None], w_fit, 0.0)
     zero_pull = np.zeros(dim, dtype=np.float32)
     x_ind, r_ind = _solve_frames(solves.independent, x_init, r_interp, xy, w_track, zero_pull, cam, REFINE_BATCH)
     timings["independent"] = time.perf_counter() - t1
 
-    # --- tracking, forward from the first keyframe and backward from it ---------------------------------------
+    # --- tracking from the first keyframe (forward, then back to frame 0) and from the last one (backward, then on
+    # to the end); per frame the best of the tracked passes and the independent solve is kept --------------------
     t1 = time.perf_counter()
-    start = int(keys[0])
-    x_start, r_start = x_keys[0], r_keys[0]
-    vel = np.full(dim, np.sqrt(config.velocity_weight), dtype=np.float32)
-    x_all = np.zeros((n_frames, dim))
-    r_all = np.zeros((n_frames, 3, 3))
+    # the tracking pull keeps its weight relative to the data (momentum carries limbs through ambiguous moments)
+    vel = np.full(dim, np.sqrt(config.velocity_weight * gain), dtype=np.float32)
+    passes = [(0, 1), (-1, -1)] if config.bidirectional and keys.size > 1 else [(0, 1)]
+    reported = [0, 0]  # frames tracked, frames reported
 
-    def run(order: np.ndarray) -> None:
+    def run(order: np.ndarray, x_start: np.ndarray, r_start: np.ndarray, x_out: np.ndarray, r_out: np.ndarray) -> None:
         carry = (jnp.asarray(x_start, jnp.float32), jnp.asarray(x_start, jnp.float32), jnp.asarray(r_start))
         carry = tuple(jnp.asarray(c, jnp.float32) for c in carry)
         chunk = config.chunk
@@ -386,30 +388,42 @@ def fit(
                 cam,
                 jnp.asarray(vel),
             )
-            x_all[idx] = np.asarray(xc)[: idx.size]
-            r_all[idx] = np.asarray(rc)[: idx.size]
+            x_out[idx] = np.asarray(xc)[: idx.size]
+            r_out[idx] = np.asarray(rc)[: idx.size]
+            reported[0] += idx.size
             if progress:
-                progress(int(idx.size))
+                due = reported[0] // len(passes) - reported[1]
+                reported[1] += due
+                progress(int(due))
 
-    run(np.arange(start, n_frames))
-    if start > 0:
-        run(np.arange(start - 1, -1, -1))
-    x_all[:, 3:6] = 0.0
-
-    # per frame, keep whichever of the tracked and the independent solution explains the frame better
     def cost(x: np.ndarray, r: np.ndarray) -> np.ndarray:
         return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w_track], REFINE_BATCH)[0]
 
-    c_trk, c_ind = cost(x_all, r_all), cost(x_ind, r_ind)
-    take = c_ind < c_trk
-    x_all[take], r_all[take] = x_ind[take], r_ind[take]
+    x_all, r_all = x_ind.copy(), r_ind.copy()
+    best = cost(x_ind, r_ind)
+    if config.tracking:
+        for key_i, direction in passes:
+            k = int(keys[key_i])
+            x_p, r_p = np.zeros((n_frames, dim)), np.zeros((n_frames, 3, 3))
+            first, second = np.arange(k, n_frames), np.arange(k - 1, -1, -1)
+            if direction < 0:
+                first, second = np.arange(k, -1, -1), np.arange(k + 1, n_frames)
+            run(first, x_keys[key_i], r_keys[key_i], x_p, r_p)
+            if second.size:  # the other way from the same keyframe
+                run(second, x_keys[key_i], r_keys[key_i], x_p, r_p)
+            x_p[:, 3:6] = 0.0
+            c_p = cost(x_p, r_p)
+            take = c_p < best
+            x_all[take], r_all[take], best[take] = x_p[take], r_p[take], c_p[take]
+    if progress and n_frames > reported[1]:
+        progress(n_frames - reported[1])
     timings["tracking"] = time.perf_counter() - t1
 
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
     if config.accel_scale > 0 and n_frames >= 3:
-        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps, timings)
+        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps)
         if progress:
             progress(n_frames)
     else:
@@ -464,5 +478,7 @@ def fit(
         focal_estimated=focal_estimated,
         rmse_px=rmse,
         timings=timings,
+        noise_px=noise_px,
+        data_gain=gain,
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

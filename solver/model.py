@@ -23,6 +23,11 @@ from capture.errors import CaptureError
 
 from .errors import SolverError
 
+# The upper arm's direction must keep at least this angle from the body's straight-back direction (shoulder
+# extension reaches about 50-60 degrees behind the hanging arm; an arm held straight backward is not a pose people
+# hold): it tells an arm raised toward the camera from the same arm flipped behind the body.
+REACH_BACK_DEG = 35.0
+HIP_FLEX_LIGHT = 0.7  # share of the pose prior taken off the hips' flexion axis
 _STIFF = ("spine", "chest", "neck", "ab", "back", "collar", "clavicle", "shoulder")
 
 
@@ -48,6 +53,10 @@ class BodyModel:
             joint's local frame ``[limits, 3]``; limit_lo, limit_hi: the allowed range of ``delta . axis``, radians
             ``[limits]``. Knees and elbows: flexion 0 to `max_flexion`; hips (thighs): flexion -20 (extension) to
             125 degrees and abduction -25 (adduction) to 60 degrees.
+        reach_kp: per arm, the mapped-keypoint indices (into ``kp_index``) of its shoulder and elbow ``[arms, 2]``;
+            reach_parent: the joint whose frame stands for the torso there (the parent of the shoulder keypoint's
+            joint) ``[arms]``; reach_forward: the body's forward direction in that joint's frame ``[arms, 3]``. The
+            upper arm may not point backward beyond `REACH_BACK_DEG` from straight back.
         bone_scale: a typical bone length (skeleton units), used to make translations comparable to radians.
         torso_length: rest distance between hip centre and shoulder centre (skeleton units).
         rest_up, rest_left, rest_forward: the body's axes in the rest pose, skeleton coordinates ``[3]``.
@@ -71,6 +80,9 @@ class BodyModel:
     limit_axis: np.ndarray
     limit_lo: np.ndarray
     limit_hi: np.ndarray
+    reach_kp: np.ndarray
+    reach_parent: np.ndarray
+    reach_forward: np.ndarray
     bone_scale: float
     torso_length: float
     rest_up: np.ndarray
@@ -235,8 +247,23 @@ def build_model(
             thigh = _unit(knee - hip)
             f0 = float(np.arctan2(thigh @ forward, -thigh @ up))
             a0 = float(np.arctan2(sign * (thigh @ left), -thigh @ up))
-        limits.append((n, rot[j].T @ (-left), np.deg2rad(-20.0) - f0, np.deg2rad(125.0) - f0))
+        flex_axis = rot[j].T @ (-left)
+        # hips flex a lot (sitting, squatting, climbing): like knees, a light prior along flexion, held by limits
+        prior[n] = prior[n] * (1.0 - HIP_FLEX_LIGHT * flex_axis**2)
+        limits.append((n, flex_axis, np.deg2rad(-20.0) - f0, np.deg2rad(125.0) - f0))
         limits.append((n, rot[j].T @ (sign * forward), np.deg2rad(-25.0) - a0, np.deg2rad(60.0) - a0))
+    reach_kp, reach_parent, reach_forward = [], [], []
+    mapped = [layout.keypoints[i] for i in kp_index]
+    for side in ("left", "right"):
+        sh, el = f"{side}_shoulder", f"{side}_elbow"
+        if sh not in mapped or el not in mapped:
+            continue
+        parent = parents[skeleton.index(d[sh].joint)]
+        if parent < 0:
+            continue
+        reach_kp.append((mapped.index(sh), mapped.index(el)))
+        reach_parent.append(parent)
+        reach_forward.append(rot[parent].T @ forward)
     bones = np.linalg.norm(skeleton.offsets, axis=1)
     bone_scale = float(np.median(bones[bones > 1e-9]))
     return BodyModel(
@@ -257,6 +284,9 @@ def build_model(
         limit_axis=np.array([x[1] for x in limits], dtype=np.float64).reshape(-1, 3),
         limit_lo=np.array([x[2] for x in limits], dtype=np.float64),
         limit_hi=np.array([x[3] for x in limits], dtype=np.float64),
+        reach_kp=np.array(reach_kp, dtype=np.int64).reshape(-1, 2),
+        reach_parent=np.array(reach_parent, dtype=np.int64),
+        reach_forward=np.array(reach_forward, dtype=np.float64).reshape(-1, 3),
         bone_scale=bone_scale,
         torso_length=float(np.linalg.norm(shoulder_c - hip_c)),
         rest_up=up,

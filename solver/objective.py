@@ -7,8 +7,9 @@ the model's reference pose, ``R_parent_joint = R_ref @ Exp(delta)``; the referen
 skeletons). Joints that are not free keep their reference rotation. Camera: OpenCV axes,
 ``x_cam = R @ x_world + t``; pixels.
 
-Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, depth guard,
-and a pull toward a target vector (the tracking prediction or the smoothed trajectory).
+Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, the arm's range
+(an upper arm may not point straight backward; `limit_weight`), depth guard, and a pull toward a target vector (the
+tracking prediction or the smoothed trajectory).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from bvh.rotations import axis_angle_to_matrix
 from capture.camera import project_points
 
 from .config import FitConfig
-from .model import BodyModel
+from .model import REACH_BACK_DEG, BodyModel
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,8 @@ class Objective:
         self.limit_lo = jnp.asarray(model.limit_lo, dtype)
         self.limit_hi = jnp.asarray(model.limit_hi, dtype)
         self.trans_scale = 1.0 / model.bone_scale
+        self.reach_forward = jnp.asarray(model.reach_forward, dtype)
+        self.reach_cos = float(np.cos(np.radians(REACH_BACK_DEG)))
 
     # --- kinematics ---------------------------------------------------------------------------------------------
     def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
@@ -121,15 +124,29 @@ class Objective:
 
     def project(self, x: Any, anchor: Any, cam: CameraArrays) -> tuple[Any, Any]:
         """Pixels ``[n, 2]`` and camera depth ``[n]`` of the mapped keypoints."""
-        p_cam = self.keypoints_world(x, anchor) @ cam.R.T + cam.t
+        return self._project(self.keypoints_world(x, anchor), cam)
+
+    def _project(self, kp_world: Any, cam: CameraArrays) -> tuple[Any, Any]:
+        p_cam = kp_world @ cam.R.T + cam.t
         uv = project_points(p_cam, cam.f[0], cam.f[1], cam.c[0], cam.c[1], cam.dist)
         return uv, p_cam[:, 2]
+
+    def reach(self, kp_world: Any, rot: Any) -> Any:
+        """Arm range residuals ``[arms]``: how far (in cosine) each upper arm points backward beyond the allowed
+        range, 0 inside it."""
+        m = self.model
+        u = kp_world[m.reach_kp[:, 1]] - kp_world[m.reach_kp[:, 0]]
+        u = u / jnp.sqrt(jnp.sum(u * u, axis=-1, keepdims=True) + 1e-12)
+        fwd = jnp.einsum("aij,aj->ai", rot[m.reach_parent], self.reach_forward)
+        return jax.nn.relu(-jnp.sum(u * fwd, axis=-1) - self.reach_cos)
 
     # --- residuals ----------------------------------------------------------------------------------------------
     def residuals(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
         data, cam = args
         cfg = self.config
-        uv, depth = self.project(x, data.anchor, cam)
+        pos, rot = self.pose(x, data.anchor)
+        kp_world = transform_points(pos, rot, self.model.kp_joint, self.kp_offset)
+        uv, depth = self._project(kp_world, cam)
         err = uv - data.xy
         s = jnp.sum(err * err, axis=-1)
         c2 = cfg.robust_scale_px**2
@@ -148,6 +165,8 @@ class Objective:
             angle = jnp.sum(delta.reshape(-1, 3)[self.limit_free] * self.limit_axis, axis=-1)
             lim = np.sqrt(cfg.limit_weight)
             parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
+        if self.model.reach_kp.shape[0]:
+            parts.append(np.sqrt(cfg.limit_weight) * self.reach(kp_world, rot))
         guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
         diff = x - data.target
         diff = diff.at[:3].multiply(self.trans_scale)

@@ -145,3 +145,42 @@ def test_limits_are_anatomical_whatever_the_reference() -> None:
     oslot = int(np.nonzero(bent.free == other)[0][0])
     orow = [i for i, f in enumerate(bent.limit_free) if f == oslot]
     assert np.degrees(bent.limit_lo[orow[0]]) == pytest.approx(0.0, abs=0.5)
+
+
+def test_synthetic_captures_and_the_solver_derive_the_same_joint_map() -> None:
+    """A round trip fits exactly the points the capture was made of: same rules, same reference pose."""
+    require(SHARED_BVH)
+    import synthetic
+
+    for motion in (bvh.default_motion(), bvh.load(SHARED_BVH / "rokoko" / "jesse_dance.bvh").slice(0, 5)):
+        ours = synthetic.default_joint_map(motion, COCO17)
+        model = solver.build_model(motion.skeleton, COCO17, reference=bvh.reference_rotations(motion))
+        assert ours.as_dict().keys() == model.joint_map.as_dict().keys()
+        for key, entry in ours.as_dict().items():
+            other = model.joint_map.as_dict()[key]
+            assert entry.joint == other.joint, key
+            np.testing.assert_allclose(entry.offset, other.offset, atol=1e-12, err_msg=key)
+
+
+def test_a_real_rokoko_motion_lies_within_the_limits_read_off_its_reference_pose() -> None:
+    """Rokoko's rest pose is degenerate: read off it, the body axes and limits are meaningless (the real motion
+    breaks them by 250+ degrees); read off its reference pose, the motion's knees, elbows and hips stay near their
+    range."""
+    require(SHARED_BVH)
+    from bvh.rotations import matrix_to_axis_angle
+
+    motion = bvh.load(SHARED_BVH / "rokoko" / "jesse_dance.bvh").slice(0, 600, 5)
+
+    def worst_violation_deg(model: solver.BodyModel) -> float:
+        local = motion.local_rotations()[:, model.free]
+        rel = np.einsum("jki,fjkl->fjil", model.reference[model.free], local)  # R_ref^T R
+        delta = matrix_to_axis_angle(rel)  # [frames, free, 3]
+        angle = np.einsum("fli,li->fl", delta[:, model.limit_free], model.limit_axis)
+        over = np.maximum(model.limit_lo - angle, 0.0) + np.maximum(angle - model.limit_hi, 0.0)
+        return float(np.degrees(np.percentile(over.max(axis=1), 95)))
+
+    good = solver.build_model(motion.skeleton, COCO17, reference=bvh.reference_rotations(motion))
+    bad = solver.build_model(motion.skeleton, COCO17)
+    np.testing.assert_allclose(good.rest_up, [0.0, 1.0, 0.0], atol=0.15)  # the file is Y up
+    assert worst_violation_deg(good) < 30.0  # a dance with wide hip abduction: some real excess remains
+    assert worst_violation_deg(bad) > 3 * worst_violation_deg(good)
