@@ -58,6 +58,8 @@ class FitConfig:
             kept); without it the independent per-frame solves go straight to the temporal solve.
         bidirectional: track twice, from the first keyframe and (backward) from the last one: a limb that tracking
             carried into a wrong depth in one direction is usually right in the other; per frame the better is kept.
+        flip_proposals: before the temporal solve, try each limb's first bone mirrored in depth in every frame
+            (`solver.flips`) and keep it where the frame's cost drops (those frames are flagged ``limb_flipped``).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
@@ -83,6 +85,7 @@ class FitConfig:
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True
+    flip_proposals: bool = True
     tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40

@@ -419,6 +419,18 @@ def fit(
         progress(n_frames - reported[1])
     timings["tracking"] = time.perf_counter() - t1
 
+    # --- limb depth-flip proposals: each limb's first bone mirrored in depth, kept where the frame's cost drops ---
+    flipped = np.zeros(n_frames, dtype=bool)
+    if config.flip_proposals:
+        t1 = time.perf_counter()
+        from .flips import apply_flips
+
+        def solve_from(x0: np.ndarray, anchors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return _solve_frames(solves.independent, x0, anchors, xy, w_track, zero_pull, cam, REFINE_BATCH)
+
+        x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from, cost)
+        timings["flips"] = time.perf_counter() - t1
+
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
@@ -465,6 +477,8 @@ def fit(
             f.append("limb_swap_fixed")
         if not usable[t]:
             f.append("bridged")
+        if flipped[t]:
+            f.append("limb_flipped")
         if poor[t]:
             f.append("poor_fit")
         flags.append(tuple(f))

@@ -184,3 +184,59 @@ def test_a_real_rokoko_motion_lies_within_the_limits_read_off_its_reference_pose
     np.testing.assert_allclose(good.rest_up, [0.0, 1.0, 0.0], atol=0.15)  # the file is Y up
     assert worst_violation_deg(good) < 30.0  # a dance with wide hip abduction: some real excess remains
     assert worst_violation_deg(bad) > 3 * worst_violation_deg(good)
+
+
+def test_limb_side_choice_is_the_brute_force_optimum() -> None:
+    """The two-state Viterbi of `solver.flips` against every one of the 2^10 side sequences."""
+    import itertools
+
+    from solver.flips import choose_sides
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        keep, flip = rng.uniform(0, 5, 10), rng.uniform(0, 5, 10)
+        switch = float(rng.uniform(0, 4))
+
+        def total(states: np.ndarray, keep=keep, flip=flip, switch=switch) -> float:
+            return float(np.where(states, flip, keep).sum() + switch * np.count_nonzero(np.diff(states.astype(int))))
+
+        best = min(total(np.array(s, dtype=bool)) for s in itertools.product((0, 1), repeat=10))
+        assert total(choose_sides(keep, flip, switch)) == pytest.approx(best)
+
+
+def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspective() -> None:
+    """A flip start turns the upper arm onto its mirror about the plane perpendicular to the viewing ray: the elbow's
+    offset from the shoulder keeps its component across the ray and changes the sign of the one along it."""
+    from bvh.rotations import axis_angle_to_matrix
+    from solver.flips import limb_flip_starts
+
+    skeleton = bvh.default_skeleton()
+    model = solver.build_model(skeleton, COCO17)
+    rng = np.random.default_rng(6)
+    x = np.zeros((3, 6 + 3 * model.num_free))
+    x[:, :3] = [0.0, 1.0, 0.0]
+    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.3, (3, 3 * model.num_free))
+    r_root = axis_angle_to_matrix(rng.normal(0, 0.3, (3, 3)))
+    camera = np.array([0.5, 1.5, 4.0])
+    starts = limb_flip_starts(model, x, r_root, camera)
+    assert len(starts) == 4
+
+    def points(xs: np.ndarray) -> np.ndarray:
+        local = np.broadcast_to(np.eye(3), (3, skeleton.num_joints, 3, 3)).copy()
+        local[:, model.root] = r_root
+        local[:, model.free] = axis_angle_to_matrix(xs[:, 6:].reshape(3, -1, 3))
+        offsets = np.broadcast_to(skeleton.offsets, (3, skeleton.num_joints, 3)).copy()
+        offsets[:, model.root] = xs[:, :3]
+        pos, rot = bvh.forward_kinematics(skeleton.parents, local, offsets)
+        return bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+
+    names = list(model.joint_map.as_dict())
+    sh, el = names.index("left_shoulder"), names.index("left_elbow")
+    before, after = points(x), points(starts[0])
+    np.testing.assert_allclose(after[:, sh], before[:, sh], atol=1e-9)  # the limb's root does not move
+    v = before[:, sh] - camera
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    u0, u1 = before[:, el] - before[:, sh], after[:, el] - after[:, sh]
+    along0, along1 = np.sum(u0 * v, axis=-1), np.sum(u1 * v, axis=-1)
+    np.testing.assert_allclose(along1, -along0, atol=1e-9)
+    np.testing.assert_allclose(u1 - along1[:, None] * v, u0 - along0[:, None] * v, atol=1e-9)
