@@ -23,6 +23,8 @@ class FitDiagnostics:
         timings: seconds per stage.
         noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
             data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`).
+        flipped_share: share of frames where the flip proposals (`solver.flips`) changed a limb's depth side (not a
+            flag: the fit's choice there, not a doubt about the data).
     """
 
     keypoints: tuple[str, ...]
@@ -35,6 +37,7 @@ class FitDiagnostics:
     timings: dict[str, float] = field(default_factory=dict)
     noise_px: float = float("nan")
     data_gain: float = 1.0
+    flipped_share: float = 0.0
 
     @property
     def flagged_share(self) -> float:
@@ -53,6 +56,7 @@ class FitDiagnostics:
             "flagged_share": self.flagged_share,
             "noise_px": None if not np.isfinite(self.noise_px) else round(self.noise_px, 3),
             "data_gain": round(self.data_gain, 3),
+            "flipped_share": round(self.flipped_share, 3),
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
             "reprojection_px": clean(self.reprojection_px),

@@ -53,17 +53,22 @@ class FitResult:
     joint_map: JointMap
 
 
-def _stature(skeleton: bvh.Skeleton) -> tuple[float, float]:
-    """(height in skeleton units, metres per unit) of the rest pose."""
-    rest = bvh.Motion(skeleton, 1.0, np.zeros((1, skeleton.num_channels)))
-    guess = bvh.guess_units(rest)
+def _stature(skeleton: bvh.Skeleton, reference: np.ndarray | None = None) -> tuple[float, float]:
+    """(height in skeleton units, metres per unit) of the reference pose (local rotations ``[joints, 3, 3]``;
+    None: the rest pose)."""
+    if reference is None:
+        pose = bvh.Motion(skeleton, 1.0, np.zeros((1, skeleton.num_channels)))
+    else:
+        roots = skeleton.offsets[list(skeleton.roots)][None]
+        pose = bvh.Motion.from_rotations(skeleton, roots, reference[None], 1.0)
+    guess = bvh.guess_units(pose)
     return guess.height, guess.metres_per_unit
 
 
-def _prepare_skeleton(skeleton: bvh.Skeleton, config: FitConfig) -> bvh.Skeleton:
+def _prepare_skeleton(skeleton: bvh.Skeleton, config: FitConfig, reference: np.ndarray | None = None) -> bvh.Skeleton:
     if config.height is None:
         return skeleton
-    height_units, metres = _stature(skeleton)
+    height_units, metres = _stature(skeleton, reference)
     if not np.isfinite(metres):
         raise SolverError("cannot scale to --height: the skeleton's unit is unknown (not m, cm, mm, dm or inches)")
     return skeleton.scaled((config.height / metres) / height_units)
@@ -263,7 +268,7 @@ def fit(
     if isinstance(skeleton, bvh.Motion):
         reference = bvh.reference_rotations(skeleton)
         skeleton = skeleton.skeleton
-    target_skeleton = _prepare_skeleton(skeleton, config)
+    target_skeleton = _prepare_skeleton(skeleton, config, reference)
     model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg, reference)
     n_frames = track.num_frames
     cleaned = clean_for_fit(track, config)
@@ -477,8 +482,6 @@ def fit(
             f.append("limb_swap_fixed")
         if not usable[t]:
             f.append("bridged")
-        if flipped[t]:
-            f.append("limb_flipped")
         if poor[t]:
             f.append("poor_fit")
         flags.append(tuple(f))
@@ -494,5 +497,6 @@ def fit(
         timings=timings,
         noise_px=noise_px,
         data_gain=gain,
+        flipped_share=float(np.mean(flipped)),
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)
