@@ -106,7 +106,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     from solver.model import build_model
     from solver.objective import Objective, camera_arrays
     from solver.preprocess import clean_for_fit
-    from solver.solve import REFINE_BATCH, solves_for
+    from solver.solve import REFINE_BATCH, solves_for_model
 
     motion = _motion(name, seconds)
     with warnings.catch_warnings():
@@ -147,16 +147,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     sk = cap.motion.skeleton
     model = build_model(sk, cap.layout, None, config.max_flexion_deg, bvh.reference_rotations(cap.motion))
     obj = Objective(model, config)
-    key = (
-        sk.names,
-        sk.offsets.tobytes(),
-        sk.channels,
-        model.reference.tobytes(),
-        cap.layout.name,
-        repr(model.joint_map.to_json()),
-        config,
-    )
-    solves = solves_for(obj, key)
+    solves = solves_for_model(obj, cap.layout.name)
     cleaned = clean_for_fit(cap.noisy, config)
     xy = np.nan_to_num(cleaned.xy[:, model.kp_index])
     w = cleaned.weight[:, model.kp_index]

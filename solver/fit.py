@@ -258,7 +258,7 @@ def fit(
     import jax.numpy as jnp
 
     from .objective import Objective, camera_arrays
-    from .solve import REFINE_BATCH, solves_for
+    from .solve import REFINE_BATCH, solves_for_model
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -308,16 +308,7 @@ def fit(
         )
         camera = replace(base, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
     obj = Objective(model, config)
-    key = (
-        target_skeleton.names,
-        target_skeleton.offsets.tobytes(),
-        target_skeleton.channels,
-        model.reference.tobytes(),
-        track.layout.name,
-        repr(model.joint_map.to_json()),
-        config,
-    )
-    solves = solves_for(obj, key)
+    solves = solves_for_model(obj, track.layout.name)
     dim = obj.dim
     timings["setup"] = time.perf_counter() - t0
 

@@ -42,6 +42,22 @@ def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: i
 _CACHE: dict[tuple, Solves] = {}
 
 
+def solves_for_model(obj: Objective, layout_name: str) -> Solves:
+    """`solves_for` keyed by what shapes the compiled code: the skeleton (names, offsets, channels), the reference
+    pose, the keypoint layout, the joint map and the config."""
+    m, sk = obj.model, obj.model.skeleton
+    key = (
+        sk.names,
+        sk.offsets.tobytes(),
+        sk.channels,
+        m.reference.tobytes(),
+        layout_name,
+        repr(m.joint_map.to_json()),
+        obj.config,
+    )
+    return solves_for(obj, key)
+
+
 def solves_for(obj: Objective, key: tuple) -> Solves:
     """The jitted functions for ``obj``, reused within the process for the same skeleton, map and config."""
     if key not in _CACHE:
