@@ -103,7 +103,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
 
     import solver
     from solver.fit import _in_batches
-    from solver.model import build_model
+    from solver.model import build_model, local_rotations
     from solver.objective import Objective, camera_arrays
     from solver.preprocess import clean_for_fit
     from solver.solve import REFINE_BATCH, solves_for_model
@@ -165,9 +165,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     c_true, c_fit, c_opt = (
         _costs(solves, x, r, xy, w, cam) for x, r in ((x_true, r_true), (x_fit, r_fit), (x_opt, r_opt))
     )
-    local = np.broadcast_to(model.reference, (len(x_opt), sk.num_joints, 3, 3)).copy()
-    local[:, model.root] = r_opt
-    local[:, model.free] = model.reference[model.free] @ axis_angle_to_matrix(x_opt[:, 6:].reshape(len(x_opt), -1, 3))
+    local = local_rotations(model, x_opt[:, 6:], r_opt)
     opt_motion = bvh.Motion.from_rotations(sk, x_opt[:, :3], local, cap.motion.frame_time)
     pred_opt = synthetic.keypoint_positions(opt_motion, cap.joint_map) * scale
     out["mpjpe_truth_start"] = synthetic.mpjpe(pred_opt, truth)

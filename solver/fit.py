@@ -30,7 +30,7 @@ from capture import Camera, JointMap, Track2D
 from .config import FitConfig
 from .diagnostics import FitDiagnostics
 from .errors import SolverError
-from .model import BodyModel, build_model
+from .model import BodyModel, build_model, world_pose
 from .preprocess import clean_for_fit
 from .smoothing import butter, interpolate_rotations, smooth_rotations
 from .world import level_and_floor
@@ -440,12 +440,7 @@ def fit(
 
     # --- reprojection diagnostics in the solve frame -------------------------------------------------------------
     t1 = time.perf_counter()
-    local = np.broadcast_to(model.reference, (n_frames, target_skeleton.num_joints, 3, 3)).copy()
-    local[:, model.root] = r_root
-    local[:, model.free] = model.reference[model.free] @ axis_angle_to_matrix(delta.reshape(n_frames, -1, 3))
-    offsets = np.broadcast_to(target_skeleton.offsets, (n_frames, target_skeleton.num_joints, 3)).copy()
-    offsets[:, model.root] = trans
-    pos, rot = bvh.forward_kinematics(target_skeleton.parents, local, offsets)
+    local, pos, rot = world_pose(model, np.concatenate([trans, np.zeros((n_frames, 3)), delta], axis=1), r_root)
     kp_world = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     uv = camera.project(kp_world)
     err = np.linalg.norm(uv - cleaned.xy[:, kp], axis=-1)

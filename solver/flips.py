@@ -22,7 +22,7 @@ import numpy as np
 import bvh
 from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
-from .model import BodyModel
+from .model import BodyModel, world_pose
 
 LIMBS = (
     ("left_shoulder", "left_elbow"),
@@ -48,14 +48,7 @@ def limb_flip_starts(
 ) -> list[np.ndarray]:
     """One start per limb ``[frames, dim]`` (same root rotations ``r_root``): that limb's first bone mirrored in
     depth about the viewing ray through its root joint."""
-    n = x.shape[0]
-    sk = model.skeleton
-    local = np.broadcast_to(model.reference, (n, sk.num_joints, 3, 3)).copy()
-    local[:, model.root] = r_root
-    local[:, model.free] = model.reference[model.free] @ axis_angle_to_matrix(x[:, 6:].reshape(n, -1, 3))
-    offsets = np.broadcast_to(model.offsets, (n, sk.num_joints, 3)).copy()
-    offsets[:, model.root] = x[:, :3]
-    pos, rot = bvh.forward_kinematics(model.parents, local, offsets)
+    local, pos, rot = world_pose(model, x, r_root)
     kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     names = list(model.joint_map.as_dict())
     slot = {int(j): i for i, j in enumerate(model.free)}

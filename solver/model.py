@@ -102,6 +102,30 @@ def reference_pose(skeleton: bvh.Skeleton, reference: np.ndarray | None = None) 
     return bvh.forward_kinematics(skeleton.parents, local, skeleton.offsets)
 
 
+def local_rotations(model: BodyModel, delta: np.ndarray, r_root: np.ndarray) -> np.ndarray:
+    """Every joint's local rotation ``[frames, joints, 3, 3]`` (numpy) from the free joints' axis-angles
+    ``delta [frames, 3 * free]`` and the root's world rotation ``r_root [frames, 3, 3]``; joints that are not free
+    keep their reference rotation."""
+    from bvh.rotations import axis_angle_to_matrix
+
+    n = delta.shape[0]
+    local = np.broadcast_to(model.reference, (n, model.skeleton.num_joints, 3, 3)).copy()
+    local[:, model.root] = r_root
+    local[:, model.free] = model.reference[model.free] @ axis_angle_to_matrix(delta.reshape(n, -1, 3))
+    return local
+
+
+def world_pose(model: BodyModel, x: np.ndarray, r_root: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(local [frames, joints, 3, 3], positions [frames, joints, 3], rotations [frames, joints, 3, 3])`` of the
+    unknowns ``x [frames, dim]`` (root increment ignored) with root rotations ``r_root [frames, 3, 3]``."""
+    n = x.shape[0]
+    local = local_rotations(model, x[:, 6:], r_root)
+    offsets = np.broadcast_to(model.offsets, (n, model.skeleton.num_joints, 3)).copy()
+    offsets[:, model.root] = x[:, :3]
+    pos, rot = bvh.forward_kinematics(model.parents, local, offsets)
+    return local, pos, rot
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
 
