@@ -104,7 +104,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     import solver
     from solver.fit import _in_batches
     from solver.model import build_model, local_rotations
-    from solver.objective import Objective, camera_arrays
+    from solver.objective import Objective, camera_arrays, tile_camera
     from solver.preprocess import clean_for_fit
     from solver.solve import REFINE_BATCH, solves_for_model
 
@@ -156,7 +156,9 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     x_fit, r_fit = parameters_from_motion(model, res.motion)
     pull = jnp.zeros(obj.dim, jnp.float32)
     x_opt = _in_batches(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cam), [x_true, r_true, xy, w], REFINE_BATCH
+        lambda a, b, c, d: solves.independent(a, b, c, d, pull, tile_camera(cam, REFINE_BATCH)),
+        [x_true, r_true, xy, w],
+        REFINE_BATCH,
     )[0]
     from bvh.rotations import axis_angle_to_matrix
 

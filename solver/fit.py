@@ -132,17 +132,32 @@ def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.nda
 
 
 def _solve_frames(
-    fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, pull: np.ndarray, cam: Any, batch: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame solves from ``x0`` with root increments on ``anchors``; returns ``(x, R_world_root)`` with the
-    increment folded into the rotation."""
-    import jax.numpy as jnp
-
-    pull_j = jnp.asarray(pull, jnp.float32)
-    x = _in_batches(lambda a, b, c, d: fn(a, b, c, d, pull_j, cam), [x0, anchors, xy, w], batch)[0]
+    fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, batch: int
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Per-frame solves ``fn(x0, anchors, xy, w) -> (x, ...)`` (vmapped, batches of ``batch`` frames) from ``x0``
+    with root increments on ``anchors``; returns ``(x, R_world_root, [fn's other outputs])`` with the increment
+    folded into the rotation."""
+    x, *rest = _in_batches(fn, [x0, anchors, xy, w], batch)
     r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     x[:, 3:6] = 0.0
-    return x, r
+    return x, r, rest
+
+
+def _independent_frames(
+    solves: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`Solves.independent` for every frame (no pull, the same camera): ``(x, R_world_root, cost [frames])``."""
+    import jax.numpy as jnp
+
+    from .objective import tile_camera
+    from .solve import REFINE_BATCH
+
+    pull = jnp.zeros(x0.shape[1], jnp.float32)
+    cams = tile_camera(cam, REFINE_BATCH)
+    x, r, (cost,) = _solve_frames(
+        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams), x0, anchors, xy, w, REFINE_BATCH
+    )
+    return x, r, cost
 
 
 def _noise_level(residual: np.ndarray, weight: np.ndarray, cutoff_ratio: float) -> float:
@@ -202,6 +217,8 @@ def _refine_to_lowpass(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-frame solves pulled toward a zero-phase low-pass of the tracked trajectory (then low-passed once more);
     returns ``(trans, delta, R_world_root)``."""
+    import jax.numpy as jnp
+
     from .solve import REFINE_BATCH
 
     n_frames, dim = x_all.shape
@@ -215,7 +232,10 @@ def _refine_to_lowpass(
     r_s = smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
     target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
     pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
-    x_ref, r_root = _solve_frames(solves.refine, target, r_s, xy, w, pull, cam, REFINE_BATCH)
+    pull_j = jnp.asarray(pull)
+    x_ref, r_root, _ = _solve_frames(
+        lambda a, b, c, d: solves.refine(a, b, c, d, pull_j, cam), target, r_s, xy, w, REFINE_BATCH
+    )
     if progress:
         progress(n_frames)
     trans, delta = x_ref[:, :3], x_ref[:, 6:]
@@ -355,8 +375,7 @@ def fit(
     x_init[:, :3] = t_interp
     x_init[:, 6:] = model.prior_mean.reshape(-1)
     w_track = np.where(usable[:, None], w_fit, 0.0)
-    zero_pull = np.zeros(dim, dtype=np.float32)
-    x_ind, r_ind = _solve_frames(solves.independent, x_init, r_interp, xy, w_track, zero_pull, cam, REFINE_BATCH)
+    x_ind, r_ind, cost_ind = _independent_frames(solves, x_init, r_interp, xy, w_track, cam)
     timings["independent"] = time.perf_counter() - t1
 
     # --- tracking from the first keyframe (forward, then back to frame 0) and from the last one (backward, then on
@@ -396,7 +415,7 @@ def fit(
         return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w_track], REFINE_BATCH)[0]
 
     x_all, r_all = x_ind.copy(), r_ind.copy()
-    best = cost(x_ind, r_ind)
+    best = cost_ind
     if config.tracking:
         for key_i, direction in passes:
             k = int(keys[key_i])
@@ -422,7 +441,7 @@ def fit(
         from .flips import apply_flips
 
         def solve_from(x0: np.ndarray, anchors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return _solve_frames(solves.independent, x0, anchors, xy, w_track, zero_pull, cam, REFINE_BATCH)
+            return _independent_frames(solves, x0, anchors, xy, w_track, cam)[:2]
 
         x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from, cost)
         timings["flips"] = time.perf_counter() - t1

@@ -2,9 +2,20 @@
 
 With the skeleton's bone lengths known, the image size of the body fixes depth only together with the focal length;
 what separates them is perspective: the relative depth of body parts changes their relative image scale. So the
-focal length is chosen for the whole sequence (never per frame): candidate focal lengths (a log-spaced grid of
-horizontal fields of view from 25 to 110 degrees), each scored by the summed cost of independent fits of up to
-`SAMPLES` frames spread over the sequence, then a parabola through the best three refines it.
+focal length is chosen for the whole sequence (never per frame), by the summed cost of fits of up to `SAMPLES`
+frames spread over the sequence:
+
+1. the facing: the sample frames solved from the eight facings of the multi-start at the middle field of view
+   (`MIDDLE_FOV_DEG`); the best start of each frame is kept;
+2. a coarse grid of `CANDIDATES` horizontal fields of view (25 to 110 degrees, log-spaced): every sample frame solved
+   again for every candidate from its kept solution, moved along its viewing ray so that it keeps its image size
+   (root position scaled by f / f_middle, the camera sitting at the origin), all (candidate, frame) pairs in one
+   batch with a camera per frame;
+3. a fine grid of `CANDIDATES` fields of view between the coarse grid's neighbours of its best one, solved the same
+   way; a least-squares parabola (in log field of view) through the fine costs gives the estimate.
+
+Two solves per sample frame and candidate grid instead of eight starts per candidate: this costs about a quarter
+of a grid search with the full multi-start at every candidate.
 """
 
 from __future__ import annotations
@@ -17,35 +28,73 @@ import numpy as np
 from capture import Camera
 
 SAMPLES = 16
-FOV_GRID_DEG = np.geomspace(25.0, 110.0, 11)
+CANDIDATES = 8  # SAMPLES * CANDIDATES = solve.REFINE_BATCH: one batched solve per grid
+FOV_RANGE_DEG = (25.0, 110.0)
+MIDDLE_FOV_DEG = float(np.sqrt(FOV_RANGE_DEG[0] * FOV_RANGE_DEG[1]))
 
 
-def _cost_for(
-    solves: Any,
-    model: Any,
-    camera: Camera,
-    xy: np.ndarray,
-    w: np.ndarray,
-    torso_xy: np.ndarray,
-    frames: np.ndarray,
-    dim: int,
-) -> float:
-    """Summed best-start cost of the sample ``frames`` (one batched solve of `SAMPLES` frames)."""
+def _focal_for_fov(width: int, fov_deg: np.ndarray | float) -> np.ndarray:
+    """Focal length in px for a horizontal field of view in degrees."""
+    return 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+
+
+def _facing(
+    solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray, dim: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The best of the multi-start solves of each sample frame: ``(x [SAMPLES, dim], R_world_root [SAMPLES, 3, 3])``
+    with the root increment folded into the rotation; inputs are the sample frames (``SAMPLES`` of them)."""
     import jax.numpy as jnp
+
+    from bvh.rotations import axis_angle_to_matrix
 
     from .fit import _starts
     from .objective import camera_arrays
 
-    sel = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])
-    starts = [_starts(model, torso_xy[t], camera, dim) for t in sel]
-    _, costs = solves.multistart_batch(
+    starts = [_starts(model, torso_xy[t], camera, dim) for t in range(SAMPLES)]
+    xs, costs = solves.multistart_batch(
         jnp.asarray(np.stack([s[0] for s in starts]), jnp.float32),
         jnp.asarray(np.stack([s[1] for s in starts]), jnp.float32),
-        jnp.asarray(xy[sel], jnp.float32),
-        jnp.asarray(w[sel], jnp.float32),
+        jnp.asarray(xy, jnp.float32),
+        jnp.asarray(w, jnp.float32),
         camera_arrays(camera),
     )
-    return float(np.sum(np.min(np.asarray(costs), axis=1)[: frames.size]))
+    xs, best = np.asarray(xs, dtype=np.float64), np.argmin(np.asarray(costs), axis=1)
+    x = xs[np.arange(SAMPLES), best]
+    r = np.einsum(
+        "fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), np.stack([starts[t][1][best[t]] for t in range(SAMPLES)])
+    )
+    x[:, 3:6] = 0.0
+    return x, r
+
+
+def _grid_costs(
+    solves: Any,
+    camera: Camera,
+    focals: np.ndarray,
+    x: np.ndarray,
+    r: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+) -> np.ndarray:
+    """Summed cost over the sample frames for each candidate focal length ``[CANDIDATES]`` (one batched solve)."""
+    import jax.numpy as jnp
+
+    from .objective import camera_arrays, stack_cameras
+
+    f0 = camera.fx
+    x0 = np.repeat(x[None], focals.size, axis=0)  # [candidates, samples, dim]
+    x0[..., :3] *= (focals / f0)[:, None, None]  # along the viewing rays: the same image size at focal f
+    cams = stack_cameras([camera_arrays(replace(camera, fx=f, fy=f)) for f in focals for _ in range(SAMPLES)])
+    n = focals.size * SAMPLES
+    _, costs = solves.independent(
+        jnp.asarray(x0.reshape(n, -1), jnp.float32),
+        jnp.asarray(np.tile(r, (focals.size, 1, 1)), jnp.float32),
+        jnp.asarray(np.tile(xy, (focals.size, 1, 1)), jnp.float32),
+        jnp.asarray(np.tile(w, (focals.size, 1)), jnp.float32),
+        jnp.zeros(x.shape[1], jnp.float32),
+        cams,
+    )
+    return np.asarray(costs, dtype=np.float64).reshape(focals.size, SAMPLES).sum(axis=1)
 
 
 def estimate_focal(
@@ -61,23 +110,28 @@ def estimate_focal(
     """The camera with its focal length (fx = fy) estimated; principal point at the image centre.
 
     Args: ``xy [frames, n, 2]`` and ``w [frames, n]`` the mapped keypoints; ``torso_xy [frames, 4, 2]`` the
-    shoulders and hips; ``torso_ok [frames]`` frames usable for it.
+    shoulders and hips; ``torso_ok [frames]`` frames usable for it. The camera must sit at the world origin
+    (the fit's provisional extrinsics).
     """
     candidates = np.nonzero(torso_ok)[0]
     frames = candidates[np.linspace(0, candidates.size - 1, min(SAMPLES, candidates.size)).round().astype(int)]
-    width = camera.width
+    frames = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])  # short tracks: the last repeated
+    sample_xy, sample_w = xy[frames], w[frames]
+    middle = replace(camera, fx=float(_focal_for_fov(camera.width, MIDDLE_FOV_DEG)))
+    middle = replace(middle, fy=middle.fx)
+    x, r = _facing(solves, model, middle, sample_xy, sample_w, torso_xy[frames], dim)
 
-    def with_fov(fov: float) -> Camera:
-        f = 0.5 * width / np.tan(np.radians(fov) / 2)
-        return replace(camera, fx=f, fy=f)
-
-    costs = np.array([_cost_for(solves, model, with_fov(fov), xy, w, torso_xy, frames, dim) for fov in FOV_GRID_DEG])
+    log_range = np.log(FOV_RANGE_DEG)
+    coarse = np.linspace(log_range[0], log_range[1], CANDIDATES)  # log horizontal fov
+    costs = _grid_costs(solves, middle, _focal_for_fov(camera.width, np.exp(coarse)), x, r, sample_xy, sample_w)
     k = int(np.argmin(costs))
-    best = np.log(FOV_GRID_DEG[k])
-    if 0 < k < len(costs) - 1:
-        x = np.log(FOV_GRID_DEG[k - 1 : k + 2])
-        y = costs[k - 1 : k + 2]
-        a, b, _ = np.polyfit(x, y, 2)
-        if a > 0:
-            best = float(np.clip(-b / (2 * a), x[0], x[2]))
-    return with_fov(float(np.exp(best)))
+    step = coarse[1] - coarse[0]
+    lo, hi = max(coarse[k] - step, log_range[0]), min(coarse[k] + step, log_range[1])
+    fine = np.linspace(lo, hi, CANDIDATES)
+    fine_costs = _grid_costs(solves, middle, _focal_for_fov(camera.width, np.exp(fine)), x, r, sample_xy, sample_w)
+    best = float(fine[int(np.argmin(fine_costs))])
+    a, b, _ = np.polyfit(fine, fine_costs, 2)
+    if a > 0 and lo <= -b / (2 * a) <= hi:
+        best = float(-b / (2 * a))
+    f = float(_focal_for_fov(camera.width, np.exp(best)))
+    return replace(camera, fx=f, fy=f)

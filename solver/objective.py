@@ -75,6 +75,16 @@ def camera_arrays(camera: Any, dtype: Any = np.float32) -> CameraArrays:
     )
 
 
+def tile_camera(cam: CameraArrays, n: int) -> CameraArrays:
+    """``cam`` repeated for a batch of ``n`` frames (every leaf gets a leading axis ``[n, ...]``)."""
+    return jax.tree.map(lambda a: jnp.broadcast_to(a, (n, *a.shape)), cam)
+
+
+def stack_cameras(cams: list[CameraArrays]) -> CameraArrays:
+    """One camera per frame ``[n, ...]`` from a list of ``n`` cameras."""
+    return jax.tree.map(lambda *a: jnp.stack(a), *cams)
+
+
 class Objective:
     """Residual functions for one `BodyModel` and `FitConfig` (static: they shape the compiled code)."""
 

@@ -6,12 +6,15 @@ keeps it positive definite). Jacobians are forward mode (about 50 unknowns, abou
 everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing the batch.
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
-the refinement, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache (`solver.cache`)
-makes a second process skip compilation.
+the batched solves, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache
+(`solver.cache`) makes a second process skip compilation. `REFINE_BATCH` is a compromise: per frame, a batch of 256
+costs about 8% less than one of 128 (vmapped loops run until the slowest frame of the batch is done either way), but
+a clip shorter than a batch pays for the padding: 128 costs a 100-frame clip half of what 256 does.
 """
 
 from __future__ import annotations
 
+import hashlib
 from functools import partial
 from typing import Any
 
@@ -20,9 +23,10 @@ import jax.numpy as jnp
 import lineax as lx
 import optimistix as optx
 
+from .cache import StoredFunction
 from .objective import CameraArrays, FrameData, Objective
 
-REFINE_BATCH = 256
+REFINE_BATCH = 128
 STARTS = 8
 DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking prediction
 
@@ -63,25 +67,31 @@ def solves_for(obj: Objective, key: tuple) -> Solves:
     if key not in _CACHE:
         if len(_CACHE) > 8:
             _CACHE.clear()
-        _CACHE[key] = Solves(obj)
+        _CACHE[key] = Solves(obj, hashlib.sha256(repr(key).encode()).hexdigest())
     return _CACHE[key]
 
 
 class Solves:
-    """The jitted functions for one `Objective`."""
+    """The jitted functions for one `Objective`; ``key`` names what shapes them (the skeleton, map and config), so
+    that their traced programs are stored across processes (`solver.cache.StoredFunction`)."""
 
-    def __init__(self, obj: Objective):
+    def __init__(self, obj: Objective, key: str):
         self.obj = obj
         cfg = obj.config
-        self.multistart = jax.jit(partial(self._multistart, steps=cfg.init_steps))
-        self.track = jax.jit(partial(self._track, steps=cfg.tracking_steps))
-        self.refine = jax.jit(partial(self._refine, steps=cfg.refine_steps))
-        self.independent = jax.jit(partial(self._refine, steps=cfg.init_steps // 2))
-        self.multistart_batch = jax.jit(
-            jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2), in_axes=(0, 0, 0, 0, None))
+
+        def stored(name: str, fn: Any) -> StoredFunction:
+            return StoredFunction(jax.jit(fn), f"{key}:{name}")
+
+        self.multistart = stored("multistart", partial(self._multistart, steps=cfg.init_steps))
+        self.track = stored("track", partial(self._track, steps=cfg.tracking_steps))
+        self.refine = stored("refine", partial(self._refine, steps=cfg.refine_steps))
+        self.independent = stored("independent", partial(self._independent, steps=cfg.init_steps // 2))
+        self.multistart_batch = stored(
+            "multistart_batch",
+            jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2), in_axes=(0, 0, 0, 0, None)),
         )
-        self.costs = jax.jit(jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
-        self.linearize = jax.jit(jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
+        self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
+        self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
 
     def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
         """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (forward mode)."""
@@ -131,6 +141,22 @@ class Solves:
             return new, (x, r_root, ok, n)
 
         return jax.lax.scan(step, carry, (xy, w, active))
+
+    def _independent(
+        self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cams: CameraArrays, *, steps: int
+    ) -> tuple[Any, Any]:
+        """Batched per-frame solves, each frame with its own camera (``cams`` leaves ``[batch, ...]``, see
+        `objective.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
+        inputs, ``pull [dim]`` toward ``x0``. Returns the solutions ``[batch, dim]`` and their costs ``[batch]``
+        (`Objective.data_cost`)."""
+        obj = self.obj
+
+        def one(x0_t: Any, anchor: Any, xy_t: Any, w_t: Any, cam: CameraArrays) -> tuple[Any, Any]:
+            d = FrameData(xy_t, w_t, anchor, x0_t, pull)
+            x, _, _ = _solve(obj, x0_t, d, cam, steps)
+            return x, obj.data_cost(x, d, cam)
+
+        return jax.vmap(one)(x0, anchors, xy, w, cams)
 
     def _refine(self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cam: CameraArrays, *, steps: int) -> Any:
         """Batched per-frame solves pulled toward ``x0`` (the smoothed trajectory): ``[batch, ...]`` inputs."""

@@ -155,3 +155,19 @@ def test_track_without_keypoints_is_a_one_line_solver_error(capture: synthetic.S
     with pytest.raises(solver.SolverError) as err:
         solver.fit(empty, capture.motion.skeleton, camera=capture.camera)
     _one_line(err)
+
+
+def test_every_solve_of_a_fit_is_exported(fitted: solver.FitResult) -> None:
+    """The fit's compiled solves run from stored programs (`solver.cache`), none falls back to plain jit: a new
+    process then loads them instead of tracing optimistix again."""
+    from solver.solve import _CACHE
+
+    used = {"multistart_batch", "independent", "costs", "track", "linearize"}
+    called = set()
+    for solves in _CACHE.values():
+        for name in used:
+            fn = getattr(solves, name)
+            if fn.signatures:
+                called.add(name)
+            assert fn.unexported == [], f"{name} could not be exported"
+    assert called == used

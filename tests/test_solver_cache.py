@@ -1,0 +1,95 @@
+"""The stored traced programs (`solver.cache.StoredFunction`): same results as the jitted function, loaded
+instead of traced by a new instance (as in a new process), re-traced when the file is corrupt, working without a
+writable cache; and the solver's own solves are stored."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from solver.cache import StoredFunction, exported_dir
+from solver.objective import CameraArrays, FrameData
+
+
+def _inputs(n: int = 5) -> tuple[FrameData, CameraArrays]:
+    rng = np.random.default_rng(0)
+    f32 = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
+    data = FrameData(f32(n, 2), f32(n), f32(3, 3), f32(4), f32(4))
+    return data, CameraArrays(f32(2), f32(2), f32(5), f32(3, 3), f32(3))
+
+
+def _reference(data: FrameData, cam: CameraArrays) -> tuple[np.ndarray, np.ndarray]:
+    """The same computation as `_make`'s function, in numpy."""
+    d, c = [np.asarray(a, np.float64) for a in (data.xy, data.w)], [np.asarray(cam.f), np.asarray(cam.t)]
+    uv = d[0] * c[0] + np.asarray(data.anchor)[0, :2]
+    return uv * d[1][:, None], np.array([np.sum(c[1]) * np.max(d[1])])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("MONOCAP_CACHE_DIR", str(tmp_path))
+    return tmp_path
+
+
+def _make(traces: list[int], key: str = "k") -> StoredFunction:
+    def fn(data: FrameData, cam: CameraArrays) -> tuple[jax.Array, jax.Array]:
+        traces.append(1)  # runs only while tracing
+        uv = data.xy * cam.f + data.anchor[0, :2]
+        return uv * data.w[:, None], jnp.sum(cam.t)[None] * jnp.max(data.w)
+
+    return StoredFunction(jax.jit(fn), key)
+
+
+def test_stored_program_matches_and_is_loaded_not_traced(cache):
+    traces: list[int] = []
+    data, cam = _inputs()
+    first = _make(traces)(data, cam)
+    assert len(traces) == 1 and len(first_files := list(exported_dir().glob("*.jaxexport"))) == 1
+    for got, want in zip(first, _reference(data, cam), strict=True):
+        np.testing.assert_allclose(np.asarray(got), want, rtol=1e-6)
+    again = _make(traces)  # a new instance: what a new process builds
+    second = again(data, cam)
+    assert len(traces) == 1, "the stored program must be loaded, not traced again"
+    assert again.stored == first_files
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_new_shapes_and_keys_get_their_own_programs(cache):
+    traces: list[int] = []
+    fn = _make(traces)
+    fn(*_inputs(5))
+    fn(*_inputs(5))  # same signature: neither traced nor stored again
+    fn(*_inputs(7))
+    _make(traces, key="other")(*_inputs(5))
+    assert len(traces) == 3
+    assert len(list(exported_dir().glob("*.jaxexport"))) == 3
+    out = fn(*_inputs(7))
+    np.testing.assert_allclose(np.asarray(out[0]), _reference(*_inputs(7))[0], rtol=1e-6)
+
+
+def test_corrupt_file_is_traced_again_and_rewritten(cache):
+    traces: list[int] = []
+    data, cam = _inputs()
+    _make(traces)(data, cam)
+    (path,) = exported_dir().glob("*.jaxexport")
+    path.write_bytes(b"not a program")
+    out = _make(traces)(data, cam)
+    assert len(traces) == 2
+    np.testing.assert_allclose(np.asarray(out[0]), _reference(data, cam)[0], rtol=1e-6)
+    _make(traces)(data, cam)  # the rewritten file loads
+    assert len(traces) == 2
+
+
+def test_unwritable_cache_still_computes(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    monkeypatch.setenv("MONOCAP_CACHE_DIR", str(blocker))  # mkdir below a file fails
+    traces: list[int] = []
+    fn = _make(traces)
+    data, cam = _inputs()
+    out = fn(data, cam)
+    assert fn.stored == []
+    np.testing.assert_allclose(np.asarray(out[1]), _reference(data, cam)[1], rtol=1e-6)
