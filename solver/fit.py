@@ -440,10 +440,10 @@ def fit(
         t1 = time.perf_counter()
         from .flips import apply_flips
 
-        def solve_from(x0: np.ndarray, anchors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return _independent_frames(solves, x0, anchors, xy, w_track, cam)[:2]
+        def solve_from(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, ...]:
+            return _independent_frames(solves, x0, anchors, xy[frames], w_track[frames], cam)
 
-        x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from, cost)
+        x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from)
         timings["flips"] = time.perf_counter() - t1
 
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------

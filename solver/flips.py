@@ -4,10 +4,11 @@ Seen by one camera, an upper arm or a thigh pointing toward the camera and the s
 angle project almost alike (exactly alike under weak perspective): the bone's direction ``u`` and its mirror
 ``u' = u - 2 (u . v) v`` about the plane perpendicular to the viewing ray ``v`` through the limb's root. Local
 solvers started on one side stay there. For each limb (the joint the shoulder or hip keypoint sits on) this builds
-the start with that bone turned onto its mirror direction (the rest of the limb carried along), solves every frame
-from it, and chooses per frame between it and the current solution by a two-state Viterbi pass over time: the
-per-frame costs (reprojection, priors and limits: the limits are what tell the two apart) plus a cost for every
-switch, so that a limb changes side only for a run of frames that pays for it, not frame by frame.
+the start with that bone turned onto its mirror direction (the rest of the limb carried along), solves the frames
+where the bone points clearly out of the image plane from it, and chooses per frame between it and the current
+solution by a two-state Viterbi pass over time: the per-frame costs (reprojection, priors and limits: the limits are
+what tell the two apart) plus a cost for every switch, so that a limb changes side only for a run of frames that
+pays for it, not frame by frame.
 
 Conventions: as `solver.objective` (unknowns ``x [frames, dim]`` with a zero root increment, root rotations
 ``[frames, 3, 3]``, world frame of the camera's extrinsics).
@@ -15,6 +16,7 @@ Conventions: as `solver.objective` (unknowns ``x [frames, dim]`` with a zero roo
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,17 @@ LIMBS = (
     ("right_hip", "right_knee"),
 )
 SWITCH = 3.0  # cost of switching a limb between its two sides from one frame to the next, in medians of the cost
+MIN_DEPTH = 0.3  # frames whose bone is closer than this (|cos| to the viewing ray) to the image plane are not tried
+
+
+@dataclass(frozen=True)
+class FlipStart:
+    """The flip start of one limb. ``x [frames, dim]``; ``depth [frames]``: |cos| of the angle between the bone
+    and the viewing ray (0: the bone lies in the image plane and is its own mirror; 1: it points along the ray)."""
+
+    limb: str
+    x: np.ndarray
+    depth: np.ndarray
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -45,9 +58,9 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def limb_flip_starts(
     model: BodyModel, x: np.ndarray, r_root: np.ndarray, camera_position: np.ndarray
-) -> list[np.ndarray]:
-    """One start per limb ``[frames, dim]`` (same root rotations ``r_root``): that limb's first bone mirrored in
-    depth about the viewing ray through its root joint."""
+) -> list[FlipStart]:
+    """One start per limb (same root rotations ``r_root``): that limb's first bone mirrored in depth about the
+    viewing ray through its root joint."""
     local, pos, rot = world_pose(model, x, r_root)
     kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     names = list(model.joint_map.as_dict())
@@ -64,7 +77,8 @@ def limb_flip_starts(
         u /= np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
         v = pa - camera_position
         v /= np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-        mirrored = u - 2.0 * np.sum(u * v, axis=-1, keepdims=True) * v
+        along = np.sum(u * v, axis=-1, keepdims=True)
+        mirrored = u - 2.0 * along * v
         q = _rotation_between(u, mirrored)  # world rotation turning the bone onto its mirror
         parent_rot = rot[:, model.parents[j]]
         # R_world_joint' = Q R_world_joint  =>  R_local' = P^T Q P R_local; delta' = log(R_ref^T R_local')
@@ -72,7 +86,7 @@ def limb_flip_starts(
         delta = matrix_to_axis_angle(np.einsum("ji,fjk->fik", model.reference[j], new_local))
         xs = x.copy()
         xs[:, 6 + 3 * slot[j] : 9 + 3 * slot[j]] = delta
-        out.append(xs)
+        out.append(FlipStart(a, xs, np.abs(along[:, 0])))
     return out
 
 
@@ -101,26 +115,42 @@ def apply_flips(
     best: np.ndarray,
     camera_position: np.ndarray,
     solve: Any,
-    cost: Any,
     rounds: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame, replace ``x`` by a solved limb-flip proposal where that lowers the cost ``best [frames]``.
 
-    ``solve(x0, anchors) -> (x, R_world_root)`` solves every frame from ``x0``; ``cost(x, r) -> [frames]``.
-    More rounds let two limbs flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
+    ``solve(x0, anchors, frames) -> (x, R_world_root, cost)`` solves the given frames (``frames`` may repeat) from
+    ``x0 [len(frames), dim]``. Only frames whose bone points out of the image plane by at least `MIN_DEPTH` are tried
+    (in the others both sides are close to one solution: there the flipped side costs what the current one does; on
+    the 10-case sweep this keeps the error and costs a third of trying every frame). Every limb's proposals are built
+    from the same solution and solved in one batch; they are then taken limb by limb, each only where it beats the
+    cost reached so far. More rounds let two limbs flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
     """
     x, r_root, best = x.copy(), r_root.copy(), best.copy()
     flipped = np.zeros(x.shape[0], dtype=bool)
     for _ in range(rounds):
+        starts = limb_flip_starts(model, x, r_root, camera_position)
+        tried = [np.nonzero(start.depth >= MIN_DEPTH)[0] for start in starts]
+        if not any(f.size for f in tried):
+            break
+        frames = np.concatenate(tried)
+        # every limb's proposals in one batched solve (from the same current solution)
+        xs, rs, cs = solve(
+            np.concatenate([st.x[f] for st, f in zip(starts, tried, strict=True)]), r_root[frames], frames
+        )
         changed = False
-        for start in limb_flip_starts(model, x, r_root, camera_position):
-            xs, rs = solve(start, r_root)
-            cs = cost(xs, rs)
-            switch = SWITCH * float(np.median(best))
-            take = choose_sides(best, np.where(np.isfinite(cs), cs, np.inf), switch)
+        at_limb = np.cumsum([0] + [f.size for f in tried])
+        for n, f in enumerate(tried):
+            if f.size == 0:
+                continue
+            part = slice(at_limb[n], at_limb[n + 1])
+            cost_flip = best.copy()
+            cost_flip[f] = np.where(np.isfinite(cs[part]), cs[part], np.inf)
+            take = choose_sides(best, cost_flip, SWITCH * float(np.median(best)))[f] & (cs[part] < best[f])
             if take.any():
-                x[take], r_root[take], best[take] = xs[take], rs[take], cs[take]
-                flipped |= take
+                at = f[take]
+                x[at], r_root[at], best[at] = xs[part][take], rs[part][take], cs[part][take]
+                flipped[at] = True
                 changed = True
         if not changed:
             break

@@ -232,7 +232,7 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspe
 
     names = list(model.joint_map.as_dict())
     sh, el = names.index("left_shoulder"), names.index("left_elbow")
-    before, after = points(x), points(starts[0])
+    before, after = points(x), points(starts[0].x)
     np.testing.assert_allclose(after[:, sh], before[:, sh], atol=1e-9)  # the limb's root does not move
     v = before[:, sh] - camera
     v /= np.linalg.norm(v, axis=-1, keepdims=True)
@@ -240,3 +240,47 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspe
     along0, along1 = np.sum(u0 * v, axis=-1), np.sum(u1 * v, axis=-1)
     np.testing.assert_allclose(along1, -along0, atol=1e-9)
     np.testing.assert_allclose(u1 - along1[:, None] * v, u0 - along0[:, None] * v, atol=1e-9)
+    # the reported depth share is |cos| between the bone and the ray
+    np.testing.assert_allclose(starts[0].depth, np.abs(along0) / np.linalg.norm(u0, axis=-1), atol=1e-9)
+    assert starts[0].limb == "left_shoulder"
+
+
+def test_apply_flips_takes_a_cheaper_run_only_where_the_bone_leaves_the_image_plane(monkeypatch) -> None:
+    """With a solve that returns each proposal unchanged and costs a left-arm flip nothing in frames 3..10 (and
+    more than the current solution elsewhere), the left arm is flipped exactly in those frames of 3..10 whose bone
+    points out of the image plane by at least MIN_DEPTH, and every other frame keeps its solution."""
+    from bvh.rotations import axis_angle_to_matrix
+    from solver import flips
+
+    skeleton = bvh.default_skeleton()
+    model = solver.build_model(skeleton, COCO17)
+    rng = np.random.default_rng(11)
+    n = 16
+    x = np.zeros((n, 6 + 3 * model.num_free))
+    x[:, :3] = [0.0, 1.0, 0.0]
+    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.6, (n, 3 * model.num_free))
+    r_root = axis_angle_to_matrix(rng.normal(0, 0.2, (n, 3)))
+    camera = np.array([0.3, 1.4, 4.0])
+    starts = flips.limb_flip_starts(model, x, r_root, camera)
+    depth = starts[0].depth
+    threshold = float(np.median(depth[3:11]))
+    monkeypatch.setattr(flips, "MIN_DEPTH", threshold)
+    monkeypatch.setattr(flips, "SWITCH", 1.0)  # two switches (100 each) cost less than the 4 x 100 saved
+    best = np.full(n, 100.0)
+    calls = []
+
+    def solve(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray):
+        calls.append(frames)
+        is_left = np.all(np.isclose(x0, starts[0].x[frames]), axis=1)
+        cost = np.where(is_left & (frames >= 3) & (frames <= 10), 0.0, 200.0)
+        return x0, anchors, cost
+
+    x_out, r_out, flipped = flips.apply_flips(model, x, r_root, best, camera, solve)
+    assert len(calls) == 1, "all limbs' proposals go into one batched solve"
+    tried = np.concatenate([np.nonzero(st.depth >= threshold)[0] for st in starts])
+    np.testing.assert_array_equal(np.sort(calls[0]), np.sort(tried))
+    expected = (np.arange(n) >= 3) & (np.arange(n) <= 10) & (depth >= threshold)
+    np.testing.assert_array_equal(flipped, expected)
+    np.testing.assert_allclose(x_out[expected], starts[0].x[expected])
+    np.testing.assert_allclose(x_out[~expected], x[~expected])
+    np.testing.assert_allclose(r_out, r_root)
