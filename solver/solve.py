@@ -134,11 +134,8 @@ class Solves:
             pred = x1 + DAMPING * (x1 - x2)
             pred = pred.at[3:6].set(DAMPING * x1[3:6])  # angular velocity of the root, damped
             d = FrameData(xy_t, w_t, anchor, pred, vel_w)
-
-            def skip(_: Any) -> tuple[Any, Any, Any]:  # padding: not solved (under scan, cond runs one branch)
-                return x1, jnp.asarray(True), jnp.asarray(0, jnp.int32)
-
-            x, ok, n = jax.lax.cond(act, lambda _: _solve(obj, pred, d, cam, steps), skip, None)
+            x, ok, n = _solve(obj, pred, d, cam, steps)
+            x = jnp.where(act, x, x1)
             r_root = jax.numpy.where(act, _exp(x[3:6]) @ anchor, anchor)
             new = (x, jnp.where(act, x1, x2), r_root)
             return new, (x, r_root, ok, n)
