@@ -16,6 +16,7 @@ World output: Y up, skeleton units; with a camera that has extrinsics, that came
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -41,6 +42,9 @@ REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale i
 KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
+# One fit at a time per process: two threads running the compiled solves at once were seen to hang on CPU (both
+# waiting inside XLA, on this 2-core machine), so concurrent callers wait for each other instead.
+_FIT_LOCK = threading.RLock()
 
 
 @dataclass(frozen=True)
@@ -271,7 +275,24 @@ def fit(
         config: weights and options (`FitConfig`).
         progress: called with the number of frames done, for progress bars (tracking, then refinement: the total
             is twice the frame count).
+
+    Thread-safe: fits from several threads run one after the other (see ``_FIT_LOCK``).
     """
+    with _FIT_LOCK:
+        return _fit(track, skeleton, camera, joint_map, config, fov_deg, focal_px, progress)
+
+
+def _fit(
+    track: Track2D,
+    skeleton: bvh.Skeleton | bvh.Motion,
+    camera: Camera | None,
+    joint_map: JointMap | None,
+    config: FitConfig,
+    fov_deg: float | None,
+    focal_px: float | None,
+    progress: Progress | None,
+) -> FitResult:
+    """`fit`, outside the lock."""
     from .cache import enable_compilation_cache
 
     enable_compilation_cache()

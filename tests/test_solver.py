@@ -171,3 +171,26 @@ def test_every_solve_of_a_fit_is_exported(fitted: solver.FitResult) -> None:
                 called.add(name)
             assert fn.unexported == [], f"{name} could not be exported"
     assert called == used
+
+
+def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
+    capture: synthetic.SyntheticCapture, fitted: solver.FitResult
+) -> None:
+    """Two threads calling `solver.fit` at once (a GUI, a batch script) both return, each with the same motion as
+    the fit made alone: without the fit's lock the compiled solves hung when run concurrently."""
+    import threading
+
+    results: list[solver.FitResult] = []
+
+    def run() -> None:
+        results.append(solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera))
+
+    threads = [threading.Thread(target=run, daemon=True) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    assert not any(t.is_alive() for t in threads), "concurrent fits did not finish"
+    assert len(results) == 2
+    for res in results:
+        np.testing.assert_allclose(res.motion.values, fitted.motion.values, atol=1e-6)
