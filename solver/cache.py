@@ -12,11 +12,13 @@ Two caches under ``$MONOCAP_CACHE_DIR`` (default ``~/.cache/monocap``):
 A stored program is keyed by a fingerprint of the code that shapes it (the sources of the ``solver``, ``bvh`` and
 ``capture`` packages and the versions of jax, jaxlib, optimistix, equinox and lineax), so a changed solver never
 loads a stale program. A cache that cannot be written (read-only home) is skipped; a corrupt file is traced again
-and rewritten.
+and rewritten. Programs not used for `MAX_AGE_DAYS` (those of older versions) are deleted whenever a new one is
+stored; loading a program marks it used.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -28,6 +30,7 @@ from typing import Any
 _done = False
 _PACKAGES = ("solver", "bvh", "capture")
 _VERSIONED = ("jax", "jaxlib", "optimistix", "equinox", "lineax")
+MAX_AGE_DAYS = 30
 
 
 def cache_root() -> Path:
@@ -132,6 +135,7 @@ class StoredFunction:
         try:
             program = jax.jit(export.deserialize(bytearray(path.read_bytes())).call)
             self.stored.append(path)
+            _touch(path)
             return program
         except FileNotFoundError:
             pass
@@ -148,6 +152,7 @@ class StoredFunction:
             return jax.jit(flat)
         if _write_atomically(path, exported.serialize()):
             self.stored.append(path)
+            _prune(path.parent, keep=path)
         return jax.jit(exported.call)
 
 
@@ -166,3 +171,22 @@ def _write_atomically(path: Path, data: bytes | bytearray) -> bool:
     except OSError:
         return False
     return True
+
+
+def _touch(path: Path) -> None:
+    """Mark a stored program used (its modification time), so pruning keeps it."""
+    with contextlib.suppress(OSError):
+        os.utime(path)
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    """Delete the stored programs of ``folder`` unused for `MAX_AGE_DAYS` (never ``keep``)."""
+    import time
+
+    oldest = time.time() - MAX_AGE_DAYS * 86400
+    for old in folder.glob("*.jaxexport"):
+        try:
+            if old != keep and old.stat().st_mtime < oldest:
+                old.unlink()
+        except OSError:
+            pass

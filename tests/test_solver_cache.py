@@ -93,3 +93,27 @@ def test_unwritable_cache_still_computes(tmp_path, monkeypatch):
     out = fn(data, cam)
     assert fn.stored == []
     np.testing.assert_allclose(np.asarray(out[1]), _reference(data, cam)[1], rtol=1e-6)
+
+
+def test_programs_unused_for_a_month_are_pruned_when_one_is_stored(cache):
+    import os
+    import time
+
+    from solver.cache import MAX_AGE_DAYS
+
+    folder = exported_dir()
+    folder.mkdir(parents=True)
+    stale, recent = folder / "stale.jaxexport", folder / "recent.jaxexport"
+    for p in (stale, recent):
+        p.write_bytes(b"x")
+    long_ago = time.time() - (MAX_AGE_DAYS + 5) * 86400
+    os.utime(stale, (long_ago, long_ago))
+    os.utime(recent, (time.time() - (MAX_AGE_DAYS - 5) * 86400,) * 2)
+    traces: list[int] = []
+    _make(traces)(*_inputs())  # stores a new program
+    assert not stale.exists() and recent.exists()
+    (stored,) = set(folder.glob("*.jaxexport")) - {recent}
+    os.utime(stored, (long_ago, long_ago))
+    _make(traces)(*_inputs())  # loading marks it used
+    assert time.time() - stored.stat().st_mtime < 60
+    assert len(traces) == 1
