@@ -136,8 +136,11 @@ def check_usable(track: Track2D, source: str) -> None:
 
 def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None, *, source: str = "keypoints") -> Any:
     """Fit ``track`` (read from ``source``, named in errors) as ``setup`` says; returns a `solver.FitResult`
-    (progress total: 2 x frames)."""
+    (progress total: the track's frames)."""
     import solver
+
+    if progress is not None:
+        progress = _halved(progress)
 
     setup.check()
     check_usable(track, source)
@@ -154,6 +157,21 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
         focal_px=setup.focal_px,
         progress=progress,
     )
+
+
+def _halved(progress: Progress) -> Progress:
+    """`solver.fit` reports every frame twice (tracking, then the temporal solve): count a frame once both are
+    done, so a bar counts the clip's frames and its frames/s are the clip's."""
+    counted = [0, 0]  # reported by the fit, passed on
+
+    def advance(n: int) -> None:
+        counted[0] += n
+        due = counted[0] // 2 - counted[1]
+        if due > 0:
+            counted[1] += due
+            progress(due)
+
+    return advance
 
 
 def _finite(value: Any) -> Any:
@@ -339,7 +357,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     track = apply_filter(track, job.filter)
     timings["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    with bars("fit", 2 * track.num_frames) as advance:
+    with bars("fit", track.num_frames) as advance:
         result = fit_track(track, job.setup, advance, source=str(job.input))
     timings["fit"] = time.perf_counter() - t0
     paths = _output_paths(job)

@@ -183,3 +183,15 @@ def test_ctrl_c_during_the_fit_exits_130_and_writes_nothing(cli, capture_dir, tm
     assert code == 130
     assert err.strip().splitlines()[-1] == "monocap: error: interrupted; no output was written"
     _no_outputs(tmp_path)
+
+
+def test_fit_progress_counts_the_clips_frames(fitted):
+    """The fit's summary line counts each frame once (the solver reports tracking and the temporal solve)."""
+    import re
+
+    code, _, err, _ = fitted
+    assert code == 0, err
+    m = re.search(r"^fit: (\d+) frames in ([0-9.]+) s \(([0-9.]+) frames/s\)", err, re.MULTILINE)
+    assert m, err
+    assert int(m.group(1)) == FRAMES
+    assert float(m.group(3)) == pytest.approx(FRAMES / float(m.group(2)), rel=0.1, abs=0.1)

@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         width, height_px = opt.parse_size(size)
         check_outputs([output, fit_sidecar_path(output)], [keypoints, *setup.inputs()])
         track = read_keypoints(keypoints, fps=fps, width=width, height=height_px, layout=layout)
-        with progress_bar("fit", 2 * track.num_frames) as advance:
+        with progress_bar("fit", track.num_frames) as advance:
             result = fit_track(track, setup, advance, source=str(keypoints))
         options = {**setup.to_json(), "fps": fps, "size": size, "layout": layout}
         report = fit_report(
