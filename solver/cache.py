@@ -137,9 +137,7 @@ class StoredFunction:
             self.stored.append(path)
             _touch(path)
             return program
-        except FileNotFoundError:
-            pass
-        except Exception:  # a corrupt or incompatible file: trace again and overwrite it
+        except Exception:  # absent, corrupt or from an incompatible version: trace it (again) and store it
             pass
 
         def flat(*flat_args: Any) -> Any:

@@ -59,8 +59,8 @@ class FitConfig:
         bidirectional: track twice, from the first keyframe and (backward) from the last one: a limb that tracking
             carried into a wrong depth in one direction is usually right in the other; per frame the better is kept.
         flip_proposals: before the temporal solve, try each limb's first bone mirrored in depth in every frame
-            (`solver.flips`) and choose each limb's side over time by cost (the share of frames where a side was
-            changed is `FitDiagnostics.flipped_share`).
+            where it points out of the image plane (`solver.flips`) and choose each limb's side over time by cost
+            (the share of frames where a side was changed is `FitDiagnostics.flipped_share`).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
