@@ -85,6 +85,28 @@ def stack_cameras(cams: list[CameraArrays]) -> CameraArrays:
     return jax.tree.map(lambda *a: jnp.stack(a), *cams)
 
 
+def _skew(v: Any) -> Any:
+    """Cross-product matrices ``[..., 3, 3]`` of vectors ``[..., 3]``."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    zero = jnp.zeros_like(x)
+    return jnp.stack([jnp.stack([zero, -z, y], -1), jnp.stack([z, zero, -x], -1), jnp.stack([-y, x, zero], -1)], -2)
+
+
+def _so3_jacobian(phi: Any, left: bool = False) -> Any:
+    """The right (or left) Jacobian of SO(3)'s exponential at ``phi [..., 3]``: ``d Exp(phi) = Exp(phi)
+    [J_r dphi]x = [J_l dphi]x Exp(phi)``; ``J = I -+ a [phi]x + b [phi]x^2`` with ``a = (1 - cos t) / t^2``,
+    ``b = (t - sin t) / t^3`` (Taylor series near 0)."""
+    t2 = jnp.sum(phi * phi, axis=-1)
+    small = t2 < 1e-6
+    safe = jnp.where(small, 1.0, t2)
+    t = jnp.sqrt(safe)
+    a = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / safe)
+    b = jnp.where(small, 1.0 / 6.0 - t2 / 120.0, (t - jnp.sin(t)) / (safe * t))
+    k = _skew(phi)
+    sign = 1.0 if left else -1.0
+    return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
 class Objective:
     """Residual functions for one `BodyModel` and `FitConfig` (static: they shape the compiled code)."""
 
@@ -109,6 +131,23 @@ class Objective:
         self.trans_scale = 1.0 / model.bone_scale
         self.reach_forward = jnp.asarray(model.reach_forward, dtype)
         self.reach_cos = float(np.cos(np.radians(REACH_BACK_DEG)))
+        # movers (the root, then the free joints) above each keypoint's joint and each arm-range parent (self included)
+        movers = [model.root, *(int(j) for j in model.free)]
+        self._movers = np.asarray(movers, dtype=np.int64)
+
+        def under(joint: int) -> np.ndarray:
+            chain = set()
+            while joint >= 0:
+                chain.add(joint)
+                joint = model.parents[joint]
+            return np.array([mv in chain for mv in movers], dtype=np.float64)
+
+        self._kp_under = jnp.asarray(np.stack([under(int(j)) for j in model.kp_joint]), dtype)
+        self._reach_under = jnp.asarray(
+            np.stack([under(int(j)) for j in model.reach_parent]).reshape(-1, len(movers)), dtype
+        )
+        self._points = jax.custom_jvp(self._points_primal)
+        self._points.defjvp(self._points_jvp)
 
     # --- kinematics ---------------------------------------------------------------------------------------------
     def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
@@ -144,18 +183,51 @@ class Objective:
     def reach(self, kp_world: Any, rot: Any) -> Any:
         """Arm range residuals ``[arms]``: how far (in cosine) each upper arm points backward beyond the allowed
         range, 0 inside it."""
+        return self._reach(kp_world, rot[self.model.reach_parent])
+
+    def _reach(self, kp_world: Any, parent_rot: Any) -> Any:
         m = self.model
         u = kp_world[m.reach_kp[:, 1]] - kp_world[m.reach_kp[:, 0]]
         u = u / jnp.sqrt(jnp.sum(u * u, axis=-1, keepdims=True) + 1e-12)
-        fwd = jnp.einsum("aij,aj->ai", rot[m.reach_parent], self.reach_forward)
+        fwd = jnp.einsum("aij,aj->ai", parent_rot, self.reach_forward)
         return jax.nn.relu(-jnp.sum(u * fwd, axis=-1) - self.reach_cos)
+
+    # --- the forward kinematics the residuals see, with an analytic derivative -------------------------------------
+    def _points_primal(self, x: Any, anchor: Any) -> tuple[Any, Any]:
+        """World keypoints ``[n, 3]`` and the world rotations of the arm-range parents ``[arms, 3, 3]``."""
+        pos, rot = self.pose(x, anchor)
+        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset), rot[self.model.reach_parent]
+
+    def _points_jvp(self, primals: tuple[Any, Any], tangents: tuple[Any, Any]) -> tuple[Any, Any]:
+        """Derivative of `_points_primal` along ``dx`` (the anchor is held fixed: the solves never differentiate it).
+
+        Every mover ``m`` (the root, then each free joint) turns its subtree by a world angular increment ``v_m``:
+        the root ``J_l(omega) domega`` (``R_root = Exp(omega) @ anchor``), a free joint ``W_f J_r(delta_f) ddelta_f``
+        (``R_local = R_ref Exp(delta)``); a point ``p`` below a set of movers moves by ``dt + sum_m v_m x (p - p_m)``
+        and a world rotation ``W`` below them by ``[sum_m v_m]x W``. Computed from the primal once and applied to
+        each tangent; forward mode through the chain of 3x3 products per tangent cost 2-3x more per LM step.
+        """
+        x, anchor = primals
+        dx, _ = tangents
+        m = self.model
+        pos, rot = self.pose(x, anchor)
+        kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
+        rr = rot[m.reach_parent]
+        delta = x[6:].reshape(-1, 3)
+        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], rot[m.free] @ _so3_jacobian(delta)])
+        v = jnp.einsum("mij,mj->mi", movers, jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)]))  # [1+F, 3]
+        p_movers = pos[self._movers]
+        spin = self._kp_under @ v  # [n, 3]
+        dkp = self._kp_under[:, :1] * dx[:3] + jnp.cross(spin, kp) - self._kp_under @ jnp.cross(v, p_movers)
+        omega_r = self._reach_under @ v  # [arms, 3]
+        drr = jnp.einsum("aij,ajk->aik", _skew(omega_r), rr)
+        return (kp, rr), (dkp, drr)
 
     # --- residuals ----------------------------------------------------------------------------------------------
     def residuals(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
         data, cam = args
         cfg = self.config
-        pos, rot = self.pose(x, data.anchor)
-        kp_world = transform_points(pos, rot, self.model.kp_joint, self.kp_offset)
+        kp_world, reach_rot = self._points(x, jax.lax.stop_gradient(data.anchor))
         uv, depth = self._project(kp_world, cam)
         err = uv - data.xy
         s = jnp.sum(err * err, axis=-1)
@@ -176,7 +248,7 @@ class Objective:
             lim = np.sqrt(cfg.limit_weight)
             parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
         if self.model.reach_kp.shape[0]:
-            parts.append(np.sqrt(cfg.limit_weight) * self.reach(kp_world, rot))
+            parts.append(np.sqrt(cfg.limit_weight) * self._reach(kp_world, reach_rot))
         guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
         diff = x - data.target
         diff = diff.at[:3].multiply(self.trans_scale)

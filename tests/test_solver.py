@@ -194,3 +194,43 @@ def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
     assert len(results) == 2
     for res in results:
         np.testing.assert_allclose(res.motion.values, fitted.motion.values, atol=1e-6)
+
+
+def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capture) -> None:
+    """The residuals' analytic forward-kinematics derivative (`Objective._points_jvp`) on a skeleton whose
+    reference pose is not the rest pose (every joint turned), at a random pose: the full Jacobian (forward mode, as
+    the solver uses it) against central differences, in float64."""
+    import jax
+    import jax.numpy as jnp
+
+    from bvh.rotations import axis_angle_to_matrix
+    from solver.objective import FrameData, Objective, camera_arrays
+
+    rng = np.random.default_rng(8)
+    skeleton = capture.motion.skeleton
+    reference = axis_angle_to_matrix(rng.normal(0.0, 0.3, (skeleton.num_joints, 3)))
+    with jax.enable_x64(True):
+        model = solver.build_model(skeleton, capture.layout, reference=reference)
+        obj = Objective(model, solver.FitConfig(), dtype=jnp.float64)
+        n = model.kp_index.size
+        x = np.concatenate([[0.1, 0.9, -0.2], rng.normal(0.0, 0.5, obj.dim - 3)])
+        data = FrameData(
+            xy=jnp.asarray(capture.clean.xy[5, model.kp_index] + rng.normal(0.0, 20.0, (n, 2))),
+            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            anchor=jnp.asarray(axis_angle_to_matrix(rng.normal(0.0, 0.5, 3))),
+            target=jnp.asarray(x + rng.normal(0.0, 0.05, obj.dim)),
+            pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
+        )
+        cam = camera_arrays(capture.camera, dtype=np.float64)
+
+        def residuals(v):
+            return obj.residuals(v, (data, cam))
+
+        jac = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
+        h = 1e-6
+        fd = np.stack(
+            [(np.asarray(residuals(x + h * e)) - np.asarray(residuals(x - h * e))) / (2 * h) for e in np.eye(x.size)],
+            axis=1,
+        )
+    assert np.all(np.isfinite(jac))
+    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
