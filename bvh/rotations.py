@@ -193,6 +193,14 @@ def matrix_to_quaternion(matrix: np.ndarray) -> np.ndarray:
     return np.where(q[..., :1] < 0, -q, q)
 
 
+def skew(v: Any) -> Any:
+    """Cross-product matrices ``[..., 3, 3]`` of vectors ``[..., 3]`` (``skew(a) @ b == cross(a, b)``). numpy or jax."""
+    xp = namespace(v)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    zero = xp.zeros_like(x)
+    return xp.stack([xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)], axis=-2)
+
+
 def axis_angle_to_matrix(rotvec: Any) -> Any:
     """Axis-angle vectors ``[..., 3]`` (radians) to matrices ``[..., 3, 3]``. numpy or jax.
 
@@ -206,9 +214,7 @@ def axis_angle_to_matrix(rotvec: Any) -> Any:
     theta = xp.sqrt(safe2)
     sin_t = xp.where(small, 1.0 - theta2 / 6.0, xp.sin(theta) / theta)
     cos_t = xp.where(small, 0.5 - theta2 / 24.0, (1.0 - xp.cos(theta)) / safe2)
-    x, y, z = rotvec[..., 0], rotvec[..., 1], rotvec[..., 2]
-    zero = xp.zeros_like(x)
-    k = xp.stack([xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)], axis=-2)
+    k = skew(rotvec)
     eye = xp.eye(3, dtype=k.dtype)
     return eye + sin_t[..., None, None] * k + cos_t[..., None, None] * xp.matmul(k, k)
 

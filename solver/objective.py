@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bvh import forward_kinematics, transform_points
-from bvh.rotations import axis_angle_to_matrix
+from bvh.rotations import axis_angle_to_matrix, skew
 from capture.camera import project_points
 
 from .config import FitConfig
@@ -85,13 +85,6 @@ def stack_cameras(cams: list[CameraArrays]) -> CameraArrays:
     return jax.tree.map(lambda *a: jnp.stack(a), *cams)
 
 
-def _skew(v: Any) -> Any:
-    """Cross-product matrices ``[..., 3, 3]`` of vectors ``[..., 3]``."""
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    zero = jnp.zeros_like(x)
-    return jnp.stack([jnp.stack([zero, -z, y], -1), jnp.stack([z, zero, -x], -1), jnp.stack([-y, x, zero], -1)], -2)
-
-
 def _so3_jacobian(phi: Any, left: bool = False) -> Any:
     """The right (or left) Jacobian of SO(3)'s exponential at ``phi [..., 3]``: ``d Exp(phi) = Exp(phi)
     [J_r dphi]x = [J_l dphi]x Exp(phi)``; ``J = I -+ a [phi]x + b [phi]x^2`` with ``a = (1 - cos t) / t^2``,
@@ -102,7 +95,7 @@ def _so3_jacobian(phi: Any, left: bool = False) -> Any:
     t = jnp.sqrt(safe)
     a = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / safe)
     b = jnp.where(small, 1.0 / 6.0 - t2 / 120.0, (t - jnp.sin(t)) / (safe * t))
-    k = _skew(phi)
+    k = skew(phi)
     sign = 1.0 if left else -1.0
     return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * (k @ k)
 
@@ -220,7 +213,7 @@ class Objective:
         spin = self._kp_under @ v  # [n, 3]
         dkp = self._kp_under[:, :1] * dx[:3] + jnp.cross(spin, kp) - self._kp_under @ jnp.cross(v, p_movers)
         omega_r = self._reach_under @ v  # [arms, 3]
-        drr = jnp.einsum("aij,ajk->aik", _skew(omega_r), rr)
+        drr = jnp.einsum("aij,ajk->aik", skew(omega_r), rr)
         return (kp, rr), (dkp, drr)
 
     # --- residuals ----------------------------------------------------------------------------------------------
