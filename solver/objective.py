@@ -7,6 +7,9 @@ the model's reference pose, ``R_parent_joint = R_ref @ Exp(delta)``; the referen
 skeletons). Joints that are not free keep their reference rotation. Camera: OpenCV axes,
 ``x_cam = R @ x_world + t``; pixels.
 
+The forward kinematics inside the residuals carries an analytic derivative (`Objective._points_jvp`, a
+``jax.custom_jvp``), about half the cost of forward mode through every joint's 3x3 products.
+
 Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, the arm's range
 (an upper arm may not point straight backward; `limit_weight`), depth guard, and a pull toward a target vector (the
 tracking prediction or the smoothed trajectory).
@@ -173,12 +176,9 @@ class Objective:
         uv = project_points(p_cam, cam.f[0], cam.f[1], cam.c[0], cam.c[1], cam.dist)
         return uv, p_cam[:, 2]
 
-    def reach(self, kp_world: Any, rot: Any) -> Any:
+    def reach(self, kp_world: Any, parent_rot: Any) -> Any:
         """Arm range residuals ``[arms]``: how far (in cosine) each upper arm points backward beyond the allowed
-        range, 0 inside it."""
-        return self._reach(kp_world, rot[self.model.reach_parent])
-
-    def _reach(self, kp_world: Any, parent_rot: Any) -> Any:
+        range, 0 inside it; ``parent_rot [arms, 3, 3]``: world rotations of the joints above the shoulders."""
         m = self.model
         u = kp_world[m.reach_kp[:, 1]] - kp_world[m.reach_kp[:, 0]]
         u = u / jnp.sqrt(jnp.sum(u * u, axis=-1, keepdims=True) + 1e-12)
@@ -241,7 +241,7 @@ class Objective:
             lim = np.sqrt(cfg.limit_weight)
             parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
         if self.model.reach_kp.shape[0]:
-            parts.append(np.sqrt(cfg.limit_weight) * self._reach(kp_world, reach_rot))
+            parts.append(np.sqrt(cfg.limit_weight) * self.reach(kp_world, reach_rot))
         guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
         diff = x - data.target
         diff = diff.at[:3].multiply(self.trans_scale)
