@@ -106,7 +106,6 @@ class StoredFunction:
         self._key = key
         self._calls: dict[tuple, Callable[..., Any]] = {}
         self.stored: list[Path] = []  # the files this function's programs were loaded from or written to
-        self.signatures: list[tuple] = []  # every argument signature called, in order
         self.unexported: list[tuple] = []  # signatures that could not be exported (they run as plain jit)
 
     def __call__(self, *args: Any) -> Any:
@@ -119,8 +118,12 @@ class StoredFunction:
         call = self._calls.get(signature)
         if call is None:
             call = self._calls[signature] = self._program(signature, leaves, tree)
-            self.signatures.append(signature)
         return call(*leaves)
+
+    @property
+    def signatures(self) -> list[tuple]:
+        """Every argument signature called so far, in order."""
+        return list(self._calls)
 
     def path_for(self, signature: tuple) -> Path:
         """The file holding the program for ``signature``."""

@@ -116,6 +116,39 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
     return x0s, anchors
 
 
+def best_of_starts(
+    solves: Any, model: BodyModel, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray, dim: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame solved from the eight facings of `_starts` (`Solves.multistart_batch`, batches of `KEY_BATCH`),
+    the lowest-cost solution kept: ``(x [frames, dim], R_world_root [frames, 3, 3])`` with the root increment folded
+    into the rotation. Inputs per frame: ``xy [frames, n, 2]``, ``w [frames, n]``, ``torso_xy [frames, 4, 2]``."""
+    import jax.numpy as jnp
+
+    from .objective import camera_arrays
+
+    cam = camera_arrays(camera)
+    starts = [_starts(model, t, camera, dim) for t in torso_xy]
+    n = len(starts)
+    x_best, r_best = np.zeros((n, dim)), np.zeros((n, 3, 3))
+    for s0 in range(0, n, KEY_BATCH):
+        idx = np.arange(s0, min(s0 + KEY_BATCH, n))
+        sel = np.concatenate([idx, np.full(KEY_BATCH - idx.size, idx[-1])])
+        xs, costs = solves.multistart_batch(
+            jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
+            jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
+            jnp.asarray(xy[sel], jnp.float32),
+            jnp.asarray(w[sel], jnp.float32),
+            cam,
+        )
+        xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
+        for k, i in enumerate(idx):
+            b = int(np.argmin(costs[k]))
+            x_best[i] = xs[k, b]
+            r_best[i] = np.asarray(axis_angle_to_matrix(xs[k, b, 3:6])) @ starts[i][1][b]
+            x_best[i, 3:6] = 0.0
+    return x_best, r_best
+
+
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
     """Call a vmapped ``fn(*arrays)`` over fixed-size batches of frames (the last padded, so one compilation);
     returns its outputs for every frame, as float64 numpy arrays."""
@@ -366,25 +399,7 @@ def _fit(
     t1 = time.perf_counter()
     keys = np.nonzero(torso_ok)[0]
     keys = np.unique(np.concatenate([keys[::KEY_STEP], keys[-1:]]))
-    starts = [_starts(model, fit_xy[k, torso], camera, dim) for k in keys]
-    x_keys = np.zeros((keys.size, dim))
-    r_keys = np.zeros((keys.size, 3, 3))
-    for s0 in range(0, keys.size, KEY_BATCH):
-        idx = np.arange(s0, min(s0 + KEY_BATCH, keys.size))
-        sel = np.concatenate([idx, np.full(KEY_BATCH - idx.size, idx[-1])])
-        xs, costs = solves.multistart_batch(
-            jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
-            jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
-            jnp.asarray(xy[keys[sel]], jnp.float32),
-            jnp.asarray(w_fit[keys[sel]], jnp.float32),
-            cam,
-        )
-        xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
-        for n, i in enumerate(idx):
-            b = int(np.argmin(costs[n]))
-            x_keys[i] = xs[n, b]
-            r_keys[i] = np.asarray(axis_angle_to_matrix(xs[n, b, 3:6])) @ starts[i][1][b]
-            x_keys[i, 3:6] = 0.0
+    x_keys, r_keys = best_of_starts(solves, model, camera, xy[keys], w_fit[keys], fit_xy[keys][:, torso], dim)
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------

@@ -27,7 +27,7 @@ import numpy as np
 
 from capture import Camera
 
-SAMPLES = 16
+SAMPLES = 16  # = fit.KEY_BATCH: the facing search is one batch
 CANDIDATES = 8  # SAMPLES * CANDIDATES = solve.REFINE_BATCH: one batched solve per grid
 FOV_RANGE_DEG = (25.0, 110.0)
 MIDDLE_FOV_DEG = float(np.sqrt(FOV_RANGE_DEG[0] * FOV_RANGE_DEG[1]))
@@ -36,35 +36,6 @@ MIDDLE_FOV_DEG = float(np.sqrt(FOV_RANGE_DEG[0] * FOV_RANGE_DEG[1]))
 def _focal_for_fov(width: int, fov_deg: np.ndarray | float) -> np.ndarray:
     """Focal length in px for a horizontal field of view in degrees."""
     return 0.5 * width / np.tan(np.radians(fov_deg) / 2)
-
-
-def _facing(
-    solves: Any, model: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray, dim: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The best of the multi-start solves of each sample frame: ``(x [SAMPLES, dim], R_world_root [SAMPLES, 3, 3])``
-    with the root increment folded into the rotation; inputs are the sample frames (``SAMPLES`` of them)."""
-    import jax.numpy as jnp
-
-    from bvh.rotations import axis_angle_to_matrix
-
-    from .fit import _starts
-    from .objective import camera_arrays
-
-    starts = [_starts(model, torso_xy[t], camera, dim) for t in range(SAMPLES)]
-    xs, costs = solves.multistart_batch(
-        jnp.asarray(np.stack([s[0] for s in starts]), jnp.float32),
-        jnp.asarray(np.stack([s[1] for s in starts]), jnp.float32),
-        jnp.asarray(xy, jnp.float32),
-        jnp.asarray(w, jnp.float32),
-        camera_arrays(camera),
-    )
-    xs, best = np.asarray(xs, dtype=np.float64), np.argmin(np.asarray(costs), axis=1)
-    x = xs[np.arange(SAMPLES), best]
-    r = np.einsum(
-        "fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), np.stack([starts[t][1][best[t]] for t in range(SAMPLES)])
-    )
-    x[:, 3:6] = 0.0
-    return x, r
 
 
 def _grid_costs(
@@ -119,7 +90,9 @@ def estimate_focal(
     sample_xy, sample_w = xy[frames], w[frames]
     middle = replace(camera, fx=float(_focal_for_fov(camera.width, MIDDLE_FOV_DEG)))
     middle = replace(middle, fy=middle.fx)
-    x, r = _facing(solves, model, middle, sample_xy, sample_w, torso_xy[frames], dim)
+    from .fit import best_of_starts
+
+    x, r = best_of_starts(solves, model, middle, sample_xy, sample_w, torso_xy[frames], dim)
 
     log_range = np.log(FOV_RANGE_DEG)
     coarse = np.linspace(log_range[0], log_range[1], CANDIDATES)  # log horizontal fov
