@@ -10,9 +10,10 @@ skeletons). Joints that are not free keep their reference rotation. Camera: Open
 The forward kinematics inside the residuals carries an analytic derivative (`Objective._points_jvp`, a
 ``jax.custom_jvp``), about half the cost of forward mode through every joint's 3x3 products.
 
-Residual blocks (weights in `FitConfig`): robust reprojection, pose prior, hinge and flexion limits, the arm's range
-(an upper arm may not point straight backward; `limit_weight`), depth guard, and a pull toward a target vector (the
-tracking prediction or the smoothed trajectory).
+Residual blocks, in this order (weights in `FitConfig`): robust reprojection, depth guard, hinge and flexion limits,
+the arm's range (an upper arm may not point straight backward; `limit_weight`), then the rows that depend on one
+unknown each (`Objective.dense_rows` counts the others, for `solver.descent`): pose prior and a pull toward a target
+vector (the tracking prediction or the smoothed trajectory), last.
 """
 
 from __future__ import annotations
@@ -142,8 +143,13 @@ class Objective:
         self._reach_under = jnp.asarray(
             np.stack([under(int(j)) for j in model.reach_parent]).reshape(-1, len(movers)), dtype
         )
+        n_kp = len(model.kp_joint)
+        # rows of `residuals` that may depend on several unknowns; the rest (prior, pull) depend on one each
+        self.dense_rows = 3 * n_kp + 3 * hinge_free.size + 2 * self.limit_free.size + model.reach_kp.shape[0]
         self._points = jax.custom_jvp(self._points_primal)
         self._points.defjvp(self._points_jvp)
+        self._image = jax.custom_jvp(self._image_primal)
+        self._image.defjvp(self._image_jvp)
 
     # --- kinematics ---------------------------------------------------------------------------------------------
     def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
@@ -176,20 +182,25 @@ class Objective:
         uv = project_points(p_cam, cam.f[0], cam.f[1], cam.c[0], cam.c[1], cam.dist)
         return uv, p_cam[:, 2]
 
-    def reach(self, kp_world: Any, parent_rot: Any) -> Any:
+    def reach(self, kp_world: Any, forward: Any) -> Any:
         """Arm range residuals ``[arms]``: how far (in cosine) each upper arm points backward beyond the allowed
-        range, 0 inside it; ``parent_rot [arms, 3, 3]``: world rotations of the joints above the shoulders."""
+        range, 0 inside it; ``forward [arms, 3]``: the body's forward direction in the world, as the joint above
+        each shoulder turns it (`BodyModel.reach_forward` in that joint's frame)."""
         m = self.model
-        u = kp_world[m.reach_kp[:, 1]] - kp_world[m.reach_kp[:, 0]]
-        u = u / jnp.sqrt(jnp.sum(u * u, axis=-1, keepdims=True) + 1e-12)
-        fwd = jnp.einsum("aij,aj->ai", parent_rot, self.reach_forward)
-        return jax.nn.relu(-jnp.sum(u * fwd, axis=-1) - self.reach_cos)
+        return jax.vmap(self._arm)(kp_world[m.reach_kp[:, 0]], kp_world[m.reach_kp[:, 1]], forward)
+
+    def _arm(self, shoulder: Any, elbow: Any, forward: Any) -> Any:
+        """One arm's range residual: the upper arm ``elbow - shoulder`` against the world ``forward`` ``[3]``."""
+        u = elbow - shoulder
+        u = u / jnp.sqrt(jnp.sum(u * u) + 1e-12)
+        return jax.nn.relu(-jnp.sum(u * forward) - self.reach_cos)
 
     # --- the forward kinematics the residuals see, with an analytic derivative -------------------------------------
     def _points_primal(self, x: Any, anchor: Any) -> tuple[Any, Any]:
-        """World keypoints ``[n, 3]`` and the world rotations of the arm-range parents ``[arms, 3, 3]``."""
+        """World keypoints ``[n, 3]`` and the arm range's forward directions in the world ``[arms, 3]``."""
         pos, rot = self.pose(x, anchor)
-        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset), rot[self.model.reach_parent]
+        forward = jnp.sum(rot[self.model.reach_parent] * self.reach_forward[:, None, :], axis=-1)
+        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset), forward
 
     def _points_jvp(self, primals: tuple[Any, Any], tangents: tuple[Any, Any]) -> tuple[Any, Any]:
         """Derivative of `_points_primal` along ``dx`` (the anchor is held fixed: the solves never differentiate it).
@@ -197,7 +208,7 @@ class Objective:
         Every mover ``m`` (the root, then each free joint) turns its subtree by a world angular increment ``v_m``:
         the root ``J_l(omega) domega`` (``R_root = Exp(omega) @ anchor``), a free joint ``W_f J_r(delta_f) ddelta_f``
         (``R_local = R_ref Exp(delta)``); a point ``p`` below a set of movers moves by ``dt + sum_m v_m x (p - p_m)``
-        and a world rotation ``W`` below them by ``[sum_m v_m]x W``. Computed from the primal once and applied to
+        and a world direction ``d`` below them by ``(sum_m v_m) x d``. Computed from the primal once and applied to
         each tangent; forward mode through the chain of 3x3 products per tangent cost 2-3x more per LM step.
         """
         x, anchor = primals
@@ -205,32 +216,65 @@ class Objective:
         m = self.model
         pos, rot = self.pose(x, anchor)
         kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
-        rr = rot[m.reach_parent]
+        forward = jnp.sum(rot[m.reach_parent] * self.reach_forward[:, None, :], axis=-1)
         delta = x[6:].reshape(-1, 3)
         movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], rot[m.free] @ _so3_jacobian(delta)])
-        v = jnp.einsum("mij,mj->mi", movers, jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)]))  # [1+F, 3]
+        dphi = jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)])
+        v = jnp.einsum("mij,mj->mi", movers, dphi)  # [1+F, 3] world angular increments
         p_movers = pos[self._movers]
         spin = self._kp_under @ v  # [n, 3]
         dkp = self._kp_under[:, :1] * dx[:3] + jnp.cross(spin, kp) - self._kp_under @ jnp.cross(v, p_movers)
-        omega_r = self._reach_under @ v  # [arms, 3]
-        drr = jnp.einsum("aij,ajk->aik", skew(omega_r), rr)
-        return (kp, rr), (dkp, drr)
+        dforward = jnp.cross(self._reach_under @ v, forward)
+        return (kp, forward), (dkp, dforward)
+
+    # --- the image terms, per keypoint, with a derivative built from per-keypoint Jacobians ------------------------
+    def _keypoint_terms(self, kp: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
+        """One keypoint's robust reprojection residuals and depth guard ``[3]`` from its world position ``[3]``."""
+        cfg = self.config
+        uv, depth = self._project(kp[None], cam)
+        err = uv[0] - xy
+        s = jnp.sum(err * err)
+        c2 = cfg.robust_scale_px**2
+        safe = jnp.where(s > 1e-12, s, 1.0)
+        scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
+        guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
+        return jnp.concatenate([err * (scale * jnp.sqrt(w)), guard])
+
+    def _image_primal(self, kp: Any, forward: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
+        """Per keypoint ``[n, 3]`` (reprojection u, v and depth guard) and the arm range ``[arms]``."""
+        per_kp = jax.vmap(self._keypoint_terms, in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        return per_kp, self.reach(kp, forward)
+
+    def _image_jvp(self, primals: tuple[Any, ...], tangents: tuple[Any, ...]) -> tuple[Any, Any]:
+        """Derivative of `_image_primal` along the keypoints and rotations (observations and camera held fixed).
+
+        Each keypoint's terms depend on that keypoint alone, so their Jacobians ``[n, 3, 3]`` (and the arm range's,
+        on two keypoints and a direction each) are taken once per primal with 3 tangents each, then applied to every
+        tangent: forward mode through the projection and the robust loss per tangent cost several times more.
+        """
+        kp, forward, xy, w, cam = primals
+        dkp, dforward = tangents[0], tangents[1]
+        out = self._image_primal(kp, forward, xy, w, cam)
+        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        d_kp = jnp.sum(jk * dkp[:, None, :], axis=-1)
+        m = self.model
+        if not m.reach_kp.shape[0]:
+            return out, (d_kp, jnp.zeros_like(out[1]))
+        i0, i1 = m.reach_kp[:, 0], m.reach_kp[:, 1]
+        j0, j1, jf = jax.vmap(jax.jacfwd(self._arm, argnums=(0, 1, 2)))(kp[i0], kp[i1], forward)
+        d_reach = jnp.sum(j0 * dkp[i0] + j1 * dkp[i1] + jf * dforward, axis=-1)
+        return out, (d_kp, d_reach)
 
     # --- residuals ----------------------------------------------------------------------------------------------
     def residuals(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
         data, cam = args
         cfg = self.config
-        kp_world, reach_rot = self._points(x, jax.lax.stop_gradient(data.anchor))
-        uv, depth = self._project(kp_world, cam)
-        err = uv - data.xy
-        s = jnp.sum(err * err, axis=-1)
-        c2 = cfg.robust_scale_px**2
-        safe = jnp.where(s > 1e-12, s, 1.0)
-        scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
-        reproj = (err * (scale * jnp.sqrt(data.w))[:, None]).reshape(-1)
+        kp_world, forward = self._points(x, jax.lax.stop_gradient(data.anchor))
+        fixed = jax.lax.stop_gradient((data.xy, data.w, cam))
+        per_kp, reach = self._image(kp_world, forward, *fixed)
+        reproj = per_kp[:, :2].reshape(-1)
         delta = x[6:]
-        prior = self.prior * (delta - self.prior_mean)
-        parts = [reproj, prior]
+        parts = [reproj, per_kp[:, 2]]  # reprojection, depth guard
         if self.hinge_free.size:
             d = delta.reshape(-1, 3)[self.hinge_free]
             flex = jnp.sum(d * self.hinge_axis, axis=-1)
@@ -241,11 +285,12 @@ class Objective:
             lim = np.sqrt(cfg.limit_weight)
             parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
         if self.model.reach_kp.shape[0]:
-            parts.append(np.sqrt(cfg.limit_weight) * self.reach(kp_world, reach_rot))
-        guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
+            parts.append(np.sqrt(cfg.limit_weight) * reach)
+        # from here on every row depends on one unknown (`dense_rows`, solver.descent)
+        parts.append(self.prior * (delta - self.prior_mean))
         diff = x - data.target
         diff = diff.at[:3].multiply(self.trans_scale)
-        parts += [guard, data.pull * diff]
+        parts.append(data.pull * diff)
         return jnp.concatenate(parts)
 
     def data_cost(self, x: Any, data: FrameData, cam: CameraArrays) -> Any:

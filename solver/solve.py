@@ -1,9 +1,10 @@
 """The compiled solves: multi-start initialisation, frame-to-frame tracking and batched refinement.
 
-Every solve is optimistix's Levenberg-Marquardt with the damped normal equations solved by Cholesky
-(``lx.Normal(lx.Cholesky())`` on the small dense per-frame system: measured faster here than QR, and the damping
-keeps it positive definite). Jacobians are forward mode (about 50 unknowns, about 90 residuals). ``throw=False``
-everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing the batch.
+Every solve is optimistix's Levenberg-Marquardt (trust region, acceptance and stopping as
+`optimistix.LevenbergMarquardt`) with the damped normal equations formed from the residuals' structure and solved by
+Cholesky (`solver.descent`: the same steps as ``lx.Normal(lx.Cholesky())``, about 1.5x cheaper each). Jacobians are
+forward mode (about 50 unknowns, about 170 residuals). ``throw=False`` everywhere: a frame that does not converge
+keeps its last iterate and is flagged instead of failing the batch.
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
 the batched solves, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache
@@ -20,10 +21,10 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import optimistix as optx
 
 from .cache import StoredFunction
+from .descent import LevenbergMarquardt
 from .objective import CameraArrays, FrameData, Objective
 
 REFINE_BATCH = 128
@@ -31,13 +32,13 @@ STARTS = 8
 DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking prediction
 
 
-def _lm() -> optx.LevenbergMarquardt:
-    return optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5, linear_solver=lx.Normal(lx.Cholesky()))
+def _lm(obj: Objective) -> LevenbergMarquardt:
+    return LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows)
 
 
 def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int) -> tuple[Any, Any, Any]:
     sol = optx.least_squares(
-        obj.residuals, _lm(), x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
+        obj.residuals, _lm(obj), x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
     )
     ok = sol.result == optx.RESULTS.successful
     return sol.value, ok, sol.stats["num_steps"]
