@@ -33,7 +33,9 @@ DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking pre
 
 
 def _lm(obj: Objective) -> LevenbergMarquardt:
-    return LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows)
+    return LevenbergMarquardt(
+        rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=obj.config.initial_damping
+    )
 
 
 def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int) -> tuple[Any, Any, Any]:

@@ -77,3 +77,28 @@ def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(fr
     np.testing.assert_allclose(x_o, x_g, rtol=0, atol=1e-7)
     if steps == 150:
         assert bool(ok_o) and n_o < 150
+
+
+def test_first_step_is_damped_by_the_initial_damping(frame_problem) -> None:
+    """With ``initial_damping = D`` the first step from ``x0`` is ``-(J^T J + D I)^-1 J^T r`` (computed here with
+    numpy from the full Jacobian); two solver steps = the initial evaluation plus that step, accepted."""
+    import jax
+    import optimistix as optx
+
+    from solver.descent import LevenbergMarquardt
+
+    obj, data, cam, x0 = frame_problem
+    damping = 1e4
+    with jax.enable_x64(True):
+
+        def residuals(v):
+            return obj.residuals(v, (data, cam))
+
+        jac = np.asarray(jax.jacfwd(residuals)(x0))
+        r = np.asarray(residuals(x0))
+        lm = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=damping)
+        sol = optx.least_squares(obj.residuals, lm, jax.numpy.asarray(x0), args=(data, cam), max_steps=2, throw=False)
+        x1 = np.asarray(sol.value)
+        expected = x0 - np.linalg.solve(jac.T @ jac + damping * np.eye(x0.size), jac.T @ r)
+        assert np.sum(np.asarray(residuals(expected)) ** 2) < np.sum(r**2)  # a descent step, so it is accepted
+    np.testing.assert_allclose(x1, expected, rtol=0, atol=1e-9)
