@@ -37,7 +37,7 @@ from .smoothing import butter, interpolate_rotations, smooth_rotations
 from .world import level_and_floor
 
 Progress = Callable[[int], None]
-KEY_STEP = 6  # keyframes for the multi-start facing search: every KEY_STEP-th usable frame
+KEY_STEP = 6  # keyframes for the multi-start facing search: about every KEY_STEP-th usable frame (`_keyframes`)
 REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale is set for
 KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
@@ -114,6 +114,16 @@ def _starts(model: BodyModel, xy: np.ndarray, camera: Camera, dim: int) -> tuple
         x0s[s, :3] = hip_world - r_root @ hip_rest
         x0s[s, 6:] = bend.reshape(-1)
     return x0s, anchors
+
+
+def _keyframes(usable: np.ndarray) -> np.ndarray:
+    """Keyframes among the ``usable`` frame indices (sorted), spread evenly with the first and the last: about one
+    every `KEY_STEP` frames, their count rounded to the nearest multiple of `KEY_BATCH` (the multi-start solves them
+    in batches of that many: a 100-frame clip's 18 keyframes cost two batches, 16 cost one; 10-case sweep: the
+    keyframe stage 3.1 -> 1.7 s, summed MPJPE 404 -> 410 mm)."""
+    wanted = -(-usable.size // KEY_STEP) + 1
+    n = min(KEY_BATCH * max(1, int(wanted / KEY_BATCH + 0.5)), usable.size)
+    return np.unique(usable[np.linspace(0, usable.size - 1, n).round().astype(int)])
 
 
 def best_of_starts(
@@ -395,10 +405,9 @@ def _fit(
         timings["focal"] = time.perf_counter() - t1
     cam = camera_arrays(camera)
 
-    # --- keyframes: every KEY_STEP-th usable frame solved from eight facings; the best start of each ---------
+    # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each -----
     t1 = time.perf_counter()
-    keys = np.nonzero(torso_ok)[0]
-    keys = np.unique(np.concatenate([keys[::KEY_STEP], keys[-1:]]))
+    keys = _keyframes(np.nonzero(torso_ok)[0])
     x_keys, r_keys = best_of_starts(solves, model, camera, xy[keys], w_fit[keys], fit_xy[keys][:, torso], dim)
     timings["init"] = time.perf_counter() - t1
 

@@ -234,3 +234,21 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
         )
     assert np.all(np.isfinite(jac))
     np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize(("usable", "count"), [(100, 16), (1000, 176), (40, 16), (5, 5), (130, 16), (150, 32)])
+def test_keyframes_fill_whole_batches_and_span_the_clip(usable: int, count: int) -> None:
+    """About one keyframe every KEY_STEP frames, rounded to whole multi-start batches, first and last included."""
+    from solver.fit import KEY_BATCH, KEY_STEP, _keyframes
+
+    frames = np.arange(usable) * 2 + 3  # usable frame indices need not be contiguous
+    keys = _keyframes(frames)
+    assert keys.size == count
+    assert keys[0] == frames[0] and keys[-1] == frames[-1] and np.all(np.diff(keys) > 0)
+    assert np.isin(keys, frames).all()
+    gaps = np.diff(np.searchsorted(frames, keys))
+    assert gaps.max() - gaps.min() <= 1  # evenly spread
+    if usable >= KEY_BATCH:
+        assert keys.size % KEY_BATCH == 0
+    if usable >= KEY_BATCH * KEY_STEP:  # (shorter clips get one batch: keyframes closer together)
+        assert abs(usable / keys.size - KEY_STEP) <= KEY_STEP / 2
