@@ -96,5 +96,5 @@ class FitConfig:
     height: float | None = None
     fix_swaps: bool = True
     prefilter_hz: float = 8.0
-    initial_damping: float = 1e4
+    initial_damping: float = 1e3
     chunk: int = 16

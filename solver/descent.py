@@ -64,9 +64,10 @@ class DampedTrustRegion(optx.ClassicalTrustRegion):
     """`optimistix.ClassicalTrustRegion` whose first step size is ``1 / initial_damping`` instead of 1.
 
     The step size is the inverse of Levenberg-Marquardt's damping. Starting at 1 means nearly undamped Gauss-Newton
-    steps on this problem (``J^T J`` has entries of 1e3 to 1e6: pixels per radian or per metre, squared), which from
-    a warm start overshoot and are rejected until the radius has shrunk: 10-case sweep of the fit, summed MPJPE
-    482 mm starting at 1, 404 mm at a damping of 1e4 (437 at 1e2, 425 at 1e3, 452 at 1e5), at the same cost.
+    steps on this problem (``J^T J`` has entries of 1e3 to 1e6: pixels per radian or per metre, squared), which
+    overshoot and are rejected until the radius has shrunk. Measured (10-case synthetic sweep, summed MPJPE; the
+    real 100-frame clip's reprojection RMSE): damping 1: 482 mm, 9.0 px; 1e3: 425 mm, 9.8 px; 1e4: 404 mm, 13.0 px
+    (`FitConfig.initial_damping`).
     """
 
     initial_damping: float = 1.0
