@@ -68,8 +68,10 @@ class FitConfig:
         fix_swaps: detect and undo left/right swaps of the detector before fitting.
         prefilter_hz: cutoff of a zero-phase Butterworth low-pass applied to the 2D keypoints before the fit
             (detector noise is white; human motion is mostly below 6 Hz); 0 disables it.
-        initial_damping: Levenberg-Marquardt's damping at the first step of every per-frame solve (the trust region
-            adapts it from there; `solver.descent.DampedTrustRegion`).
+        start_damping: Levenberg-Marquardt's damping at the first step of the solves that start from a hypothesis
+            to keep: each facing of the multi-start and each tracking prediction (the trust region adapts it from
+            there; `solver.descent.DampedTrustRegion`). The other per-frame solves (independent frames, focal
+            candidates, flip proposals) start at optimistix's default of 1, free to move.
         chunk: frames per compiled tracking call (sequences are padded to a multiple, and the padding is solved too:
             small chunks waste little on short clips; the scan compiles once whatever the count of calls).
     """
@@ -96,5 +98,5 @@ class FitConfig:
     height: float | None = None
     fix_swaps: bool = True
     prefilter_hz: float = 8.0
-    initial_damping: float = 1e3
+    start_damping: float = 1e4
     chunk: int = 16

@@ -65,9 +65,11 @@ class DampedTrustRegion(optx.ClassicalTrustRegion):
 
     The step size is the inverse of Levenberg-Marquardt's damping. Starting at 1 means nearly undamped Gauss-Newton
     steps on this problem (``J^T J`` has entries of 1e3 to 1e6: pixels per radian or per metre, squared), which
-    overshoot and are rejected until the radius has shrunk. Measured (10-case synthetic sweep, summed MPJPE; the
-    real 100-frame clip's reprojection RMSE): damping 1: 482 mm, 9.0 px; 1e3: 425 mm, 9.8 px; 1e4: 404 mm, 13.0 px
-    (`FitConfig.initial_damping`).
+    leave the start at once. For a start that carries a hypothesis (a facing of the multi-start, the tracking
+    prediction) a damped first step keeps the solve in that hypothesis' basin (`FitConfig.start_damping`).
+    Measured (round trip, 90 cases, MPJPE clean / realistic / hard; the real 100-frame clip's reprojection RMSE):
+    all solves starting at 1: 35.3 / 51.4 / 75.1 mm, 9.0 px; all at 1e4: 28.7 / 49.0 / 73.3 mm, 13.0 px; multi-start
+    and tracking at 1e4, the rest at 1: 30.4 / 50.0 / 74.3 mm, 7.3 px.
     """
 
     initial_damping: float = 1.0

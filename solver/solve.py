@@ -32,15 +32,13 @@ STARTS = 8
 DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking prediction
 
 
-def _lm(obj: Objective) -> LevenbergMarquardt:
-    return LevenbergMarquardt(
-        rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=obj.config.initial_damping
-    )
-
-
-def _solve(obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int) -> tuple[Any, Any, Any]:
+def _solve(
+    obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int, damping: float = 1.0
+) -> tuple[Any, Any, Any]:
+    """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step."""
+    lm = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=damping)
     sol = optx.least_squares(
-        obj.residuals, _lm(obj), x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
+        obj.residuals, lm, x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
     )
     ok = sol.result == optx.RESULTS.successful
     return sol.value, ok, sol.stats["num_steps"]
@@ -118,7 +116,7 @@ class Solves:
 
         def one(x0: Any, anchor: Any) -> tuple[Any, Any]:
             d = FrameData(data.xy, data.w, anchor, x0, jnp.zeros_like(x0))
-            x, _, _ = _solve(obj, x0, d, cam, steps)
+            x, _, _ = _solve(obj, x0, d, cam, steps, obj.config.start_damping)
             return x, obj.data_cost(x, d, cam)
 
         return jax.vmap(one)(x0s, anchors)
@@ -137,7 +135,7 @@ class Solves:
             pred = x1 + DAMPING * (x1 - x2)
             pred = pred.at[3:6].set(DAMPING * x1[3:6])  # angular velocity of the root, damped
             d = FrameData(xy_t, w_t, anchor, pred, vel_w)
-            x, ok, n = _solve(obj, pred, d, cam, steps)
+            x, ok, n = _solve(obj, pred, d, cam, steps, obj.config.start_damping)
             x = jnp.where(act, x, x1)
             r_root = jax.numpy.where(act, _exp(x[3:6]) @ anchor, anchor)
             new = (x, jnp.where(act, x1, x2), r_root)
