@@ -1,4 +1,5 @@
-"""Running a pose model over a video into one subject's `Track2D`, streaming (one batch of frames in memory).
+"""Running a pose model over a video into one subject's `Track2D`, streaming (two batches of frames in memory: the
+next one decodes while the model runs on this one).
 
 Row ``r`` of the track is source frame ``reader.start + r * reader.step`` (fps = ``reader.fps``). Frames that failed
 to decode and frames where the subject was not found are rows of NaN keypoints; the `DetectReport` lists both.
@@ -9,6 +10,7 @@ before the batch (widened a little per frame ahead, see `SubjectTracker.hint_box
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from itertools import islice
 
@@ -57,9 +59,18 @@ class DetectReport:
 
 
 def _batches(reader: VideoReader, size: int) -> Iterator[list[tuple[int, np.ndarray]]]:
+    """Batches of ``(index, frame)``; the next batch is decoded in a background thread while the caller runs the
+    model on this one (OpenCV releases the GIL while decoding; two batches in memory at most)."""
     it = iter(reader)
-    while batch := list(islice(it, size)):
-        yield batch
+
+    def read() -> list[tuple[int, np.ndarray]]:
+        return list(islice(it, size))
+
+    with ThreadPoolExecutor(1, thread_name_prefix="decode") as pool:
+        ahead = pool.submit(read)
+        while batch := ahead.result():
+            ahead = pool.submit(read)
+            yield batch
 
 
 def detect_video(

@@ -131,6 +131,41 @@ def test_yolo_dynamic_batch_runs_several_frames_per_call(yolo_case):
             assert len(people) == 1 and np.allclose(people[0].xy, yolo_case["truth"], atol=1e-3)
 
 
+def doubling_model(path, batch):
+    """``y = 2 x`` with input ``x [batch, 4]`` (``batch`` an int: fixed, or a string: dynamic)."""
+    graph = helper.make_graph(
+        [helper.make_node("Mul", ["x", "two"], ["y"])],
+        "double",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [batch, 4])],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, [batch, 4])],
+        initializer=[numpy_helper.from_array(np.array(2.0, np.float32), "two")],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+    return path
+
+
+def test_fixed_batch_model_runs_calls_in_flight_in_order(tmp_path, yolo_case):
+    """A fixed-batch model gets one intra-op thread per call and several calls at once (one more than the cores
+    by default, ``threads`` when given); the outputs come back in input order. Dynamic-batch models run whole
+    batches, one call at a time, on all the threads."""
+    from capture.models.session import Session, default_threads
+
+    fixed = Session(doubling_model(tmp_path / "fixed.onnx", 1))
+    assert fixed.in_flight == default_threads() + 1
+    assert fixed._session.get_session_options().intra_op_num_threads == 1
+    x = RNG.normal(size=(7, 4)).astype(np.float32)
+    (y,) = fixed.run_batched("x", x, max_batch=7)
+    np.testing.assert_array_equal(y, 2 * x)
+    assert Session(doubling_model(tmp_path / "fixed1.onnx", 1), threads=1).in_flight == 1
+    dynamic = Session(doubling_model(tmp_path / "dynamic.onnx", "N"), threads=2)
+    assert dynamic.in_flight == 1 and dynamic._session.get_session_options().intra_op_num_threads == 2
+    np.testing.assert_array_equal(dynamic.run_batched("x", x, max_batch=3)[0], 2 * x)
+    # the YOLO adapter hands the detection loop as many frames per call as are in flight
+    assert load_model(str(yolo_case["path"])).batch_size == default_threads() + 1
+
+
 # ---------------------------------------------------------------- top-down
 
 

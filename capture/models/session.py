@@ -9,6 +9,12 @@ Settings (CPU execution provider):
   branches in parallel gains nothing and a second pool would only compete with the first for the same cores.
 - graph optimisation level "all": constant folding, node fusions (Conv+BN+activation) and layout changes, done once
   at load time.
+- a model with a fixed batch (YOLO exports usually have 1) runs several calls at once instead: one intra-op thread
+  per call and `Session.in_flight` calls in flight, each from its own Python thread (onnxruntime releases the GIL
+  and its sessions are thread-safe); by default one more call than cores, so that a core is busy while the caller
+  decodes and post-processes. One 640x640 frame on two threads leaves much of the second core idle. Measured
+  (YOLO11n-pose 640, 2 cores, `monocap detect`'s loop with decoding and tracking, ms per frame): 2 threads one
+  call at a time 66; 1 thread each with 2 / 3 / 4 calls in flight 59 / 56 / 58; 2 threads each with 2 in flight 61.
 - no spinning of idle pool threads (``session.intra_op.allow_spinning = 0``): between inference calls the caller
   decodes video and tracks people on the same cores; spinning workers would steal that time for a gain of
   microseconds per call. Measured (YOLO11n-pose 640, 2 threads, busy 2-core machine): 98 ms of CPU per frame
@@ -18,6 +24,7 @@ Settings (CPU execution provider):
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,10 +90,14 @@ class Session:
             if not path.is_file():
                 raise CaptureError(f"model file not found: {path}")
             data, load = path.read_bytes(), str(path)  # a path lets onnxruntime find external weight files
-        if not _looks_like_onnx(data):
+        looks_onnx, fixed = _read_onnx(data)
+        if not looks_onnx:
             raise CaptureError(f"not an ONNX model: {self.source} (pass an .onnx file, 'markers' or a model name)")
+        cores = int(threads) if threads else default_threads()
+        self.in_flight = (cores if threads else cores + 1) if fixed else 1
         try:
-            self._session = ort.InferenceSession(load, session_options(threads), providers=["CPUExecutionProvider"])
+            options = session_options(1 if fixed else cores)
+            self._session = ort.InferenceSession(load, options, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own pybind exception types
             first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             if "protobuf" in first.lower() or "parsing" in first.lower():
@@ -95,6 +106,7 @@ class Session:
         self.inputs = tuple(TensorInfo(i.name, tuple(i.shape), i.type) for i in self._session.get_inputs())
         self.outputs = tuple(TensorInfo(o.name, tuple(o.shape), o.type) for o in self._session.get_outputs())
         self.metadata: dict[str, str] = dict(self._session.get_modelmeta().custom_metadata_map)
+        self._pool: ThreadPoolExecutor | None = None
 
     @property
     def name(self) -> str:
@@ -117,31 +129,46 @@ class Session:
 
     def run_batched(self, name: str, x: np.ndarray, max_batch: int) -> list[np.ndarray]:
         """Run input ``name`` over ``x`` ``[N, ...]`` in chunks of at most ``max_batch`` and concatenate each output
-        along its first axis (a model with a fixed batch of 1 gets one call per item)."""
+        along its first axis (a model with a fixed batch gets one call per chunk of that size, `in_flight` at once)."""
         fixed = self.batch_axis()
         step = fixed or max(1, max_batch)
-        parts = []
-        for i in range(0, len(x), step):
-            chunk = x[i : i + step]
+
+        def one(chunk: np.ndarray) -> list[np.ndarray]:
             if fixed and len(chunk) < fixed:  # a fixed batch larger than what is left: pad, then drop the padding
                 pad = np.zeros((fixed - len(chunk), *chunk.shape[1:]), dtype=chunk.dtype)
-                parts.append([o[: len(chunk)] for o in self.run({name: np.concatenate([chunk, pad])})])
-            else:
-                parts.append(self.run({name: chunk}))
+                return [o[: len(chunk)] for o in self.run({name: np.concatenate([chunk, pad])})]
+            return self.run({name: chunk})
+
+        chunks = [x[i : i + step] for i in range(0, len(x), step)]
+        if fixed and len(chunks) > 1 and self.in_flight > 1:  # several calls of a fixed-batch model: at once
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.in_flight, thread_name_prefix="onnxruntime")
+            parts = list(self._pool.map(one, chunks))
+        else:
+            parts = [one(c) for c in chunks]
         return [np.concatenate([p[j] for p in parts]) for j in range(len(self.outputs))]
 
 
-def _looks_like_onnx(data: bytes) -> bool:
-    """Cheap check that ``data`` is a serialised ModelProto: it starts with a protobuf field key of ModelProto
-    (fields 1-20, wire type 0 or 2) and parses with the `onnx` package when that is installed."""
+def _read_onnx(data: bytes) -> tuple[bool, int | None]:
+    """Whether ``data`` looks like a serialised ModelProto, and the fixed batch size (first axis) of its first
+    input (None when dynamic or unknown).
+
+    Cheap checks: it starts with a protobuf field key of ModelProto (fields 1-20, wire type 0 or 2) and parses with
+    the `onnx` package when that is installed."""
     if len(data) < 2 or data[0] not in {(f << 3) | w for f in range(1, 21) for w in (0, 2)}:
-        return False
+        return False, None
     try:
         import onnx
     except ImportError:  # pragma: no cover - onnx is a dependency, but onnxruntime alone suffices
-        return True
+        return True, None
     try:
-        model = onnx.load_model_from_string(data)
+        graph = onnx.load_model_from_string(data).graph
     except Exception:  # protobuf DecodeError and friends
-        return False
-    return len(model.graph.node) > 0 or len(model.graph.output) > 0
+        return False, None
+    if not (len(graph.node) > 0 or len(graph.output) > 0):
+        return False, None
+    weights = {t.name for t in graph.initializer}
+    inputs = [i for i in graph.input if i.name not in weights]
+    dims = inputs[0].type.tensor_type.shape.dim if inputs else []
+    fixed = dims[0].dim_value if dims and dims[0].HasField("dim_value") and dims[0].dim_value > 0 else None
+    return True, fixed

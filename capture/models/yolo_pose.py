@@ -56,7 +56,7 @@ class YoloPoseModel:
         self.num_keypoints = k
         self.input_h, self.input_w = input_hw(session)
         fixed = session.batch_axis()
-        self.batch_size = fixed if fixed else DYNAMIC_BATCH
+        self.batch_size = fixed * session.in_flight if fixed else DYNAMIC_BATCH  # fixed batches run in flight
         self.name = f"{session.name} (yolo-pose)"
 
     def __call__(
