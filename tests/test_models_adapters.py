@@ -292,6 +292,22 @@ def test_movenet_nhwc(tmp_path, input_type):
     ok = np.arange(K) != 3
     assert np.allclose(people[0].box, [*expected[ok].min(0), *expected[ok].max(0)], atol=1e-4)
     assert people[0].kp_score[3] == pytest.approx(0.1)
+    # with the default threads, several frames per call (run in flight), each decoded the same way
+    many = load_model(str(path))
+    assert many.batch_size == many.session.in_flight > 1
+    out_many = many([frame(h, w) for _ in range(many.batch_size + 1)])
+    assert len(out_many) == many.batch_size + 1
+    assert all(np.allclose(p[0].xy, expected, atol=1e-4) for p in out_many)
+
+
+def test_top_down_model_with_a_fixed_batch_runs_crops_in_flight(rtm_case):
+    model = load_model(str(rtm_case["fixed"]))
+    assert model.batch_size == model.session.in_flight > 1
+    boxes = [np.array([120.0, 30, 260, 290]), np.array([20.0, 10, 200, 250]), np.array([300.0, 40, 480, 280])]
+    out = model([frame() for _ in boxes], boxes)
+    for people, box in zip(out, boxes, strict=True):
+        assert len(people) == 1
+        assert np.allclose(people[0].xy, expected_from_crop(rtm_case["bins"] / 2, box), atol=1e-6)
 
 
 # ---------------------------------------------------------------- recognition and errors

@@ -62,7 +62,7 @@ class PersonDetector:
         else:
             path = spec
             self.kind = "rtmdet" if "rtmdet" in Path(spec).name.lower() else "yolox"
-        self.session = Session(path, threads=threads)
+        self.session = Session(path, threads=threads, calls_in_flight=False)  # one frame per call
         shapes = [o.shape for o in self.session.outputs]
         last = shapes[0][-1] if shapes and len(shapes[0]) == 3 else None
         self.raw = len(shapes) == 1 and isinstance(last, int) and last > 5

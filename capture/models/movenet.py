@@ -21,7 +21,7 @@ KEYPOINT_THRESHOLD = 0.3
 
 
 class MoveNetModel:
-    """A `PoseModel` over a MoveNet single-pose ONNX file (fixed batch 1: one call per frame)."""
+    """A `PoseModel` over a MoveNet single-pose ONNX file (fixed batch 1: one call per frame, several in flight)."""
 
     def __init__(self, session: Session) -> None:
         self.session = session
@@ -31,18 +31,20 @@ class MoveNetModel:
         self.size = int(shape[1])
         self.dtype = np.int32 if "int" in session.inputs[0].type else np.float32
         self.layout = COCO17
-        self.batch_size = 1
+        self.batch_size = session.in_flight  # fixed batch 1: that many calls at once (`Session.run_batched`)
         self.name = f"{session.name} (movenet)"
 
     def __call__(
         self, frames: Sequence[np.ndarray], boxes: Sequence[np.ndarray | None] | None = None
     ) -> list[list[Person]]:
+        if not len(frames):
+            return []
+        boxed = [letterbox(frame, self.size, self.size, pad=0) for frame in frames]
+        x = np.stack([np.ascontiguousarray(img[:, :, ::-1]) for img, _ in boxed]).astype(self.dtype)
+        (out,) = self.session.run_batched(self.session.inputs[0].name, x, self.batch_size)[:1]
         results = []
-        for frame in frames:
-            img, lb = letterbox(frame, self.size, self.size, pad=0)
-            x = np.ascontiguousarray(img[None, :, :, ::-1]).astype(self.dtype)
-            out = self.session.run({self.session.inputs[0].name: x})[0]
-            xy_norm, score = decode_movenet(np.asarray(out).reshape(-1, 3)[:17])
+        for (_, lb), o in zip(boxed, out, strict=True):
+            xy_norm, score = decode_movenet(np.asarray(o).reshape(-1, 3)[:17])
             xy = unletterbox(xy_norm * self.size, lb)
             ok = score > KEYPOINT_THRESHOLD
             if not ok.any():

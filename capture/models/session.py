@@ -72,13 +72,24 @@ def session_options(threads: int | None = None):
 class Session:
     """An onnxruntime session over a model file (or serialised model bytes) with its I/O described.
 
+    ``calls_in_flight=False`` for a caller that runs one call at a time whatever the batch (the person detector of a
+    top-down model): it keeps all threads inside the call.
+
     Attributes:
         source: the file (or ``"<built-in NAME>"``) it was loaded from, for messages.
+        in_flight: how many calls `run_batched` makes at once (1 unless the model has a fixed batch).
         inputs, outputs: `TensorInfo` of each.
         metadata: the model's custom metadata props (strings).
     """
 
-    def __init__(self, model: str | Path | bytes, *, threads: int | None = None, source: str | None = None) -> None:
+    def __init__(
+        self,
+        model: str | Path | bytes,
+        *,
+        threads: int | None = None,
+        source: str | None = None,
+        calls_in_flight: bool = True,
+    ) -> None:
         import onnxruntime as ort
 
         if isinstance(model, bytes):
@@ -94,6 +105,7 @@ class Session:
         if not looks_onnx:
             raise CaptureError(f"not an ONNX model: {self.source} (pass an .onnx file, 'markers' or a model name)")
         cores = int(threads) if threads else default_threads()
+        fixed = fixed if calls_in_flight else None  # a caller that makes one call at a time keeps every thread on it
         self.in_flight = (cores if threads else cores + 1) if fixed else 1
         try:
             options = session_options(1 if fixed else cores)
