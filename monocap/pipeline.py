@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
@@ -333,6 +334,7 @@ def _write_preview(job: VideoJob, result: Any, track: Track2D, tmp: str, progres
 
 def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
     """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
+    import solver
     from capture import detect_video, load_model, open_video, write_keypoints, write_sidecar
 
     _check_video_job(job)
@@ -349,6 +351,9 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     check_mappable(target, job.setup, model.layout)
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
+    # the fit's imports (about 2.5 s in a new process) load while the video is detected
+    warming = threading.Thread(target=solver.warm_up, name="solver warm-up", daemon=True)
+    warming.start()
     with bars("detect", reader.frame_count) as advance:
         track, report = detect_video(reader, model, person=job.person, progress=advance)
     if report.skipped and warn is not None:
@@ -357,6 +362,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     track = apply_filter(track, job.filter)
     timings["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
+    warming.join()
     with bars("fit", track.num_frames) as advance:
         result = fit_track(track, job.setup, advance, source=str(job.input))
     timings["fit"] = time.perf_counter() - t0

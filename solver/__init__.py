@@ -12,3 +12,4 @@ from .fit import FitResult as FitResult
 from .fit import fit as fit
 from .model import BodyModel as BodyModel
 from .model import build_model as build_model
+from .warmup import warm_up as warm_up
