@@ -153,11 +153,18 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
         target,
         camera,
         joint_map,
-        solver.FitConfig(height=setup.height_m),
+        fit_config(setup),
         fov_deg=setup.fov_deg,
         focal_px=setup.focal_px,
         progress=progress,
     )
+
+
+def fit_config(setup: FitSetup) -> Any:
+    """The `solver.FitConfig` a fit of ``setup`` runs with."""
+    import solver
+
+    return solver.FitConfig(height=setup.height_m)
 
 
 def _halved(progress: Progress) -> Progress:
@@ -348,11 +355,16 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
         detector=None if job.detector is None else str(job.detector),
         threads=job.threads,
     )
-    check_mappable(target, job.setup, model.layout)
+    joint_map = check_mappable(target, job.setup, model.layout)
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    # the fit's imports (about 2.5 s in a new process) load while the video is detected
-    warming = threading.Thread(target=solver.warm_up, name="solver warm-up", daemon=True)
+    # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
+    warming = threading.Thread(
+        target=solver.warm_up,
+        args=(target, model.layout, joint_map, fit_config(job.setup)),
+        name="solver warm-up",
+        daemon=True,
+    )
     warming.start()
     with bars("detect", reader.frame_count) as advance:
         track, report = detect_video(reader, model, person=job.person, progress=advance)

@@ -14,6 +14,10 @@ A stored program is keyed by a fingerprint of the code that shapes it (the sourc
 loads a stale program. A cache that cannot be written (read-only home) is skipped; a corrupt file is traced again
 and rewritten. Programs not used for `MAX_AGE_DAYS` (those of older versions) are deleted whenever a new one is
 stored; loading a program marks it used.
+
+Each function also keeps the list of argument signatures it was called with (a ``.signatures`` file beside its
+programs), so that a new process can load and compile its programs ahead of the first call
+(`StoredFunction.prepare`), for example while the video is being detected.
 """
 
 from __future__ import annotations
@@ -118,7 +122,58 @@ class StoredFunction:
         call = self._calls.get(signature)
         if call is None:
             call = self._calls[signature] = self._program(signature, leaves, tree)
+            self._remember(signature)
         return call(*leaves)
+
+    def prepare(self) -> int:
+        """Load and compile, ahead of any call, the stored program of every signature this function was called with
+        before (in any process with the same code); returns how many were made ready. Never raises: what cannot be
+        made ready here is loaded or traced by the first call as usual."""
+        import ast
+
+        import jax
+        from jax import export
+
+        ready = 0
+        for text in self._known():
+            try:
+                signature = ast.literal_eval(text)
+            except (ValueError, SyntaxError):
+                continue
+            if signature in self._calls:
+                continue
+            path = self.path_for(signature)
+            try:
+                exported = export.deserialize(bytearray(path.read_bytes()))
+                program = jax.jit(exported.call)
+                compiled = program.lower(*exported.in_avals).compile()
+            except Exception:  # absent, corrupt, incompatible: the first call deals with it
+                continue
+            self._calls[signature] = _Prepared(compiled, program)
+            self.stored.append(path)
+            _touch(path)
+            ready += 1
+        return ready
+
+    def _index_path(self) -> Path:
+        digest = hashlib.sha256(f"{code_fingerprint()}|{self._key}".encode()).hexdigest()
+        return exported_dir() / f"{digest[:40]}.signatures"
+
+    def _known(self) -> list[str]:
+        """The signatures (their ``repr``) recorded for this function, oldest first."""
+        try:
+            return [line for line in self._index_path().read_text().splitlines() if line]
+        except (OSError, UnicodeDecodeError):
+            return []
+
+    def _remember(self, signature: tuple) -> None:
+        """Add ``signature`` to this function's list when its program was just loaded or stored (not when it runs
+        as plain jit); a known one marks the list used, so pruning keeps it as long as the programs."""
+        known = self._known()
+        if repr(signature) in known:
+            _touch(self._index_path())
+        elif self.stored and self.stored[-1] == self.path_for(signature):
+            _write_atomically(self._index_path(), ("\n".join([*known, repr(signature)]) + "\n").encode())
 
     @property
     def signatures(self) -> list[tuple]:
@@ -157,6 +212,23 @@ class StoredFunction:
         return jax.jit(exported.call)
 
 
+class _Prepared:
+    """A program compiled ahead (`StoredFunction.prepare`), with its jitted form for arguments whose types differ
+    from the compiled ones (weak types, say)."""
+
+    def __init__(self, compiled: Any, program: Callable[..., Any]):
+        self._compiled = compiled
+        self._program = program
+
+    def __call__(self, *leaves: Any) -> Any:
+        if self._compiled is not None:
+            try:
+                return self._compiled(*leaves)
+            except TypeError:
+                self._compiled = None
+        return self._program(*leaves)
+
+
 def _write_atomically(path: Path, data: bytes | bytearray) -> bool:
     """Write ``data`` to ``path`` through a temporary file and a rename; False when the cache cannot be written."""
     try:
@@ -181,11 +253,12 @@ def _touch(path: Path) -> None:
 
 
 def _prune(folder: Path, keep: Path) -> None:
-    """Delete the stored programs of ``folder`` unused for `MAX_AGE_DAYS` (never ``keep``)."""
+    """Delete the stored programs (and signature lists) of ``folder`` unused for `MAX_AGE_DAYS` (never ``keep``)."""
+    import itertools
     import time
 
     oldest = time.time() - MAX_AGE_DAYS * 86400
-    for old in folder.glob("*.jaxexport"):
+    for old in itertools.chain(folder.glob("*.jaxexport"), folder.glob("*.signatures")):
         try:
             if old != keep and old.stat().st_mtime < oldest:
                 old.unlink()

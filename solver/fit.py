@@ -78,6 +78,28 @@ def _prepare_skeleton(skeleton: bvh.Skeleton, config: FitConfig, reference: np.n
     return skeleton.scaled((config.height / metres) / height_units)
 
 
+def _target(
+    skeleton: bvh.Skeleton | bvh.Motion, layout: Any, joint_map: JointMap | None, config: FitConfig
+) -> tuple[bvh.Skeleton, BodyModel]:
+    """The skeleton the fit writes (scaled to ``config.height``) and its `BodyModel` for the keypoint ``layout``
+    (a skeleton file's motion gives the reference pose, `bvh.reference_rotations`)."""
+    reference = None
+    if isinstance(skeleton, bvh.Motion):
+        reference = bvh.reference_rotations(skeleton)
+        skeleton = skeleton.skeleton
+    target_skeleton = _prepare_skeleton(skeleton, config, reference)
+    return target_skeleton, build_model(target_skeleton, layout, joint_map, config.max_flexion_deg, reference)
+
+
+def _solves(model: BodyModel, config: FitConfig, layout_name: str) -> tuple[Any, Any]:
+    """The `Objective` and the compiled solves (`solver.solve.Solves`, shared within the process) of a model."""
+    from .objective import Objective
+    from .solve import solves_for_model
+
+    obj = Objective(model, config)
+    return obj, solves_for_model(obj, layout_name)
+
+
 def _torso_indices(track: Track2D) -> list[int]:
     return [track.layout.index(k) for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")]
 
@@ -341,19 +363,14 @@ def _fit(
     enable_compilation_cache()
     import jax.numpy as jnp
 
-    from .objective import Objective, camera_arrays
-    from .solve import REFINE_BATCH, solves_for_model
+    from .objective import camera_arrays
+    from .solve import REFINE_BATCH
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if track.num_frames == 0:
         raise SolverError("the keypoint track has no frames")
-    reference = None
-    if isinstance(skeleton, bvh.Motion):
-        reference = bvh.reference_rotations(skeleton)
-        skeleton = skeleton.skeleton
-    target_skeleton = _prepare_skeleton(skeleton, config, reference)
-    model = build_model(target_skeleton, track.layout, joint_map, config.max_flexion_deg, reference)
+    target_skeleton, model = _target(skeleton, track.layout, joint_map, config)
     n_frames = track.num_frames
     cleaned = clean_for_fit(track, config)
     kp = model.kp_index
@@ -391,8 +408,7 @@ def _fit(
             else Camera.from_fov(track.width, track.height, fov_deg if fov_deg else 55.0)
         )
         camera = replace(base, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
-    obj = Objective(model, config)
-    solves = solves_for_model(obj, track.layout.name)
+    obj, solves = _solves(model, config, track.layout.name)
     dim = obj.dim
     timings["setup"] = time.perf_counter() - t0
 

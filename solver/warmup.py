@@ -1,17 +1,24 @@
 """Loading what a fit needs ahead of the fit, so that a caller can overlap it with other work.
 
-A new process's first fit spends about 2.5 s importing JAX, optimistix and SciPy's signal module before it computes
-anything. `warm_up` does those imports (and enables the persistent compilation cache); `monocap video` runs it in a
-background thread while the video is being decoded and detected, where the Python work of the detection loop leaves
-the interpreter idle most of the time (onnxruntime releases the GIL while it runs).
+A new process's first fit spends about 2.5 s importing JAX, optimistix and SciPy's signal module, and about 1 s
+loading its stored programs and their compiled code (`solver.cache`), before it computes anything. `warm_up` does
+the imports and, given the skeleton, keypoint layout, joint map and config of the coming fit, loads and compiles
+its programs (those that earlier fits of the same kind stored); `monocap video` runs it in a background thread
+while the video is being decoded and detected, where the Python work of the detection loop leaves the interpreter
+idle most of the time (onnxruntime releases the GIL while it runs). It computes nothing with XLA (two threads
+running compiled solves at once were seen to hang, see `solver.fit`).
 """
 
 from __future__ import annotations
 
+from typing import Any
 
-def warm_up() -> None:
-    """Import the fit's heavy dependencies. Safe to call from any thread and more than once; never raises (a
-    missing or broken dependency is reported by the fit itself)."""
+
+def warm_up(skeleton: Any = None, layout: Any = None, joint_map: Any = None, config: Any = None) -> int:
+    """Import the fit's heavy dependencies; with ``skeleton`` (a `bvh.Skeleton` or a skeleton file's `bvh.Motion`)
+    and ``layout`` (a `capture.Layout`), also make ready the compiled solves of that fit (``config``: a `FitConfig`,
+    default ``FitConfig()``). Returns how many programs were made ready. Safe to call from any thread and more than
+    once; never raises (a missing dependency or a bad skeleton is reported by the fit itself)."""
     try:
         import scipy.signal  # noqa: F401  (the track's low-pass; 1.4 s to import with SciPy 1.17)
 
@@ -19,5 +26,13 @@ def warm_up() -> None:
         from .cache import enable_compilation_cache
 
         enable_compilation_cache()
+        if skeleton is None or layout is None:
+            return 0
+        from .config import FitConfig
+        from .fit import _solves, _target
+
+        config = config if config is not None else FitConfig()
+        _, model = _target(skeleton, layout, joint_map, config)
+        return _solves(model, config, layout.name)[1].prepare()
     except Exception:  # the fit imports these again and reports what is wrong
-        return
+        return 0

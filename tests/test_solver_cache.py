@@ -117,3 +117,63 @@ def test_programs_unused_for_a_month_are_pruned_when_one_is_stored(cache):
     _make(traces)(*_inputs())  # loading marks it used
     assert time.time() - stored.stat().st_mtime < 60
     assert len(traces) == 1
+
+
+def test_prepare_makes_every_earlier_signature_ready_before_the_first_call(cache):
+    """A new instance (a new process) loads and compiles ahead the programs of the signatures called before, then
+    its calls run them without tracing; a signature with a corrupt program is left to the first call."""
+    traces: list[int] = []
+    small, large = _inputs(5), _inputs(9)
+    first = _make(traces)
+    want_small, want_large = first(*small), first(*large)
+    assert len(traces) == 2 and len(list(exported_dir().glob("*.signatures"))) == 1
+    again = _make(traces)
+    assert again.prepare() == 2 and len(again.signatures) == 2  # ready before any call
+    assert again.prepare() == 0  # nothing left to do
+    for args, want in ((small, want_small), (large, want_large)):
+        for got, expected in zip(again(*args), want, strict=True):
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(expected))
+    assert len(traces) == 2, "prepared programs must not be traced again"
+    # corrupt one program: prepare skips it, the call traces it again
+    for path in exported_dir().glob("*.jaxexport"):
+        path.write_bytes(b"not a program")
+    third = _make(traces)
+    assert third.prepare() == 0
+    third(*small)
+    assert len(traces) == 3
+
+
+def test_prepared_program_falls_back_to_jit_when_the_compiled_one_refuses_the_arguments() -> None:
+    from solver.cache import _Prepared
+
+    program = jax.jit(lambda x: x * 2)
+    prepared = _Prepared(program.lower(jax.ShapeDtypeStruct((3,), jnp.float32)).compile(), program)
+    np.testing.assert_array_equal(np.asarray(prepared(jnp.ones(3, jnp.float32))), [2.0, 2.0, 2.0])
+    out = prepared(jnp.arange(3))  # int32: the compiled program raises TypeError, the jitted one runs it
+    assert out.dtype == jnp.int32 and np.asarray(out).tolist() == [0, 2, 4]
+
+
+def test_solves_of_a_fit_are_ready_after_warm_up_in_a_new_process(cache, tmp_path) -> None:
+    """`solver.warm_up` with the skeleton and layout of an earlier fit makes all its solves ready (counted in a
+    fresh interpreter, sharing the cache folder)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import bvh, solver, synthetic\n"
+        "m = synthetic.builtin_motion('walk', duration=0.5, fps=30.0)\n"
+        "cap = synthetic.make_capture(m, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))\n"
+        "import sys\n"
+        "if sys.argv[1] == 'fit':\n"
+        "    solver.fit(cap.clean, m.skeleton, camera=cap.camera)\n"
+        "else:\n"
+        "    print(solver.warm_up(m.skeleton, cap.layout, None, solver.FitConfig()))\n"
+    )
+    env = {**__import__("os").environ, "MONOCAP_CACHE_DIR": str(cache)}
+    run = lambda arg: subprocess.run(  # noqa: E731
+        [sys.executable, "-c", code, arg], capture_output=True, text=True, timeout=600, check=True, env=env
+    )
+    assert run("warm").stdout.strip() == "0"  # nothing stored yet
+    run("fit")
+    count = int(run("warm").stdout.strip())
+    assert count == len(list(exported_dir().glob("*.jaxexport"))) and count >= 4

@@ -30,4 +30,4 @@ def test_warm_up_never_raises(monkeypatch) -> None:
         return real(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", broken)
-    assert solver.warm_up() is None
+    assert solver.warm_up() == 0
