@@ -359,15 +359,22 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
+    cancel = threading.Event()
     warming = threading.Thread(
         target=solver.warm_up,
         args=(target, model.layout, joint_map, fit_config(job.setup)),
+        kwargs={"cancel": cancel},
         name="solver warm-up",
         daemon=True,
     )
     warming.start()
-    with bars("detect", reader.frame_count) as advance:
-        track, report = detect_video(reader, model, person=job.person, progress=advance)
+    try:
+        with bars("detect", reader.frame_count) as advance:
+            track, report = detect_video(reader, model, person=job.person, progress=advance)
+    except BaseException:  # an error or Ctrl-C: stop the warm-up first (exiting inside JAX's native code aborts)
+        cancel.set()
+        warming.join()
+        raise
     if report.skipped and warn is not None:
         shown = ", ".join(str(i) for i in report.skipped[:10]) + (" ..." if len(report.skipped) > 10 else "")
         warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped: {shown}")

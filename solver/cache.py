@@ -125,10 +125,11 @@ class StoredFunction:
             self._remember(signature)
         return call(*leaves)
 
-    def prepare(self) -> int:
+    def prepare(self, cancel: Any = None) -> int:
         """Load and compile, ahead of any call, the stored program of every signature this function was called with
-        before (in any process with the same code); returns how many were made ready. Never raises: what cannot be
-        made ready here is loaded or traced by the first call as usual."""
+        before (in any process with the same code); returns how many were made ready. Stops early once ``cancel``
+        (a `threading.Event`) is set. Never raises: what cannot be made ready here is loaded or traced by the first
+        call as usual."""
         import ast
 
         import jax
@@ -136,6 +137,8 @@ class StoredFunction:
 
         ready = 0
         for text in self._known():
+            if cancel is not None and cancel.is_set():
+                break
             try:
                 signature = ast.literal_eval(text)
             except (ValueError, SyntaxError):

@@ -94,9 +94,10 @@ class Solves:
         self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
         self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
 
-    def prepare(self) -> int:
-        """Load and compile ahead every program these functions ran with before (`StoredFunction.prepare`)."""
-        return sum(f.prepare() for f in vars(self).values() if isinstance(f, StoredFunction))
+    def prepare(self, cancel: Any = None) -> int:
+        """Load and compile ahead every program these functions ran with before (`StoredFunction.prepare`); stops
+        early once ``cancel`` (a `threading.Event`) is set."""
+        return sum(f.prepare(cancel) for f in vars(self).values() if isinstance(f, StoredFunction))
 
     def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
         """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (forward mode)."""

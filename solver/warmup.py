@@ -11,14 +11,25 @@ running compiled solves at once were seen to hang, see `solver.fit`).
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 
-def warm_up(skeleton: Any = None, layout: Any = None, joint_map: Any = None, config: Any = None) -> int:
+def warm_up(
+    skeleton: Any = None,
+    layout: Any = None,
+    joint_map: Any = None,
+    config: Any = None,
+    *,
+    cancel: threading.Event | None = None,
+) -> int:
     """Import the fit's heavy dependencies; with ``skeleton`` (a `bvh.Skeleton` or a skeleton file's `bvh.Motion`)
     and ``layout`` (a `capture.Layout`), also make ready the compiled solves of that fit (``config``: a `FitConfig`,
     default ``FitConfig()``). Returns how many programs were made ready. Safe to call from any thread and more than
-    once; never raises (a missing dependency or a bad skeleton is reported by the fit itself)."""
+    once; never raises (a missing dependency or a bad skeleton is reported by the fit itself).
+
+    ``cancel``: set it to stop at the next step (each step is an import or one program, well under a second), then
+    join the thread: a process must not exit while this thread is inside JAX's native code (that aborts it)."""
     try:
         import scipy.signal  # noqa: F401  (the track's low-pass; 1.4 s to import with SciPy 1.17)
 
@@ -26,13 +37,13 @@ def warm_up(skeleton: Any = None, layout: Any = None, joint_map: Any = None, con
         from .cache import enable_compilation_cache
 
         enable_compilation_cache()
-        if skeleton is None or layout is None:
+        if skeleton is None or layout is None or (cancel is not None and cancel.is_set()):
             return 0
         from .config import FitConfig
         from .fit import _solves, _target
 
         config = config if config is not None else FitConfig()
         _, model = _target(skeleton, layout, joint_map, config)
-        return _solves(model, config, layout.name)[1].prepare()
+        return _solves(model, config, layout.name)[1].prepare(cancel)
     except Exception:  # the fit imports these again and reports what is wrong
         return 0

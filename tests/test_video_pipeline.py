@@ -169,6 +169,51 @@ def test_video_with_nobody_is_one_line_error(cli, tmp_path):
     assert list(out.iterdir()) == []
 
 
+def test_error_during_detection_exits_cleanly_in_a_new_process(tmp_path):
+    """The fit's warm-up thread is still importing JAX when a short video with nobody in it fails: the process must
+    stop it before exiting (exiting inside JAX's native code aborted it: 'terminate called ...', exit code 134)."""
+    import subprocess
+    import sys
+
+    model = require(SHARED_MODEL)  # a real model: detection ends (with the error) while the warm-up is under way
+    empty = tmp_path / "empty.mp4"
+    writer = cv2.VideoWriter(str(empty), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (320, 240))
+    for i in range(20):
+        writer.write(np.full((240, 320, 3), 120 + i, dtype=np.uint8))
+    writer.release()
+    cmd = [sys.executable, "-m", "monocap", "video", str(empty), "-o", str(tmp_path / "r.bvh"), "--model", str(model)]
+    for _ in range(3):  # the abort came 2 times in 3 without the fix
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 2, run.stderr
+        assert run.stderr.strip().splitlines() == [run.stderr.strip()] and "no person found" in run.stderr
+    assert not (tmp_path / "r.bvh").exists()
+
+
+def test_error_during_detection_stops_and_joins_the_warm_up(cli, tmp_path, monkeypatch):
+    """The mechanism behind the clean exit above, deterministically: a warm-up that runs until cancelled is
+    cancelled and finished before the one-line error comes out."""
+    import threading
+
+    import solver
+
+    seen: dict[str, object] = {}
+
+    def slow_warm_up(*args, cancel: threading.Event, **kwargs) -> int:
+        seen["thread"] = threading.current_thread()
+        seen["cancelled"] = cancel.wait(timeout=60)
+        return 0
+
+    monkeypatch.setattr(solver, "warm_up", slow_warm_up)
+    empty = tmp_path / "empty.mp4"
+    writer = cv2.VideoWriter(str(empty), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (160, 120))
+    for i in range(8):
+        writer.write(np.full((120, 160, 3), 120 + i, dtype=np.uint8))
+    writer.release()
+    code, _, err = cli("video", empty, "-o", tmp_path / "r.bvh")
+    _one_line_error(code, err)
+    assert seen["cancelled"] is True and not seen["thread"].is_alive()
+
+
 def test_camera_options_are_exclusive(cli, synth_dir, tmp_path):
     code, _, err = cli("video", synth_dir / "video.mp4", "-o", tmp_path / "r.bvh", "--fov", "50", "--focal", "600")
     _one_line_error(code, err)
