@@ -216,8 +216,8 @@ class StoredFunction:
 
 
 class _Prepared:
-    """A program compiled ahead (`StoredFunction.prepare`), with its jitted form for arguments whose types differ
-    from the compiled ones (weak types, say)."""
+    """A program compiled ahead (`StoredFunction.prepare`), with its jitted form for arguments the compiled one
+    refuses (it raises TypeError for types other than those it was compiled for; weak types it accepts)."""
 
     def __init__(self, compiled: Any, program: Callable[..., Any]):
         self._compiled = compiled
