@@ -31,7 +31,7 @@ class MoveNetModel:
         self.size = int(shape[1])
         self.dtype = np.int32 if "int" in session.inputs[0].type else np.float32
         self.layout = COCO17
-        self.batch_size = session.in_flight  # fixed batch 1: that many calls at once (`Session.run_batched`)
+        self.batch_size = session.preferred_batch(1)  # fixed batch 1: several calls at once
         self.name = f"{session.name} (movenet)"
 
     def __call__(

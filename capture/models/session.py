@@ -135,6 +135,12 @@ class Session:
         d = self.inputs[index].shape[0] if self.inputs[index].shape else None
         return d if isinstance(d, int) and d > 0 else None
 
+    def preferred_batch(self, dynamic: int) -> int:
+        """Items per `run_batched` call that keep the cores busy: a fixed batch times the calls in flight, else
+        ``dynamic`` (what an adapter runs in one call of a model with a dynamic batch axis)."""
+        fixed = self.batch_axis()
+        return fixed * self.in_flight if fixed else dynamic
+
     def run(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
         """Outputs, in `outputs` order, of one inference call."""
         return self._session.run(None, feeds)

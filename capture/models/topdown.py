@@ -41,8 +41,7 @@ class TopDownModel:
             )
         self.input_size = (int(shape[3]), int(shape[2]))  # (width, height)
         self.detector = PersonDetector(detector, threads=threads) if detector else None
-        fixed = session.batch_axis()
-        self.batch_size = fixed * session.in_flight if fixed else DYNAMIC_BATCH  # fixed batches run in flight
+        self.batch_size = session.preferred_batch(DYNAMIC_BATCH)
         self.name = f"{session.name} ({self.family})" + (f" + {self.detector.session.name}" if self.detector else "")
 
     def _decode(self, outputs: list[np.ndarray], index: int) -> tuple[np.ndarray, np.ndarray]:

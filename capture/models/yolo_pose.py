@@ -55,8 +55,7 @@ class YoloPoseModel:
         self.layout = layout_for(k, session.source)
         self.num_keypoints = k
         self.input_h, self.input_w = input_hw(session)
-        fixed = session.batch_axis()
-        self.batch_size = fixed * session.in_flight if fixed else DYNAMIC_BATCH  # fixed batches run in flight
+        self.batch_size = session.preferred_batch(DYNAMIC_BATCH)
         self.name = f"{session.name} (yolo-pose)"
 
     def __call__(
