@@ -416,15 +416,28 @@ def _fit(
         t1 = time.perf_counter()
         from .focal import estimate_focal
 
-        camera = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], torso_ok, dim)
-        focal_estimated = True
+        focal = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], torso_ok, dim)
+        camera, focal_estimated = focal.camera, True
+        known = {int(f): (x, r) for f, x, r in zip(focal.frames, focal.x, focal.r_root, strict=True)}
         timings["focal"] = time.perf_counter() - t1
+    else:
+        known = {}
     cam = camera_arrays(camera)
 
-    # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each -----
+    # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each (the
+    # focal search's solutions where it solved that frame) ---------------------------------------------------------
     t1 = time.perf_counter()
     keys = _keyframes(np.nonzero(torso_ok)[0])
-    x_keys, r_keys = best_of_starts(solves, model, camera, xy[keys], w_fit[keys], fit_xy[keys][:, torso], dim)
+    x_keys, r_keys = np.zeros((keys.size, dim)), np.zeros((keys.size, 3, 3))
+    todo = np.array([i for i, k in enumerate(keys) if int(k) not in known], dtype=int)
+    for i, k in enumerate(keys):
+        if int(k) in known:
+            x_keys[i], r_keys[i] = known[int(k)]
+    if todo.size:
+        k_todo = keys[todo]
+        x_keys[todo], r_keys[todo] = best_of_starts(
+            solves, model, camera, xy[k_todo], w_fit[k_todo], fit_xy[k_todo][:, torso], dim
+        )
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------

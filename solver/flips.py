@@ -34,6 +34,7 @@ LIMBS = (
 )
 SWITCH = 3.0  # cost of switching a limb between its two sides from one frame to the next, in medians of the cost
 MIN_DEPTH = 0.3  # frames whose bone is closer than this (|cos| to the viewing ray) to the image plane are not tried
+STRIDE = 3  # the coarse pass solves every STRIDE-th tried frame of each limb (`apply_flips`)
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,41 @@ def choose_sides(cost_keep: np.ndarray, cost_flip: np.ndarray, switch: float) ->
     return state.astype(bool)
 
 
+class _Proposals:
+    """Solved flip proposals of one pass, per limb: ``x [frames, dim]``, ``r [frames, 3, 3]``, ``cost [frames]``
+    (inf where unsolved or not finite) and ``solved [frames]``."""
+
+    def __init__(self, starts: list[FlipStart], r_root: np.ndarray, solve: Any):
+        n = r_root.shape[0]
+        self.starts, self.r_root, self._solve = starts, r_root, solve
+        self.x = [np.zeros_like(st.x) for st in starts]
+        self.r = [np.zeros_like(r_root) for _ in starts]
+        self.cost = [np.full(n, np.inf) for _ in starts]
+        self.solved = [np.zeros(n, dtype=bool) for _ in starts]
+
+    def solve(self, frames_per_limb: list[np.ndarray]) -> None:
+        """Solve the given frames of every limb in one batch (nothing when there are none)."""
+        frames = np.concatenate(frames_per_limb)
+        if frames.size == 0:
+            return
+        x0 = np.concatenate([st.x[f] for st, f in zip(self.starts, frames_per_limb, strict=True)])
+        xs, rs, cs = self._solve(x0, self.r_root[frames], frames)
+        at = np.cumsum([0] + [f.size for f in frames_per_limb])
+        for n, f in enumerate(frames_per_limb):
+            part = slice(at[n], at[n + 1])
+            self.x[n][f], self.r[n][f] = xs[part], rs[part]
+            self.cost[n][f] = np.where(np.isfinite(cs[part]), cs[part], np.inf)
+            self.solved[n][f] = True
+
+
+def _near(tried: np.ndarray, flagged: np.ndarray, reach: int) -> np.ndarray:
+    """The entries of ``tried`` (sorted frame indices) within ``reach`` places of an entry where ``flagged``."""
+    near = np.zeros(tried.size, dtype=bool)
+    for k in np.nonzero(flagged)[0]:
+        near[max(k - reach, 0) : k + reach + 1] = True
+    return tried[near]
+
+
 def apply_flips(
     model: BodyModel,
     x: np.ndarray,
@@ -122,34 +158,53 @@ def apply_flips(
     ``solve(x0, anchors, frames) -> (x, R_world_root, cost)`` solves the given frames (``frames`` may repeat) from
     ``x0 [len(frames), dim]``. Only frames whose bone points out of the image plane by at least `MIN_DEPTH` are tried
     (in the others both sides are close to one solution: there the flipped side costs what the current one does; on
-    the 10-case sweep this keeps the error and costs a third of trying every frame). Every limb's proposals are built
-    from the same solution and solved in one batch; they are then taken limb by limb, each only where it beats the
-    cost reached so far. More rounds let two limbs flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
+    the 10-case sweep this keeps the error and costs a third of trying every frame). Coarse to fine: every
+    `STRIDE`-th tried frame of each limb is solved first and the sides chosen over those samples alone (each standing
+    for `STRIDE` frames); only around the samples where that chooses the flipped side are the other tried frames
+    solved, and the sides are then chosen over every solved frame (a tried frame left unsolved keeps its side). A
+    flip that pays for its two switches lasts several frames, so it shows in the samples; where no limb flips
+    (most clips) this solves a `STRIDE`-th of the proposals. Every limb's proposals of a pass are built from the same
+    solution and solved in one batch; they are then taken limb by limb, each only where it beats the cost reached so
+    far. More rounds let two limbs flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
     """
     x, r_root, best = x.copy(), r_root.copy(), best.copy()
-    flipped = np.zeros(x.shape[0], dtype=bool)
+    n_frames = x.shape[0]
+    flipped = np.zeros(n_frames, dtype=bool)
+    switch = SWITCH * float(np.median(best))
     for _ in range(rounds):
         starts = limb_flip_starts(model, x, r_root, camera_position)
         tried = [np.nonzero(start.depth >= MIN_DEPTH)[0] for start in starts]
         if not any(f.size for f in tried):
             break
-        frames = np.concatenate(tried)
-        # every limb's proposals in one batched solve (from the same current solution)
-        xs, rs, cs = solve(
-            np.concatenate([st.x[f] for st, f in zip(starts, tried, strict=True)]), r_root[frames], frames
-        )
-        changed = False
-        at_limb = np.cumsum([0] + [f.size for f in tried])
+        props = _Proposals(starts, r_root, solve)
+
+        coarse = [f[::STRIDE] for f in tried]
+        props.solve(coarse)
+        finer = []
         for n, f in enumerate(tried):
-            if f.size == 0:
+            c = coarse[n]
+            if c.size == 0:
+                finer.append(c)
                 continue
-            part = slice(at_limb[n], at_limb[n + 1])
-            cost_flip = best.copy()
-            cost_flip[f] = np.where(np.isfinite(cs[part]), cs[part], np.inf)
-            take = choose_sides(best, cost_flip, SWITCH * float(np.median(best)))[f] & (cs[part] < best[f])
+            side = choose_sides(STRIDE * best[c], STRIDE * props.cost[n][c], switch)
+            flagged = np.zeros(f.size, dtype=bool)
+            flagged[::STRIDE] = side
+            candidates = _near(f, flagged, STRIDE - 1)
+            finer.append(candidates[~props.solved[n][candidates]])
+        props.solve(finer)
+
+        changed = False
+        for n, f in enumerate(tried):
+            done = np.nonzero(props.solved[n])[0]
+            if done.size == 0:
+                continue
+            cost_flip = best.copy()  # untried frames: both sides alike; tried but unsolved: this side kept
+            cost_flip[f] = np.inf
+            cost_flip[done] = props.cost[n][done]
+            take = choose_sides(best, cost_flip, switch)[done] & (props.cost[n][done] < best[done])
             if take.any():
-                at = f[take]
-                x[at], r_root[at], best[at] = xs[part][take], rs[part][take], cs[part][take]
+                at = done[take]
+                x[at], r_root[at], best[at] = props.x[n][at], props.r[n][at], props.cost[n][at]
                 flipped[at] = True
                 changed = True
         if not changed:

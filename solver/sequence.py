@@ -68,7 +68,11 @@ def _accel(x: np.ndarray) -> np.ndarray:
 
 
 def solve_sequence(
-    linearize: Any, x0: np.ndarray, weights: np.ndarray, iterations: int = ITERATIONS, tol: float = 1e-5
+    linearize: Any,
+    x0: np.ndarray,
+    weights: np.ndarray,
+    iterations: int = ITERATIONS,
+    tol: float = 1e-5,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt over a whole trajectory.
 
@@ -80,13 +84,13 @@ def solve_sequence(
         iterations: at most this many accepted steps per window.
         tol: stop when an accepted step lowers the cost by less than this share of it.
 
-    Returns the trajectory and a summary (``cost0``, ``cost``, ``iterations``).
+    Returns the trajectory and a summary (``cost0``, ``cost``, ``iterations``, ``evaluations``: trial steps).
     """
     n = x0.shape[0]
     if n < 3:
-        return x0, {"cost0": float("nan"), "cost": float("nan"), "iterations": 0}
+        return x0, {"cost0": float("nan"), "cost": float("nan"), "iterations": 0, "evaluations": 0}
     out = x0.copy()
-    info = {"cost0": 0.0, "cost": 0.0, "iterations": 0}
+    info = {"cost0": 0.0, "cost": 0.0, "iterations": 0, "evaluations": 0}
     kept = 0
     while kept < n:
         s = max(kept - OVERLAP, 0)
@@ -101,21 +105,29 @@ def solve_sequence(
 
 
 def _solve_window(
-    linearize: Any, x0: np.ndarray, frames: np.ndarray, weights: np.ndarray, iterations: int, tol: float
+    linearize: Any,
+    x0: np.ndarray,
+    frames: np.ndarray,
+    weights: np.ndarray,
+    iterations: int,
+    tol: float,
 ) -> tuple[np.ndarray, dict[str, float]]:
+    """Levenberg-Marquardt with Nielsen's damping update (H. B. Nielsen, "Damping parameter in Marquardt's
+    method", IMM-REP-1999-05): after an accepted step of gain ratio ``rho`` (actual over predicted decrease) the
+    damping is scaled by ``max(1/3, 1 - (2 rho - 1)^3)``, after a rejected one by ``nu`` (doubling each time)."""
     n, dim = x0.shape
     smooth = weights**2
     gram = _second_difference_gram(n)
     band = _Banded(n, dim)
 
-    def total(x: np.ndarray, r: np.ndarray) -> float:
-        return float(np.sum(r**2) + np.sum((_accel(x) * weights) ** 2))
+    def total(x: np.ndarray, data: float) -> float:
+        return float(data + np.sum((_accel(x) * weights) ** 2))
 
     x = x0.copy()
     r, jac = linearize(x, frames)
-    cost = cost0 = total(x, r)
-    mu = 1e-3
-    done = 0
+    cost = cost0 = total(x, float(np.sum(r**2)))
+    mu, nu = 1e-3, 2.0
+    done = evaluations = 0
     for _ in range(iterations):
         h = np.matmul(jac.transpose(0, 2, 1), jac)  # J^T J per frame (batched BLAS: 15x np.einsum's time here)
         g = np.einsum("fmi,fm->fi", jac, r)
@@ -125,27 +137,33 @@ def _solve_window(
         g_s[1:-1] -= 2.0 * acc
         g_s[2:] += acc
         grad = (g + g_s).reshape(-1)
-        diag_h = np.einsum("fii->fi", h).reshape(-1)
+        diag_h = np.einsum("fii->fi", h).reshape(-1) + 1e-6
+        ab = band.assemble(h, smooth, gram, np.zeros(n * dim))
+        undamped = ab[0].copy()
         improved = False
         for _try in range(6):
-            ab = band.assemble(h, smooth, gram, mu * (diag_h + 1e-6))
+            ab[0] = undamped + mu * diag_h
             try:
                 step = solveh_banded(ab, -grad, lower=True, check_finite=False)
             except (LinAlgError, ValueError):
-                mu *= 10.0
+                mu, nu = mu * nu, 2.0 * nu
                 continue
             x_new = x + step.reshape(n, dim)
+            evaluations += 1
             r_new, jac_new = linearize(x_new, frames)
-            c_new = total(x_new, r_new)
+            c_new = total(x_new, float(np.sum(r_new**2)))
+            # predicted decrease of the quadratic model |r + J dx|^2 + |S D (x + dx)|^2: -g.dx + mu dx.diag.dx
+            predicted = float(-grad @ step + mu * np.sum(diag_h * step**2))
             if np.isfinite(c_new) and c_new < cost:
                 x, r, jac = x_new, r_new, jac_new
                 rel = (cost - c_new) / max(cost, 1e-12)
+                rho = (cost - c_new) / max(predicted, 1e-300)
                 cost = c_new
-                mu = max(mu / 3.0, 1e-7)
+                mu, nu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-7), 2.0
                 improved = True
                 done += 1
                 break
-            mu *= 10.0
+            mu, nu = mu * nu, 2.0 * nu
         if not improved or rel < tol:
             break
-    return x, {"cost0": cost0, "cost": cost, "iterations": float(done)}
+    return x, {"cost0": cost0, "cost": cost, "iterations": float(done), "evaluations": float(evaluations)}

@@ -245,10 +245,9 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspe
     assert starts[0].limb == "left_shoulder"
 
 
-def test_apply_flips_takes_a_cheaper_run_only_where_the_bone_leaves_the_image_plane(monkeypatch) -> None:
-    """With a solve that returns each proposal unchanged and costs a left-arm flip nothing in frames 3..10 (and
-    more than the current solution elsewhere), the left arm is flipped exactly in those frames of 3..10 whose bone
-    points out of the image plane by at least MIN_DEPTH, and every other frame keeps its solution."""
+def _flip_case(monkeypatch, flip_cost: float):
+    """A 16-frame case for `apply_flips` with a solve that returns each proposal unchanged and costs a left-arm
+    flip ``flip_cost`` in frames 3..10 (and more than the current solution, 100, elsewhere)."""
     from bvh.rotations import axis_angle_to_matrix
     from solver import flips
 
@@ -262,25 +261,55 @@ def test_apply_flips_takes_a_cheaper_run_only_where_the_bone_leaves_the_image_pl
     r_root = axis_angle_to_matrix(rng.normal(0, 0.2, (n, 3)))
     camera = np.array([0.3, 1.4, 4.0])
     starts = flips.limb_flip_starts(model, x, r_root, camera)
-    depth = starts[0].depth
-    threshold = float(np.median(depth[3:11]))
+    threshold = float(np.median(starts[0].depth[3:11]))
     monkeypatch.setattr(flips, "MIN_DEPTH", threshold)
     monkeypatch.setattr(flips, "SWITCH", 1.0)  # two switches (100 each) cost less than the 4 x 100 saved
-    best = np.full(n, 100.0)
     calls = []
 
     def solve(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray):
         calls.append(frames)
         is_left = np.all(np.isclose(x0, starts[0].x[frames]), axis=1)
-        cost = np.where(is_left & (frames >= 3) & (frames <= 10), 0.0, 200.0)
+        cost = np.where(is_left & (frames >= 3) & (frames <= 10), flip_cost, 200.0)
         return x0, anchors, cost
 
-    x_out, r_out, flipped = flips.apply_flips(model, x, r_root, best, camera, solve)
-    assert len(calls) == 1, "all limbs' proposals go into one batched solve"
-    tried = np.concatenate([np.nonzero(st.depth >= threshold)[0] for st in starts])
-    np.testing.assert_array_equal(np.sort(calls[0]), np.sort(tried))
-    expected = (np.arange(n) >= 3) & (np.arange(n) <= 10) & (depth >= threshold)
+    x_out, r_out, flipped = flips.apply_flips(model, x, r_root, np.full(n, 100.0), camera, solve)
+    tried = [np.nonzero(st.depth >= threshold)[0] for st in starts]
+    return x, r_root, starts, tried, calls, (x_out, r_out, flipped)
+
+
+def test_apply_flips_takes_a_cheaper_run_only_where_the_bone_leaves_the_image_plane(monkeypatch) -> None:
+    """The left arm is flipped exactly in those frames of 3..10 whose bone points out of the image plane by at least
+    MIN_DEPTH, and every other frame keeps its solution; the proposals are solved coarse to fine: first every
+    STRIDE-th tried frame of every limb in one batch, then the left arm's other tried frames near the flipped
+    samples (and no more)."""
+    from solver import flips
+
+    x, r_root, starts, tried, calls, (x_out, r_out, flipped) = _flip_case(monkeypatch, 0.0)
+    n = x.shape[0]
+    depth = starts[0].depth
+    expected = (np.arange(n) >= 3) & (np.arange(n) <= 10) & (depth >= flips.MIN_DEPTH)
     np.testing.assert_array_equal(flipped, expected)
     np.testing.assert_allclose(x_out[expected], starts[0].x[expected])
     np.testing.assert_allclose(x_out[~expected], x[~expected])
+    np.testing.assert_allclose(r_out, r_root)
+    assert len(calls) == 2
+    np.testing.assert_array_equal(calls[0], np.concatenate([f[:: flips.STRIDE] for f in tried]))
+    coarse_left = tried[0][:: flips.STRIDE]
+    second = np.sort(calls[1])
+    assert not np.isin(second, coarse_left).any(), "a frame solved in the coarse pass is not solved again"
+    assert set(second) >= set(np.nonzero(expected)[0]) - set(coarse_left)
+    assert second.min() >= 3 - flips.STRIDE and second.max() <= 10 + flips.STRIDE
+
+
+def test_apply_flips_solves_only_the_coarse_samples_where_no_flip_pays(monkeypatch) -> None:
+    """Where the flipped side costs more everywhere, one batched solve of every STRIDE-th tried frame per limb is
+    all, and nothing changes."""
+    from solver import flips
+
+    x, r_root, _, tried, calls, (x_out, r_out, flipped) = _flip_case(monkeypatch, 150.0)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(calls[0], np.concatenate([f[:: flips.STRIDE] for f in tried]))
+    assert calls[0].size < sum(f.size for f in tried)
+    assert not flipped.any()
+    np.testing.assert_allclose(x_out, x)
     np.testing.assert_allclose(r_out, r_root)
