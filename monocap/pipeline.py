@@ -216,6 +216,8 @@ def summary(result: Any, outputs: list[Path]) -> str:
     """One line: frames, reprojection RMSE, focal length, flagged share, outputs."""
     d = result.diagnostics
     how = "estimated" if d.focal_estimated else "given"
+    if d.focal_typical:
+        how = "a typical camera's: the keypoints did not fix it; pass --fov or --focal"
     return (
         f"{result.motion.num_frames} frames fitted: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.1f} px "
         f"({how}), {100 * d.flagged_share:.1f}% of frames flagged; wrote {', '.join(str(p) for p in outputs)}"

@@ -18,7 +18,9 @@ class FitDiagnostics:
         weight: weight used ``[frames, keypoints]``.
         flags: per frame, a tuple of flag names: ``swap_fixed``, ``limb_swap_fixed``, ``bridged`` (too few
             keypoints: filled from the neighbours), ``poor_fit`` (reprojection error far above the sequence's).
-        focal_px: focal length used; focal_estimated: True when it was estimated from the track.
+        focal_px: focal length used; focal_estimated: True when it was estimated from the track; focal_typical: True
+            when it was to be estimated but the keypoints did not fix it, so a typical camera's was used
+            (`solver.focal.TYPICAL_FOV_DEG`): pass the camera's field of view or focal length instead.
         rmse_px: RMS reprojection error over weighted keypoints.
         timings: seconds per stage.
         noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
@@ -38,6 +40,7 @@ class FitDiagnostics:
     noise_px: float = float("nan")
     data_gain: float = 1.0
     flipped_share: float = 0.0
+    focal_typical: bool = False
 
     @property
     def flagged_share(self) -> float:
@@ -53,6 +56,7 @@ class FitDiagnostics:
             "rmse_px": self.rmse_px,
             "focal_px": self.focal_px,
             "focal_estimated": self.focal_estimated,
+            "focal_typical": self.focal_typical,
             "flagged_share": self.flagged_share,
             "noise_px": None if not np.isfinite(self.noise_px) else round(self.noise_px, 3),
             "data_gain": round(self.data_gain, 3),

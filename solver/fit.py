@@ -400,7 +400,7 @@ def _fit(
             f"{config.min_keypoints} keypoints with score >= {config.min_score}); check the keypoint file's scores"
         )
     extrinsics_known = camera is not None
-    focal_estimated = False
+    focal_estimated = focal_typical = False
     if camera is None:
         base = (
             Camera(track.width, track.height, focal_px, focal_px, track.width / 2, track.height / 2)
@@ -417,27 +417,14 @@ def _fit(
         from .focal import estimate_focal
 
         focal = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], torso_ok, dim)
-        camera, focal_estimated = focal.camera, True
-        known = {int(f): (x, r) for f, x, r in zip(focal.frames, focal.x, focal.r_root, strict=True)}
+        camera, focal_estimated, focal_typical = focal.camera, not focal.typical, focal.typical
         timings["focal"] = time.perf_counter() - t1
-    else:
-        known = {}
     cam = camera_arrays(camera)
 
-    # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each (the
-    # focal search's solutions where it solved that frame) ---------------------------------------------------------
+    # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each -----
     t1 = time.perf_counter()
     keys = _keyframes(np.nonzero(torso_ok)[0])
-    x_keys, r_keys = np.zeros((keys.size, dim)), np.zeros((keys.size, 3, 3))
-    todo = np.array([i for i, k in enumerate(keys) if int(k) not in known], dtype=int)
-    for i, k in enumerate(keys):
-        if int(k) in known:
-            x_keys[i], r_keys[i] = known[int(k)]
-    if todo.size:
-        k_todo = keys[todo]
-        x_keys[todo], r_keys[todo] = best_of_starts(
-            solves, model, camera, xy[k_todo], w_fit[k_todo], fit_xy[k_todo][:, torso], dim
-        )
+    x_keys, r_keys = best_of_starts(solves, model, camera, xy[keys], w_fit[keys], fit_xy[keys][:, torso], dim)
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------
@@ -572,6 +559,7 @@ def _fit(
         flags=tuple(flags),
         focal_px=float(camera.fx),
         focal_estimated=focal_estimated,
+        focal_typical=focal_typical,
         rmse_px=rmse,
         timings=timings,
         noise_px=noise_px,

@@ -7,17 +7,29 @@ frames spread over the sequence:
 
 1. the facing: the sample frames solved from the eight facings of the multi-start at the middle field of view
    (`MIDDLE_FOV_DEG`); the best start of each frame is kept;
-2. a coarse grid of `CANDIDATES` horizontal fields of view (25 to 110 degrees, log-spaced): every sample frame solved
+2. a grid of `CANDIDATES` fields of view across the image's long side (`FOV_RANGE_DEG`, log-spaced; a portrait
+   video's horizontal field of view is its narrow one, so the range is not horizontal): every sample frame solved
    again for every candidate from its kept solution, moved along its viewing ray so that it keeps its image size
    (root position scaled by f / f_middle, the camera sitting at the origin), all (candidate, frame) pairs in one
    batch with a camera per frame;
-3. a fine grid of `CANDIDATES` fields of view between the coarse grid's neighbours of its best one, solved the same
-   way; a least-squares parabola (in log field of view) through the fine costs gives the estimate.
+3. a parabola (in log field of view) through the cheapest candidate and its two neighbours gives the estimate.
+   When the cheapest is one of the range's ends, the keypoints do not fix the focal length (the cost still falls
+   toward the end of the range: on the real pose2sim clip it falls all the way to the longest focal length, 2.6x
+   the calibrated one) and the camera gets `TYPICAL_FOV_DEG` instead (there 1663 px; the calibration says 1679),
+   flagged (`FocalEstimate.typical`).
 
-Two solves per sample frame and candidate grid instead of eight starts per candidate: this costs about a quarter
-of a grid search with the full multi-start at every candidate. The fine grid's solutions at the candidate nearest
-the estimate (moved along the viewing rays to the estimated focal length) come back with it: the fit takes them as
-its keyframes where the keyframes are sample frames, instead of solving those frames from eight facings again.
+Two solves per sample frame instead of eight starts per candidate: this costs about a quarter of a grid search with
+the full multi-start at every candidate. A second, finer grid around the cheapest candidate (an earlier version)
+changed the error on 50 synthetic captures (6 motions, fields of view of 35/50/70 degrees, 3 azimuths, realistic
+noise) from a mean of 17.1% to 16.5% and not its median (8.5%), for half again the search's time. (Taking the
+grid's solutions at the candidate nearest the estimate as the fit's keyframes, instead of solving those frames from
+eight facings again, saved 0.17 s on the real clip but raised its reprojection RMSE from 8.2 to 8.7 px.)
+
+How well it works depends on the motion: perspective shows in the relative image scale of body parts at different
+depths, so motion toward and away from the camera (walking, turning) fixes the focal length (within 10% in 15 of
+18 such synthetic captures; the misses: walking filmed at 35 degrees, 15-24% short), and motion in the image
+plane (jumping jacks, arm raises, a golf swing seen from the front) barely does (errors up to 50%): pass ``--fov``
+or ``--focal`` when the camera is known.
 """
 
 from __future__ import annotations
@@ -27,33 +39,32 @@ from typing import Any
 
 import numpy as np
 
-from bvh.rotations import axis_angle_to_matrix
 from capture import Camera
 
 SAMPLES = 16  # = fit.KEY_BATCH: the facing search is one batch
-CANDIDATES = 8  # SAMPLES * CANDIDATES = solve.REFINE_BATCH: one batched solve per grid
-FOV_RANGE_DEG = (25.0, 110.0)
+CANDIDATES = 8  # SAMPLES * CANDIDATES = solve.REFINE_BATCH: the grid is one batched solve
+FOV_RANGE_DEG = (25.0, 110.0)  # degrees across the long side: from a short telephoto to a wide action camera
 MIDDLE_FOV_DEG = float(np.sqrt(FOV_RANGE_DEG[0] * FOV_RANGE_DEG[1]))
+# degrees across the long side when the keypoints do not fix the focal length: about a phone's main camera filming
+# video (26-28 mm equivalent, cropped for stabilisation)
+TYPICAL_FOV_DEG = 60.0
 
 
 @dataclass(frozen=True)
 class FocalEstimate:
-    """The camera with the estimated focal length, and the sample frames' solutions at it: ``frames [samples]``
-    (indices into the track; a short track repeats its last frame), ``x [samples, dim]`` (zero root increment) and
-    ``r_root [samples, 3, 3]``, as `solver.fit.best_of_starts` returns them."""
+    """The camera with the estimated focal length; ``typical``: the keypoints did not fix the focal length and the
+    camera has `TYPICAL_FOV_DEG`."""
 
     camera: Camera
-    frames: np.ndarray
-    x: np.ndarray
-    r_root: np.ndarray
+    typical: bool = False
 
 
-def _focal_for_fov(width: int, fov_deg: np.ndarray | float) -> np.ndarray:
-    """Focal length in px for a horizontal field of view in degrees."""
-    return 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+def _focal_for_fov(span: int, fov_deg: np.ndarray | float) -> np.ndarray:
+    """Focal length in px for a field of view in degrees across ``span`` pixels."""
+    return 0.5 * span / np.tan(np.radians(fov_deg) / 2)
 
 
-def _grid_solves(
+def _grid_costs(
     solves: Any,
     camera: Camera,
     focals: np.ndarray,
@@ -61,10 +72,9 @@ def _grid_solves(
     r: np.ndarray,
     xy: np.ndarray,
     w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> np.ndarray:
     """Every sample frame solved at every candidate focal length (one batched solve): the summed cost over the
-    sample frames per candidate ``[CANDIDATES]`` and the solutions ``[CANDIDATES, SAMPLES, dim]`` (root increments
-    on ``r``)."""
+    sample frames per candidate ``[CANDIDATES]``."""
     import jax.numpy as jnp
 
     from .objective import camera_arrays, stack_cameras
@@ -74,7 +84,7 @@ def _grid_solves(
     x0[..., :3] *= (focals / f0)[:, None, None]  # along the viewing rays: the same image size at focal f
     cams = stack_cameras([camera_arrays(replace(camera, fx=f, fy=f)) for f in focals for _ in range(SAMPLES)])
     n = focals.size * SAMPLES
-    xs, costs = solves.independent(
+    _, costs = solves.independent(
         jnp.asarray(x0.reshape(n, -1), jnp.float32),
         jnp.asarray(np.tile(r, (focals.size, 1, 1)), jnp.float32),
         jnp.asarray(np.tile(xy, (focals.size, 1, 1)), jnp.float32),
@@ -82,8 +92,7 @@ def _grid_solves(
         jnp.zeros(x.shape[1], jnp.float32),
         cams,
     )
-    costs = np.asarray(costs, dtype=np.float64).reshape(focals.size, SAMPLES).sum(axis=1)
-    return costs, np.asarray(xs, dtype=np.float64).reshape(focals.size, SAMPLES, -1)
+    return np.asarray(costs, dtype=np.float64).reshape(focals.size, SAMPLES).sum(axis=1)
 
 
 def estimate_focal(
@@ -96,8 +105,7 @@ def estimate_focal(
     torso_ok: np.ndarray,
     dim: int,
 ) -> FocalEstimate:
-    """The camera with its focal length (fx = fy) estimated (principal point at the image centre), and the sample
-    frames' solutions at it.
+    """The camera with its focal length (fx = fy) estimated (principal point at the image centre).
 
     Args: ``xy [frames, n, 2]`` and ``w [frames, n]`` the mapped keypoints; ``torso_xy [frames, 4, 2]`` the
     shoulders and hips; ``torso_ok [frames]`` frames usable for it. The camera must sit at the world origin
@@ -107,29 +115,25 @@ def estimate_focal(
     frames = candidates[np.linspace(0, candidates.size - 1, min(SAMPLES, candidates.size)).round().astype(int)]
     frames = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])  # short tracks: the last repeated
     sample_xy, sample_w = xy[frames], w[frames]
-    middle = replace(camera, fx=float(_focal_for_fov(camera.width, MIDDLE_FOV_DEG)))
+    long_side = max(camera.width, camera.height)
+    middle = replace(camera, fx=float(_focal_for_fov(long_side, MIDDLE_FOV_DEG)))
     middle = replace(middle, fy=middle.fx)
     from .fit import best_of_starts
 
     x, r = best_of_starts(solves, model, middle, sample_xy, sample_w, torso_xy[frames], dim)
 
     log_range = np.log(FOV_RANGE_DEG)
-    coarse = np.linspace(log_range[0], log_range[1], CANDIDATES)  # log horizontal fov
-    costs, _ = _grid_solves(solves, middle, _focal_for_fov(camera.width, np.exp(coarse)), x, r, sample_xy, sample_w)
+    grid = np.linspace(log_range[0], log_range[1], CANDIDATES)  # log field of view across the long side
+    focals = _focal_for_fov(long_side, np.exp(grid))
+    costs = _grid_costs(solves, middle, focals, x, r, sample_xy, sample_w)
     k = int(np.argmin(costs))
-    step = coarse[1] - coarse[0]
-    lo, hi = max(coarse[k] - step, log_range[0]), min(coarse[k] + step, log_range[1])
-    fine = np.linspace(lo, hi, CANDIDATES)
-    fine_focals = _focal_for_fov(camera.width, np.exp(fine))
-    fine_costs, fine_x = _grid_solves(solves, middle, fine_focals, x, r, sample_xy, sample_w)
-    best = float(fine[int(np.argmin(fine_costs))])
-    a, b, _ = np.polyfit(fine, fine_costs, 2)
-    if a > 0 and lo <= -b / (2 * a) <= hi:
-        best = float(-b / (2 * a))
-    f = float(_focal_for_fov(camera.width, np.exp(best)))
-    near = int(np.argmin(np.abs(fine - best)))
-    x_at = fine_x[near].copy()
-    x_at[:, :3] *= f / fine_focals[near]  # along the viewing rays to the estimated focal length
-    r_at = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x_at[:, 3:6]), r)
-    x_at[:, 3:6] = 0.0
-    return FocalEstimate(replace(camera, fx=f, fy=f), frames, x_at, r_at)
+    typical = k in (0, CANDIDATES - 1)
+    if typical:
+        best = float(np.log(TYPICAL_FOV_DEG))
+    else:
+        best = float(grid[k])
+        a, b, _ = np.polyfit(grid[k - 1 : k + 2], costs[k - 1 : k + 2], 2)  # the cheapest and its neighbours
+        if a > 0 and grid[k - 1] <= -b / (2 * a) <= grid[k + 1]:
+            best = float(-b / (2 * a))
+    f = float(_focal_for_fov(long_side, np.exp(best)))
+    return FocalEstimate(replace(camera, fx=f, fy=f), typical)
