@@ -32,17 +32,22 @@ class NormalEquationsDescent(optx.AbstractDescent):
 
     ``dense_rows``: how many leading rows may depend on any unknowns; every later row must depend on at most one
     (checked by a test against the generic descent, not at run time). Unknowns and residuals are flat vectors.
+    ``jacobian(y, args) -> [m, dim]``: the residuals' Jacobian at ``y`` (``args``: the residual function's); None
+    materialises optimistix's linearisation instead.
     """
 
     dense_rows: int = eqx.field(static=True)
+    jacobian: Callable[[Any, Any], Any] | None = eqx.field(static=True, default=None)
+    args: Any = None
 
     def init(self, y: Any, f_info_struct: optx.FunctionInfo.ResidualJac) -> _State:
         n = y.shape[0]
         return _State(jnp.zeros((n, n), y.dtype), jnp.zeros(n, y.dtype))
 
     def query(self, y: Any, f_info: optx.FunctionInfo.ResidualJac, state: _State) -> _State:
-        del y, state
-        jac = f_info.jac.as_matrix()  # [m, dim]
+        del state
+        # [m, dim]: in closed form when given (materialising the linearisation pushes dim tangents through it)
+        jac = f_info.jac.as_matrix() if self.jacobian is None else self.jacobian(y, self.args)
         dense, single = jac[: self.dense_rows], jac[self.dense_rows :]
         normal = dense.T @ dense + jnp.diag(jnp.sum(single * single, axis=0))
         return _State(normal, jac.T @ f_info.residual)
@@ -85,7 +90,8 @@ def _quiet(**kwargs: Any) -> None:
 
 class LevenbergMarquardt(optx.AbstractGaussNewton):
     """`optimistix.LevenbergMarquardt` with `NormalEquationsDescent` as its descent and `DampedTrustRegion` as its
-    search (``initial_damping=1`` takes exactly optimistix's steps)."""
+    search (``initial_damping=1`` takes exactly optimistix's steps); ``jacobian`` and ``args``: the descent's
+    closed-form Jacobian (the same ``args`` as the residual function's)."""
 
     rtol: float
     atol: float
@@ -101,10 +107,12 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
         dense_rows: int,
         initial_damping: float = 1.0,
         norm: Callable[[Any], Any] = optx.max_norm,
+        jacobian: Callable[[Any, Any], Any] | None = None,
+        args: Any = None,
     ):
         self.rtol = rtol
         self.atol = atol
         self.norm = norm
-        self.descent = NormalEquationsDescent(dense_rows)
+        self.descent = NormalEquationsDescent(dense_rows, jacobian, args)
         self.search = DampedTrustRegion(initial_damping=initial_damping)
         self.verbose = _quiet

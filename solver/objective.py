@@ -7,8 +7,13 @@ the model's reference pose, ``R_parent_joint = R_ref @ Exp(delta)``; the referen
 skeletons). Joints that are not free keep their reference rotation. Camera: OpenCV axes,
 ``x_cam = R @ x_world + t``; pixels.
 
-The forward kinematics inside the residuals carries an analytic derivative (`Objective._points_jvp`, a
-``jax.custom_jvp``), about half the cost of forward mode through every joint's 3x3 products.
+Two derivatives, the same matrix: the solves' Levenberg-Marquardt steps take the Jacobian in closed form
+(`Objective.jacobian`: about 20 us per frame in a batch of 128, against about 40 us for materialising the
+linearisation, whose cost is pushing ``dim`` tangents through it); the residuals themselves carry an analytic
+derivative (``jax.custom_jvp`` rules on the forward kinematics and the image terms, about half the cost of forward
+mode through every joint's 3x3 products) for optimistix's linearisation at each step, which it applies to one
+tangent (the trust region's predicted decrease). Small stacked matrix products are written as broadcast products
+(`_mul`): XLA on CPU runs a batched ``dot`` of 3x3 blocks about 5x slower.
 
 Residual blocks, in this order (weights in `FitConfig`): robust reprojection, depth guard, hinge and flexion limits,
 the arm's range (an upper arm may not point straight backward; `limit_weight`), then the rows that depend on one
@@ -100,8 +105,15 @@ def _so3_jacobian(phi: Any, left: bool = False) -> Any:
     a = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / safe)
     b = jnp.where(small, 1.0 / 6.0 - t2 / 120.0, (t - jnp.sin(t)) / (safe * t))
     k = skew(phi)
+    k2 = phi[..., :, None] * phi[..., None, :] - t2[..., None, None] * jnp.eye(3, dtype=phi.dtype)  # [phi]x^2
     sign = 1.0 if left else -1.0
-    return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * (k @ k)
+    return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * k2
+
+
+def _mul(a: Any, b: Any) -> Any:
+    """``a @ b`` for stacks of small matrices ``[..., i, j] x [..., j, k]`` as a broadcast product and sum: XLA on
+    CPU runs a batched ``dot`` of 3x3 blocks several times slower than the same arithmetic elementwise."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
 
 class Objective:
@@ -146,6 +158,26 @@ class Objective:
         n_kp = len(model.kp_joint)
         # rows of `residuals` that may depend on several unknowns; the rest (prior, pull) depend on one each
         self.dense_rows = 3 * n_kp + 3 * hinge_free.size + 2 * self.limit_free.size + model.reach_kp.shape[0]
+        # the Jacobian's rows that do not depend on x: hinges, the limits' (where active) and the prior
+        dim = self.dim
+        cols = lambda slots: 6 + 3 * np.asarray(slots, dtype=np.int64)[:, None] + np.arange(3)[None]  # noqa: E731
+        hinge = np.zeros((3 * hinge_free.size, dim))
+        for h, j in enumerate(hinge_free):
+            a = np.asarray(self.hinge_axis[h], dtype=np.float64)
+            hinge[3 * h : 3 * h + 3, 6 + 3 * int(j) : 9 + 3 * int(j)] = np.sqrt(config.hinge_weight) * (
+                np.eye(3) - np.outer(a, a)
+            )
+        limit = np.zeros((self.limit_free.size, dim))
+        if self.limit_free.size:
+            limit[np.arange(self.limit_free.size)[:, None], cols(self.limit_free)] = np.sqrt(
+                config.limit_weight
+            ) * np.asarray(model.limit_axis)
+        prior = np.zeros((3 * model.num_free, dim))
+        prior[:, 6:] = np.diag(np.asarray(self.prior, dtype=np.float64))
+        self._hinge_rows = jnp.asarray(hinge, dtype)
+        self._limit_rows = jnp.asarray(limit, dtype)
+        self._prior_rows = jnp.asarray(prior, dtype)
+        self._pull_scale = jnp.asarray(np.r_[np.full(3, self.trans_scale), np.ones(dim - 3)], dtype)
         self._points = jax.custom_jvp(self._points_primal)
         self._points.defjvp(self._points_jvp)
         self._image = jax.custom_jvp(self._image_primal)
@@ -218,9 +250,9 @@ class Objective:
         kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
         forward = jnp.sum(rot[m.reach_parent] * self.reach_forward[:, None, :], axis=-1)
         delta = x[6:].reshape(-1, 3)
-        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], rot[m.free] @ _so3_jacobian(delta)])
+        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], _mul(rot[m.free], _so3_jacobian(delta))])
         dphi = jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)])
-        v = jnp.einsum("mij,mj->mi", movers, dphi)  # [1+F, 3] world angular increments
+        v = jnp.sum(movers * dphi[:, None, :], axis=-1)  # [1+F, 3] world angular increments
         p_movers = pos[self._movers]
         spin = self._kp_under @ v  # [n, 3]
         dkp = self._kp_under[:, :1] * dx[:3] + jnp.cross(spin, kp) - self._kp_under @ jnp.cross(v, p_movers)
@@ -292,6 +324,60 @@ class Objective:
         diff = diff.at[:3].multiply(self.trans_scale)
         parts.append(data.pull * diff)
         return jnp.concatenate(parts)
+
+    def jacobian(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
+        """The Jacobian of `residuals` ``[rows, dim]``, assembled in closed form (no tangent is pushed through).
+
+        The keypoints' derivatives ``[n, 3, dim]``: ``I`` along the root position and, for every mover ``m`` above
+        a keypoint ``p`` (see `_points_jvp`), ``-[p - p_m]x M_m`` along its three unknowns (``M_m`` turns them
+        into the world angular increment); the arm range's forward directions likewise. The image terms chain
+        them with each keypoint's own 3x3 Jacobian; the hinges, limits, prior and pull are linear per unknown (the
+        limits' ``relu`` with derivative 0 at 0, as `jax.nn.relu`). Tested against central differences.
+        """
+        data, cam = args
+        cfg = self.config
+        m = self.model
+        dim = self.dim
+        pos, rot = self.pose(x, data.anchor)
+        kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
+        delta = x[6:].reshape(-1, 3)
+        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], _mul(rot[m.free], _so3_jacobian(delta))])
+        p_movers = pos[self._movers]
+        columns = jnp.swapaxes(movers, -1, -2)  # [movers, 3 unknowns, 3]: the world increment per unknown
+
+        def turned(q: Any, under: Any) -> Any:
+            """``-[q]x M_m`` masked by ``under [k, movers]`` for vectors ``q [k, movers, 3]``: ``[k, 3, 3 movers]``."""
+            blocks = -jnp.cross(q[:, :, None, :], columns[None]) * under[:, :, None, None]  # [k, movers, unknown, 3]
+            return blocks.transpose(0, 3, 1, 2).reshape(q.shape[0], 3, -1)
+
+        n = kp.shape[0]
+        j_kp = jnp.concatenate(
+            [
+                jnp.broadcast_to(jnp.eye(3, dtype=kp.dtype), (n, 3, 3)),
+                turned(kp[:, None, :] - p_movers[None], self._kp_under),
+            ],
+            axis=-1,
+        )  # [n, 3, dim]
+        xy, w = jax.lax.stop_gradient((data.xy, data.w))
+        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        j_terms = _mul(jk, j_kp)  # [n, 3 terms, dim]
+        rows = [j_terms[:, :2].reshape(-1, dim), j_terms[:, 2], self._hinge_rows]
+        if self.limit_free.size:
+            angle = jnp.sum(delta[self.limit_free] * self.limit_axis, axis=-1)
+            rows.append(jnp.where((self.limit_lo - angle > 0)[:, None], -self._limit_rows, 0.0))
+            rows.append(jnp.where((angle - self.limit_hi > 0)[:, None], self._limit_rows, 0.0))
+        if m.reach_kp.shape[0]:
+            forward = jnp.sum(rot[m.reach_parent] * self.reach_forward[:, None, :], axis=-1)
+            spun = jnp.broadcast_to(forward[:, None, :], (forward.shape[0], p_movers.shape[0], 3))
+            j_fwd = jnp.concatenate(
+                [jnp.zeros((forward.shape[0], 3, 3), kp.dtype), turned(spun, self._reach_under)], axis=-1
+            )
+            i0, i1 = m.reach_kp[:, 0], m.reach_kp[:, 1]
+            a0, a1, af = jax.vmap(jax.jacfwd(self._arm, argnums=(0, 1, 2)))(kp[i0], kp[i1], forward)
+            reach = jnp.sum(a0[:, :, None] * j_kp[i0] + a1[:, :, None] * j_kp[i1] + af[:, :, None] * j_fwd, axis=1)
+            rows.append(np.sqrt(cfg.limit_weight) * reach)
+        rows += [self._prior_rows, jnp.diag(data.pull * self._pull_scale)]
+        return jnp.concatenate(rows)
 
     def data_cost(self, x: Any, data: FrameData, cam: CameraArrays) -> Any:
         """Sum of squared robust reprojection residuals plus priors and limits (the pull excluded)."""

@@ -33,10 +33,25 @@ DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking pre
 
 
 def _solve(
-    obj: Objective, x0: Any, data: FrameData, cam: CameraArrays, steps: int, damping: float = 1.0
+    obj: Objective,
+    x0: Any,
+    data: FrameData,
+    cam: CameraArrays,
+    steps: int,
+    damping: float = 1.0,
+    closed_form: bool = True,
 ) -> tuple[Any, Any, Any]:
-    """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step."""
-    lm = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=damping)
+    """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step;
+    ``closed_form``: the Jacobian from `Objective.jacobian` (False: materialised from the residuals' linearisation,
+    the same matrix at about 1.3x the cost per step; tests compare the two)."""
+    lm = LevenbergMarquardt(
+        rtol=1e-5,
+        atol=1e-5,
+        dense_rows=obj.dense_rows,
+        initial_damping=damping,
+        jacobian=obj.jacobian if closed_form else None,
+        args=(data, cam),
+    )
     sol = optx.least_squares(
         obj.residuals, lm, x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
     )
@@ -100,14 +115,10 @@ class Solves:
         return sum(f.prepare(cancel) for f in vars(self).values() if isinstance(f, StoredFunction))
 
     def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
-        """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (forward mode)."""
-        d = FrameData(xy, w, anchor, x, jnp.zeros_like(x))
+        """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (`Objective.jacobian`)."""
+        args = (FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
         dim = self.obj.dim
-
-        def f(v: Any) -> Any:
-            return self.obj.residuals(v, (d, cam))[:-dim]
-
-        return f(x), jax.jacfwd(f)(x)
+        return self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
 
     def _multistart_frame(self, x0s: Any, anchors: Any, xy: Any, w: Any, cam: CameraArrays, *, steps: int) -> Any:
         return self._multistart(x0s, anchors, FrameData(xy, w, None, None, None), cam, steps=steps)

@@ -196,10 +196,13 @@ def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
         np.testing.assert_allclose(res.motion.values, fitted.motion.values, atol=1e-6)
 
 
-def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capture) -> None:
-    """The residuals' analytic forward-kinematics derivative (`Objective._points_jvp`) on a skeleton whose
-    reference pose is not the rest pose (every joint turned), at a random pose: the full Jacobian (forward mode, as
-    the solver uses it) against central differences, in float64."""
+@pytest.mark.parametrize("where", ["random", "rest"])
+def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capture, where: str) -> None:
+    """The residuals' derivatives on a skeleton whose reference pose is not the rest pose (every joint turned), at
+    a random pose (flexion limits and the arm range active) and at every rotation zero (the axis-angle map's
+    singular point): the full Jacobian in forward mode through the analytic forward-kinematics rule
+    (`Objective._points_jvp`) and the closed-form one the solves use (`Objective.jacobian`), each against central
+    differences, in float64."""
     import jax
     import jax.numpy as jnp
 
@@ -213,7 +216,9 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
         model = solver.build_model(skeleton, capture.layout, reference=reference)
         obj = Objective(model, solver.FitConfig(), dtype=jnp.float64)
         n = model.kp_index.size
-        x = np.concatenate([[0.1, 0.9, -0.2], rng.normal(0.0, 0.5, obj.dim - 3)])
+        x = np.concatenate([[0.1, 0.9, -0.2], rng.normal(0.0, 0.9, obj.dim - 3)])
+        if where == "rest":
+            x[3:] = 0.0
         data = FrameData(
             xy=jnp.asarray(capture.clean.xy[5, model.kp_index] + rng.normal(0.0, 20.0, (n, 2))),
             w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
@@ -226,14 +231,20 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
         def residuals(v):
             return obj.residuals(v, (data, cam))
 
-        jac = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
+        forward_mode = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
+        closed_form = np.asarray(jax.jit(obj.jacobian)(x, (data, cam)))
         h = 1e-6
         fd = np.stack(
             [(np.asarray(residuals(x + h * e)) - np.asarray(residuals(x - h * e))) / (2 * h) for e in np.eye(x.size)],
             axis=1,
         )
-    assert np.all(np.isfinite(jac))
-    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    n_limits = 2 * obj.limit_free.size
+    limit_rows = slice(3 * n + 3 * obj.hinge_free.size, 3 * n + 3 * obj.hinge_free.size + n_limits)
+    if where == "random":
+        assert np.abs(fd[limit_rows]).max() > 1.0, "some flexion limit is active at this pose"
+    for jac in (forward_mode, closed_form):
+        assert jac.shape == fd.shape and np.all(np.isfinite(jac))
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
 @pytest.mark.parametrize(("usable", "count"), [(100, 16), (1000, 176), (40, 16), (5, 5), (130, 16), (150, 32)])

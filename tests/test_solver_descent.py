@@ -51,10 +51,14 @@ def test_rows_after_dense_rows_each_depend_on_one_unknown(frame_problem) -> None
     assert per_row[: obj.dense_rows].max() > 1  # the reprojection rows are dense (the test would see a mix-up)
 
 
+@pytest.mark.parametrize("closed_form", [False, True])
 @pytest.mark.parametrize("steps", [10, 40, 150])
-def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(frame_problem, steps: int) -> None:
+def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(
+    frame_problem, steps: int, closed_form: bool
+) -> None:
     """Same trust-region decisions, same iterates: after 10 and 40 steps and when converged (about 100 steps from
-    this start; the first few are rejected while the trust region shrinks) the two solvers agree."""
+    this start; the first few are rejected while the trust region shrinks) the two solvers agree, with the Jacobian
+    materialised from the linearisation or in closed form (`Objective.jacobian`, as the fit's solves use it)."""
     import jax
     import lineax as lx
     import optimistix as optx
@@ -63,7 +67,8 @@ def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(fr
 
     obj, data, cam, x0 = frame_problem
     generic = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5, linear_solver=lx.Normal(lx.Cholesky()))
-    ours = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows)
+    extra = {"jacobian": obj.jacobian, "args": (data, cam)} if closed_form else {}
+    ours = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, **extra)
     out = []
     with jax.enable_x64(True):
         for lm in (generic, ours):
