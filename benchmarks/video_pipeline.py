@@ -1,16 +1,19 @@
 """The video pipeline's cost per stage against detection alone (goal: the whole pipeline at most 1.15x detection).
 
-On the shared clip with the YOLO11n-pose model, in one run: decode alone (read every frame), detection alone (decode
-+ model + tracking, what `monocap detect` does), then `monocap video`'s pipeline (`monocap.pipeline.run_video`:
-load, detect, fit, write) twice: cold (first fit in this process: JAX compilation, or loading it from the
-persistent cache) and warm. Prints the table, the ratio and the fitted BVH's reprojection RMSE (diagnostics).
+On the shared clip with the YOLO11n-pose model, in one run: decode alone (read every frame), then `monocap video`'s
+pipeline (`monocap.pipeline.run_video`: load, detect, fit, write) cold (first fit in this process: JAX compilation,
+or loading it from the persistent cache), then ``--repeats`` rounds of detection alone (decode + model + tracking,
+what `monocap detect` does) and the warm pipeline, one after the other. Timings on this shared 2-core machine move
+by 10-20% from run to run, so the table shows each warm figure's fastest round (and the median), and the ratio is
+taken between the fastest rounds. Prints the table, the ratios and the fitted BVH's reprojection RMSE.
 
-Run: ``python benchmarks/video_pipeline.py [--video V.mp4] [--model M.onnx] [--end N] [--threads T]``.
+Run: ``python benchmarks/video_pipeline.py [--video V.mp4] [--model M.onnx] [--end N] [--threads T] [--repeats R]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -42,6 +45,7 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=MODEL)
     parser.add_argument("--end", default=None, help="Stop before this frame (default: the whole clip).")
     parser.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: all cores).")
+    parser.add_argument("--repeats", type=int, default=3, help="Rounds of detection alone and warm pipeline.")
     args = parser.parse_args()
     for p in (args.video, args.model):
         if not p.exists():
@@ -54,42 +58,50 @@ def main() -> None:
     first = next(iter(open_video(args.video)))[1]
     model([first], [None])  # onnxruntime's first run allocates; not part of any stage
     frames, decode_s = _decode(args.video, args.end)
-    _, detect_s = _detect(args.video, model, args.end)
-    runs = {}
+    detect_s: list[float] = []
+    warm: list[tuple[float, object]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for label in ("cold", "warm"):
+
+        def pipeline(label: str) -> tuple[float, object]:
             job = VideoJob(args.video, Path(tmp) / f"{label}.bvh", model=str(args.model), end=args.end,
                            threads=args.threads)  # fmt: skip
             t0 = time.perf_counter()
             outcome = run_video(job)
-            runs[label] = (time.perf_counter() - t0, outcome)
+            return time.perf_counter() - t0, outcome
+
+        cold = pipeline("cold")
+        for _ in range(max(args.repeats, 1)):
+            detect_s.append(_detect(args.video, model, args.end)[1])
+            warm.append(pipeline("warm"))
 
     print(f"{args.video.name}: {frames} frames {first.shape[1]}x{first.shape[0]}, model {args.model.name}")
-    print(f"{'stage':28s} {'seconds':>8s} {'frames/s':>9s}")
+    print(f"{'stage':28s} {'seconds':>8s} {'frames/s':>9s} {'median s':>9s}")
 
-    def row(name: str, seconds: float) -> None:
-        print(f"{name:28s} {seconds:8.2f} {frames / seconds if seconds > 0 else float('inf'):9.1f}")
+    def row(name: str, values: list[float]) -> None:
+        best = min(values)
+        median = f"{statistics.median(values):9.2f}" if len(values) > 1 else ""
+        print(f"{name:28s} {best:8.2f} {frames / best if best > 0 else float('inf'):9.1f} {median}")
 
-    row("decode alone", decode_s)
+    row("decode alone", [decode_s])
     row("detection alone (+decode)", detect_s)
-    for label, (total, outcome) in runs.items():
-        t = outcome.timings
+    for label, rounds in (("cold", [cold]), (f"warm, fastest of {len(warm)}", warm)):
         print(f"pipeline, {label}:")
-        row("  load model + skeleton", t["load"])
-        row("  decode + detect", t["detect"])
-        row("  fit", t["fit"])
-        row("  write BVH + sidecar", t["write"])
-        row("  whole pipeline", total)
-    warm_total, warm = runs["warm"]
-    cold_total, _ = runs["cold"]
-    print(f"pipeline / detection alone: {warm_total / detect_s:.3f} warm, {cold_total / detect_s:.3f} cold "
-          "(goal: at most 1.15)")  # fmt: skip
-    d = warm.result.diagnostics
+        for key, name in (("load", "load model + skeleton"), ("detect", "decode + detect"), ("fit", "fit"),
+                          ("write", "write BVH + sidecar")):  # fmt: skip
+            row(f"  {name}", [o.timings[key] for _, o in rounds])
+        row("  whole pipeline", [total for total, _ in rounds])
+    best_detect, best_warm = min(detect_s), min(total for total, _ in warm)
+    print(f"pipeline / detection alone: {best_warm / best_detect:.3f} warm, {cold[0] / best_detect:.3f} cold "
+          f"(fastest rounds; medians: {statistics.median(t for t, _ in warm) / statistics.median(detect_s):.3f} "
+          "warm; goal: at most 1.15)")  # fmt: skip
+    d = warm[-1][1].result.diagnostics
+    how = "typical camera" if d.focal_typical else ("estimated" if d.focal_estimated else "given")
     print(
         f"fitted BVH: reprojection RMSE {d.rmse_px:.2f} px over {frames} frames, focal {d.focal_px:.0f} px "
-        f"({'estimated' if d.focal_estimated else 'given'}), {100 * d.flagged_share:.1f}% of frames flagged"
+        f"({how}), {100 * d.flagged_share:.1f}% of frames flagged"
     )
-    print("fit stages (warm, s): " + ", ".join(f"{k} {v:.2f}" for k, v in d.timings.items()))
+    stages = {k: min(o.result.diagnostics.timings[k] for _, o in warm) for k in d.timings}
+    print("fit stages (warm, fastest round, s): " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()))
 
 
 if __name__ == "__main__":
