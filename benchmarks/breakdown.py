@@ -156,7 +156,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     x_fit, r_fit = parameters_from_motion(model, res.motion)
     pull = jnp.zeros(obj.dim, jnp.float32)
     x_opt = _in_batches(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, tile_camera(cam, REFINE_BATCH)),
+        lambda a, b, c, d: solves.independent(a, b, c, d, pull, tile_camera(cam, REFINE_BATCH), jnp.float32(1.0)),
         [x_true, r_true, xy, w],
         REFINE_BATCH,
     )[0]

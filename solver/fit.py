@@ -39,7 +39,7 @@ from .world import level_and_floor
 Progress = Callable[[int], None]
 KEY_STEP = 6  # keyframes for the multi-start facing search: about every KEY_STEP-th usable frame (`_keyframes`)
 REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale is set for
-KEY_BATCH = 16  # = focal.SAMPLES, so the focal search reuses the same compiled batch
+KEY_BATCH = 16  # = focal.SAMPLES; KEY_BATCH * solve.STARTS = solve.REFINE_BATCH: the multi-start is one batched solve
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
 # One fit at a time per process: two threads running the compiled solves at once were seen to hang on CPU (both
@@ -151,28 +151,35 @@ def _keyframes(usable: np.ndarray) -> np.ndarray:
 def best_of_starts(
     solves: Any, model: BodyModel, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray, dim: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Each frame solved from the eight facings of `_starts` (`Solves.multistart_batch`, batches of `KEY_BATCH`),
-    the lowest-cost solution kept: ``(x [frames, dim], R_world_root [frames, 3, 3])`` with the root increment folded
-    into the rotation. Inputs per frame: ``xy [frames, n, 2]``, ``w [frames, n]``, ``torso_xy [frames, 4, 2]``."""
+    """Each frame solved from the eight facings of `_starts` (`Solves.independent` with the damped start of
+    `FitConfig.start_damping`, `KEY_BATCH` frames of eight starts per batch), the lowest-cost solution kept:
+    ``(x [frames, dim], R_world_root [frames, 3, 3])`` with the root increment folded into the rotation. Inputs per
+    frame: ``xy [frames, n, 2]``, ``w [frames, n]``, ``torso_xy [frames, 4, 2]``."""
     import jax.numpy as jnp
 
-    from .objective import camera_arrays
+    from .objective import camera_arrays, tile_camera
+    from .solve import STARTS
 
-    cam = camera_arrays(camera)
+    cams = tile_camera(camera_arrays(camera), KEY_BATCH * STARTS)
+    damping = jnp.asarray(solves.obj.config.start_damping, jnp.float32)
+    pull = jnp.zeros(dim, jnp.float32)
     starts = [_starts(model, t, camera, dim) for t in torso_xy]
     n = len(starts)
     x_best, r_best = np.zeros((n, dim)), np.zeros((n, 3, 3))
     for s0 in range(0, n, KEY_BATCH):
         idx = np.arange(s0, min(s0 + KEY_BATCH, n))
         sel = np.concatenate([idx, np.full(KEY_BATCH - idx.size, idx[-1])])
-        xs, costs = solves.multistart_batch(
-            jnp.asarray(np.stack([starts[i][0] for i in sel]), jnp.float32),
-            jnp.asarray(np.stack([starts[i][1] for i in sel]), jnp.float32),
-            jnp.asarray(xy[sel], jnp.float32),
-            jnp.asarray(w[sel], jnp.float32),
-            cam,
+        xs, costs = solves.independent(
+            jnp.asarray(np.concatenate([starts[i][0] for i in sel]), jnp.float32),
+            jnp.asarray(np.concatenate([starts[i][1] for i in sel]), jnp.float32),
+            jnp.asarray(np.repeat(xy[sel], STARTS, axis=0), jnp.float32),
+            jnp.asarray(np.repeat(w[sel], STARTS, axis=0), jnp.float32),
+            pull,
+            cams,
+            damping,
         )
-        xs, costs = np.asarray(xs, dtype=np.float64), np.asarray(costs)
+        xs = np.asarray(xs, dtype=np.float64).reshape(KEY_BATCH, STARTS, dim)
+        costs = np.asarray(costs).reshape(KEY_BATCH, STARTS)
         for k, i in enumerate(idx):
             b = int(np.argmin(costs[k]))
             x_best[i] = xs[k, b]
@@ -223,8 +230,9 @@ def _independent_frames(
 
     pull = jnp.zeros(x0.shape[1], jnp.float32)
     cams = tile_camera(cam, REFINE_BATCH)
+    free = jnp.asarray(1.0, jnp.float32)  # undamped first step
     x, r, (cost,) = _solve_frames(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams), x0, anchors, xy, w, REFINE_BATCH
+        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams, free), x0, anchors, xy, w, REFINE_BATCH
     )
     return x, r, cost
 

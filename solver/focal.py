@@ -91,6 +91,7 @@ def _grid_costs(
         jnp.asarray(np.tile(w, (focals.size, 1)), jnp.float32),
         jnp.zeros(x.shape[1], jnp.float32),
         cams,
+        jnp.asarray(1.0, jnp.float32),
     )
     return np.asarray(costs, dtype=np.float64).reshape(focals.size, SAMPLES).sum(axis=1)
 

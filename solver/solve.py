@@ -1,10 +1,13 @@
-"""The compiled solves: multi-start initialisation, frame-to-frame tracking and batched refinement.
+"""The compiled solves: batched per-frame solves (the multi-start initialisation, independent frames, focal
+candidates, flip proposals), frame-to-frame tracking and the sequence solve's linearisation.
 
 Every solve is optimistix's Levenberg-Marquardt (trust region, acceptance and stopping as
 `optimistix.LevenbergMarquardt`) with the damped normal equations formed from the residuals' structure and solved by
-Cholesky (`solver.descent`: the same steps as ``lx.Normal(lx.Cholesky())``, about 1.5x cheaper each). Jacobians are
-forward mode (about 50 unknowns, about 170 residuals). ``throw=False`` everywhere: a frame that does not converge
-keeps its last iterate and is flagged instead of failing the batch.
+Cholesky (`solver.descent`: the same steps as ``lx.Normal(lx.Cholesky())``, about 1.5x cheaper each), the Jacobian
+in closed form (`Objective.jacobian`; about 50 unknowns, about 170 residuals). ``throw=False`` everywhere: a frame
+that does not converge keeps its last iterate and is flagged instead of failing the batch. One compiled batched
+solve serves every per-frame stage (the multi-start's damped first step is an argument, not a second program: a
+first fit compiles in about 22 s instead of 30).
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
 the batched solves, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache
@@ -38,7 +41,7 @@ def _solve(
     data: FrameData,
     cam: CameraArrays,
     steps: int,
-    damping: float = 1.0,
+    damping: Any = 1.0,
     closed_form: bool = True,
 ) -> tuple[Any, Any, Any]:
     """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step;
@@ -98,14 +101,9 @@ class Solves:
         def stored(name: str, fn: Any) -> StoredFunction:
             return StoredFunction(jax.jit(fn), f"{key}:{name}")
 
-        self.multistart = stored("multistart", partial(self._multistart, steps=cfg.init_steps))
         self.track = stored("track", partial(self._track, steps=cfg.tracking_steps))
         self.refine = stored("refine", partial(self._refine, steps=cfg.refine_steps))
         self.independent = stored("independent", partial(self._independent, steps=cfg.init_steps // 2))
-        self.multistart_batch = stored(
-            "multistart_batch",
-            jax.vmap(partial(self._multistart_frame, steps=cfg.init_steps // 2), in_axes=(0, 0, 0, 0, None)),
-        )
         self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
         self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
 
@@ -120,22 +118,8 @@ class Solves:
         dim = self.obj.dim
         return self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
 
-    def _multistart_frame(self, x0s: Any, anchors: Any, xy: Any, w: Any, cam: CameraArrays, *, steps: int) -> Any:
-        return self._multistart(x0s, anchors, FrameData(xy, w, None, None, None), cam, steps=steps)
-
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
-
-    def _multistart(self, x0s: Any, anchors: Any, data: FrameData, cam: CameraArrays, *, steps: int) -> Any:
-        """Solve one frame from several starts ``[STARTS, dim]`` / ``[STARTS, 3, 3]``; returns values and costs."""
-        obj = self.obj
-
-        def one(x0: Any, anchor: Any) -> tuple[Any, Any]:
-            d = FrameData(data.xy, data.w, anchor, x0, jnp.zeros_like(x0))
-            x, _, _ = _solve(obj, x0, d, cam, steps, obj.config.start_damping)
-            return x, obj.data_cost(x, d, cam)
-
-        return jax.vmap(one)(x0s, anchors)
 
     def _track(self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int) -> Any:
         """Track a chunk of frames: ``xy [chunk, n, 2]``, ``w [chunk, n]``, ``active [chunk]`` (padding False).
@@ -160,17 +144,18 @@ class Solves:
         return jax.lax.scan(step, carry, (xy, w, active))
 
     def _independent(
-        self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cams: CameraArrays, *, steps: int
+        self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cams: CameraArrays, damping: Any, *, steps: int
     ) -> tuple[Any, Any]:
         """Batched per-frame solves, each frame with its own camera (``cams`` leaves ``[batch, ...]``, see
         `objective.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
-        inputs, ``pull [dim]`` toward ``x0``. Returns the solutions ``[batch, dim]`` and their costs ``[batch]``
-        (`Objective.data_cost`)."""
+        inputs, ``pull [dim]`` toward ``x0``, ``damping`` (a scalar) Levenberg-Marquardt's damping at the first step
+        (1 for a free solve; `FitConfig.start_damping` for the multi-start's facings, one per lane). Returns the
+        solutions ``[batch, dim]`` and their costs ``[batch]`` (`Objective.data_cost`)."""
         obj = self.obj
 
         def one(x0_t: Any, anchor: Any, xy_t: Any, w_t: Any, cam: CameraArrays) -> tuple[Any, Any]:
             d = FrameData(xy_t, w_t, anchor, x0_t, pull)
-            x, _, _ = _solve(obj, x0_t, d, cam, steps)
+            x, _, _ = _solve(obj, x0_t, d, cam, steps, damping)
             return x, obj.data_cost(x, d, cam)
 
         return jax.vmap(one)(x0, anchors, xy, w, cams)

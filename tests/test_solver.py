@@ -162,7 +162,7 @@ def test_every_solve_of_a_fit_is_exported(fitted: solver.FitResult) -> None:
     process then loads them instead of tracing optimistix again."""
     from solver.solve import _CACHE
 
-    used = {"multistart_batch", "independent", "costs", "track", "linearize"}
+    used = {"independent", "costs", "track", "linearize"}
     called = set()
     for solves in _CACHE.values():
         for name in used:

@@ -8,6 +8,8 @@ toward an end of the range.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -25,11 +27,9 @@ class _Solves:
     def __init__(self, cost):
         self.cost = cost
         self.calls = 0
+        self.obj = SimpleNamespace(config=solver.FitConfig())  # the multi-start reads its start damping here
 
-    def multistart_batch(self, x0s, anchors, xy, w, cam):
-        return np.asarray(x0s), np.zeros(np.shape(x0s)[:2])
-
-    def independent(self, x0, anchors, xy, w, pull, cams):
+    def independent(self, x0, anchors, xy, w, pull, cams, damping):
         self.calls += 1
         fx = np.asarray(cams.f)[:, 0].astype(np.float64)
         fov = 2 * np.degrees(np.arctan(0.5 * max(WIDTH, HEIGHT) / fx))
@@ -55,12 +55,13 @@ def _focal(fov_deg: float) -> float:
 
 def test_the_estimate_is_the_vertex_of_a_cost_parabola_in_log_field_of_view_across_the_long_side() -> None:
     """A cost quadratic in log field of view with its minimum at 40 degrees (across the long side of a portrait
-    image): the estimate is exactly the focal length of 40 degrees, from one grid solve."""
+    image): the estimate is exactly the focal length of 40 degrees, from two batched solves (the facings at the
+    middle field of view, then the grid)."""
     result, solves = _estimate(lambda fov: 50.0 + 300.0 * (np.log(fov) - np.log(40.0)) ** 2)
     assert not result.typical
     assert result.camera.fx == pytest.approx(_focal(40.0), rel=1e-6)
     assert result.camera.fy == result.camera.fx
-    assert solves.calls == 1
+    assert solves.calls == 2
 
 
 @pytest.mark.parametrize("slope", [1.0, -1.0])
