@@ -187,6 +187,12 @@ def test_view_opens_the_browser_at_the_printed_url_and_stops_cleanly(cli, take, 
     assert code == 0 and opened == [url] and "stopped" in out and "Traceback" not in err
 
 
+def _sigint_default() -> None:
+    """In the child: Ctrl-C's default action. A test run started in the background by a non-interactive shell
+    inherits SIGINT ignored, and Python then never raises KeyboardInterrupt (the command would seem to hang)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_the_real_command_without_a_traceback(take):
     env = {**os.environ, "MONOCAP_PROGRESS": "0"}
     proc = subprocess.Popen(
@@ -195,6 +201,7 @@ def test_ctrl_c_stops_the_real_command_without_a_traceback(take):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=_sigint_default if os.name == "posix" else None,
     )
     try:
         line = proc.stdout.readline()
