@@ -187,21 +187,23 @@ def test_view_opens_the_browser_at_the_printed_url_and_stops_cleanly(cli, take, 
     assert code == 0 and opened == [url] and "stopped" in out and "Traceback" not in err
 
 
-def _sigint_default() -> None:
-    """In the child: Ctrl-C's default action. A test run started in the background by a non-interactive shell
-    inherits SIGINT ignored, and Python then never raises KeyboardInterrupt (the command would seem to hang)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+# `python -m monocap`, with Ctrl-C's default action first: a suite started in the background by a non-interactive
+# shell inherits SIGINT ignored, and the command would then never see Ctrl-C (a preexec_fn would do the same, but
+# forking a process that has JAX loaded is refused with a warning).
+_MONOCAP_WITH_SIGINT = (
+    "import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "runpy.run_module('monocap', run_name='__main__', alter_sys=True)"
+)
 
 
 def test_ctrl_c_stops_the_real_command_without_a_traceback(take):
     env = {**os.environ, "MONOCAP_PROGRESS": "0"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "monocap", "view", str(take), "--port", "0", "--no-browser"],
+        [sys.executable, "-c", _MONOCAP_WITH_SIGINT, "view", str(take), "--port", "0", "--no-browser"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=env,
-        preexec_fn=_sigint_default if os.name == "posix" else None,
     )
     try:
         line = proc.stdout.readline()
