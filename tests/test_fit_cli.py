@@ -77,6 +77,7 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
         "rmse_px",
         "focal_px",
         "focal_estimated",
+        "focal_typical",
         "flagged_share",
         "flags",
         "reprojection_px",
@@ -92,7 +93,7 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
     truth_cam = json.loads((capture_dir / "camera.json").read_text())
     assert data["camera"]["fx"] == pytest.approx(truth_cam["fx"])
-    assert data["focal_estimated"] is False
+    assert data["focal_estimated"] is False and data["focal_typical"] is False
     assert set(data["joint_map"]) == set(data["keypoints"])  # every COCO-17 keypoint maps on the default skeleton
     # the overall RMSE is the RMS of the per-frame, per-keypoint errors of the same file
     errors = np.array([[np.nan if v is None else v for v in row] for row in data["reprojection_px"]])
@@ -195,3 +196,22 @@ def test_fit_progress_counts_the_clips_frames(fitted):
     assert m, err
     assert int(m.group(1)) == FRAMES
     assert float(m.group(3)) == pytest.approx(FRAMES / float(m.group(2)), rel=0.1, abs=0.1)
+
+
+def test_the_summary_line_says_when_a_typical_camera_replaced_the_estimate() -> None:
+    """Where the focal search found nothing inside its range (`FitDiagnostics.focal_typical`), the one-line summary
+    says so and names the options that give the camera; an estimate and a given camera are named as such."""
+    from types import SimpleNamespace
+
+    from monocap.pipeline import summary
+    from solver import FitDiagnostics
+
+    def line(estimated: bool, typical: bool) -> str:
+        d = FitDiagnostics((), np.zeros((3, 0)), np.zeros((3, 0)), ((),) * 3, 1663.0, estimated, 8.0,
+                           focal_typical=typical)  # fmt: skip
+        return summary(SimpleNamespace(diagnostics=d, motion=SimpleNamespace(num_frames=3)), [Path("a.bvh")])
+
+    typical = line(False, True)
+    assert "focal 1663.0 px" in typical and "typical camera" in typical and "--fov" in typical and "--focal" in typical
+    assert "(estimated)" in line(True, False) and "typical" not in line(True, False)
+    assert "(given)" in line(False, False)
