@@ -42,17 +42,15 @@ def _solve(
     cam: CameraArrays,
     steps: int,
     damping: Any = 1.0,
-    closed_form: bool = True,
 ) -> tuple[Any, Any, Any]:
-    """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step;
-    ``closed_form``: the Jacobian from `Objective.jacobian` (False: materialised from the residuals' linearisation,
-    the same matrix at about 1.3x the cost per step; tests compare the two)."""
+    """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step (a scalar,
+    traced or not). The descent takes the Jacobian from `Objective.jacobian`."""
     lm = LevenbergMarquardt(
         rtol=1e-5,
         atol=1e-5,
         dense_rows=obj.dense_rows,
         initial_damping=damping,
-        jacobian=obj.jacobian if closed_form else None,
+        jacobian=obj.jacobian,
         args=(data, cam),
     )
     sol = optx.least_squares(
