@@ -343,7 +343,8 @@ def fit(
             directions (up, facing, how knees bend) are read from when the rest pose is degenerate.
         camera: a calibrated camera (intrinsics and extrinsics; the output is in its world frame). Without one, the
             camera is a centred pinhole with ``fov_deg`` (horizontal, degrees) or ``focal_px``, or, when neither is
-            given, a focal length estimated over the whole sequence; the world is then estimated: Y up, floor y=0.
+            given, a focal length estimated over the whole sequence (`solver.focal`: a typical camera's where the
+            track does not fix it, `FitDiagnostics.focal_typical`); the world is then estimated: Y up, floor y=0.
         joint_map: which joint each keypoint observes (default: name rules).
         config: weights and options (`FitConfig`).
         progress: called with the number of frames done, for progress bars (tracking, then refinement: the total
