@@ -160,7 +160,6 @@ class Objective:
         self.dense_rows = 3 * n_kp + 3 * hinge_free.size + 2 * self.limit_free.size + model.reach_kp.shape[0]
         # the Jacobian's rows that do not depend on x: hinges, the limits' (where active) and the prior
         dim = self.dim
-        cols = lambda slots: 6 + 3 * np.asarray(slots, dtype=np.int64)[:, None] + np.arange(3)[None]  # noqa: E731
         hinge = np.zeros((3 * hinge_free.size, dim))
         for h, j in enumerate(hinge_free):
             a = np.asarray(self.hinge_axis[h], dtype=np.float64)
@@ -169,9 +168,10 @@ class Objective:
             )
         limit = np.zeros((self.limit_free.size, dim))
         if self.limit_free.size:
-            limit[np.arange(self.limit_free.size)[:, None], cols(self.limit_free)] = np.sqrt(
-                config.limit_weight
-            ) * np.asarray(model.limit_axis)
+            cols = 6 + 3 * np.asarray(self.limit_free, dtype=np.int64)[:, None] + np.arange(3)[None]
+            limit[np.arange(self.limit_free.size)[:, None], cols] = np.sqrt(config.limit_weight) * np.asarray(
+                model.limit_axis
+            )
         prior = np.zeros((3 * model.num_free, dim))
         prior[:, 6:] = np.diag(np.asarray(self.prior, dtype=np.float64))
         self._hinge_rows = jnp.asarray(hinge, dtype)
@@ -228,10 +228,21 @@ class Objective:
         return jax.nn.relu(-jnp.sum(u * forward) - self.reach_cos)
 
     # --- the forward kinematics the residuals see, with an analytic derivative -------------------------------------
+    def _forward(self, rot: Any) -> Any:
+        """The arm range's forward directions in the world ``[arms, 3]`` from world rotations ``[joints, 3, 3]``."""
+        return jnp.sum(rot[self.model.reach_parent] * self.reach_forward[:, None, :], axis=-1)
+
+    def _mover_jacobians(self, x: Any, rot: Any) -> Any:
+        """Per mover (the root, then each free joint) the matrix ``[1 + free, 3, 3]`` turning its three unknowns'
+        increments into its subtree's world angular increment (`_points_jvp`)."""
+        delta = x[6:].reshape(-1, 3)
+        free = _mul(rot[self.model.free], _so3_jacobian(delta))
+        return jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], free])
+
     def _points_primal(self, x: Any, anchor: Any) -> tuple[Any, Any]:
         """World keypoints ``[n, 3]`` and the arm range's forward directions in the world ``[arms, 3]``."""
         pos, rot = self.pose(x, anchor)
-        forward = jnp.sum(rot[self.model.reach_parent] * self.reach_forward[:, None, :], axis=-1)
+        forward = self._forward(rot)
         return transform_points(pos, rot, self.model.kp_joint, self.kp_offset), forward
 
     def _points_jvp(self, primals: tuple[Any, Any], tangents: tuple[Any, Any]) -> tuple[Any, Any]:
@@ -248,9 +259,8 @@ class Objective:
         m = self.model
         pos, rot = self.pose(x, anchor)
         kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
-        forward = jnp.sum(rot[m.reach_parent] * self.reach_forward[:, None, :], axis=-1)
-        delta = x[6:].reshape(-1, 3)
-        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], _mul(rot[m.free], _so3_jacobian(delta))])
+        forward = self._forward(rot)
+        movers = self._mover_jacobians(x, rot)
         dphi = jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)])
         v = jnp.sum(movers * dphi[:, None, :], axis=-1)  # [1+F, 3] world angular increments
         p_movers = pos[self._movers]
@@ -341,7 +351,7 @@ class Objective:
         pos, rot = self.pose(x, data.anchor)
         kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
         delta = x[6:].reshape(-1, 3)
-        movers = jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], _mul(rot[m.free], _so3_jacobian(delta))])
+        movers = self._mover_jacobians(x, rot)
         p_movers = pos[self._movers]
         columns = jnp.swapaxes(movers, -1, -2)  # [movers, 3 unknowns, 3]: the world increment per unknown
 
@@ -367,7 +377,7 @@ class Objective:
             rows.append(jnp.where((self.limit_lo - angle > 0)[:, None], -self._limit_rows, 0.0))
             rows.append(jnp.where((angle - self.limit_hi > 0)[:, None], self._limit_rows, 0.0))
         if m.reach_kp.shape[0]:
-            forward = jnp.sum(rot[m.reach_parent] * self.reach_forward[:, None, :], axis=-1)
+            forward = self._forward(rot)
             spun = jnp.broadcast_to(forward[:, None, :], (forward.shape[0], p_movers.shape[0], 3))
             j_fwd = jnp.concatenate(
                 [jnp.zeros((forward.shape[0], 3, 3), kp.dtype), turned(spun, self._reach_under)], axis=-1
