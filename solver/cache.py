@@ -18,6 +18,8 @@ stored; loading a program marks it used.
 Each function also keeps the list of argument signatures it was called with (a ``.signatures`` file beside its
 programs), so that a new process can load and compile its programs ahead of the first call
 (`StoredFunction.prepare`), for example while the video is being detected.
+
+The stored programs compile with `compiler_options` (on CPU: XLA's YNNPACK fusions off, see `CPU_OPTIONS`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,15 @@ _done = False
 _PACKAGES = ("solver", "bvh", "capture")
 _VERSIONED = ("jax", "jaxlib", "optimistix", "equinox", "lineax")
 MAX_AGE_DAYS = 30
+# XLA:CPU options for the solver's programs. By default XLA hands dots and their neighbouring element-wise
+# operations to YNNPACK, one library call each; a frame's solve is made of small ones (the 48x48 normal equations,
+# 3x3 rotations), where the call costs more than the arithmetic. Without them (measured on this 2-core machine, in
+# one process, same programs): a batched solve of 128 frames 192 -> 122-132 ms, 112 frames tracked 187 -> 153 ms;
+# the fit of the real 100-frame clip 1.58-1.70 -> 1.30-1.31 s (old and new code run in turn, fastest of 5 each).
+# Other XLA:CPU options tried on top (XNNPACK off, the concurrency scheduler off, 128-bit vectors, the FAST_RUNTIME
+# preset) changed nothing beyond the noise; enabling only YNNPACK's single-dot or element-wise fusions failed to
+# compile ("unsupported layout in YNN fusion").
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
 
 def cache_root() -> Path:
@@ -70,6 +81,28 @@ def enable_compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     _done = True
+
+
+@lru_cache(maxsize=1)
+def compiler_options() -> dict[str, Any] | None:
+    """`CPU_OPTIONS` when JAX runs on CPU and its XLA knows them (checked once by compiling a trivial program: an
+    XLA that dropped an option refuses it), else None (XLA's defaults)."""
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return None
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=CPU_OPTIONS).lower(1.0).compile()
+    except Exception:  # an XLA without these options: its defaults
+        return None
+    return dict(CPU_OPTIONS)
+
+
+def jit(fn: Callable[..., Any]) -> Any:
+    """`jax.jit` with `compiler_options`."""
+    import jax
+
+    return jax.jit(fn, compiler_options=compiler_options())
 
 
 @lru_cache(maxsize=1)
@@ -132,7 +165,6 @@ class StoredFunction:
         call as usual."""
         import ast
 
-        import jax
         from jax import export
 
         ready = 0
@@ -148,7 +180,7 @@ class StoredFunction:
             path = self.path_for(signature)
             try:
                 exported = export.deserialize(bytearray(path.read_bytes()))
-                program = jax.jit(exported.call)
+                program = jit(exported.call)
                 compiled = program.lower(*exported.in_avals).compile()
             except Exception:  # absent, corrupt, incompatible: the first call deals with it
                 continue
@@ -194,7 +226,7 @@ class StoredFunction:
 
         path = self.path_for(signature)
         try:
-            program = jax.jit(export.deserialize(bytearray(path.read_bytes())).call)
+            program = jit(export.deserialize(bytearray(path.read_bytes())).call)
             self.stored.append(path)
             _touch(path)
             return program
@@ -208,11 +240,11 @@ class StoredFunction:
             exported = export.export(jax.jit(flat))(*[jax.ShapeDtypeStruct(a.shape, a.dtype) for a in leaves])
         except Exception:  # not exportable: run it as plain jit
             self.unexported.append(signature)
-            return jax.jit(flat)
+            return jit(flat)
         if _write_atomically(path, exported.serialize()):
             self.stored.append(path)
             _prune(path.parent, keep=path)
-        return jax.jit(exported.call)
+        return jit(exported.call)
 
 
 class _Prepared:
