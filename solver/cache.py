@@ -43,8 +43,8 @@ MAX_AGE_DAYS = 30
 # one process, same programs): a batched solve of 128 frames 192 -> 122-132 ms, 112 frames tracked 187 -> 153 ms;
 # the fit of the real 100-frame clip 1.58-1.70 -> 1.30-1.31 s (old and new code run in turn, fastest of 5 each).
 # Other XLA:CPU options tried on top (XNNPACK off, the concurrency scheduler off, 128-bit vectors, the FAST_RUNTIME
-# preset) changed nothing beyond the noise; enabling only YNNPACK's single-dot or element-wise fusions failed to
-# compile ("unsupported layout in YNN fusion").
+# preset) changed nothing beyond the noise; YNNPACK for single dots only was no faster than none, and its dot or
+# element-wise fusions alone failed to compile ("unsupported layout in YNN fusion").
 CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
 

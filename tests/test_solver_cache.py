@@ -177,3 +177,44 @@ def test_solves_of_a_fit_are_ready_after_warm_up_in_a_new_process(cache, tmp_pat
     run("fit")
     count = int(run("warm").stdout.strip())
     assert count == len(list(exported_dir().glob("*.jaxexport"))) and count >= 4
+
+
+def _library_fusions(fn, *args) -> int:
+    """How many YNNPACK fusions the compiled ``fn`` holds (0 where XLA does not use the library)."""
+    return fn.lower(*args).compile().as_text().count("%ynn_fusion")  # an instruction's name, not metadata
+
+
+def test_solver_programs_compile_without_ynnpack_fusions_on_cpu() -> None:
+    """`solver.cache.jit` compiles with `CPU_OPTIONS`: a frame's residuals, which XLA's defaults compile with
+    reductions handed to YNNPACK, come out without any (the solves then run about 1.3x faster)."""
+    import bvh
+    import capture
+    import solver
+    from solver.cache import CPU_OPTIONS, compiler_options, jit
+    from solver.objective import FrameData, Objective
+
+    if jax.default_backend() != "cpu":
+        pytest.skip("the options are for XLA:CPU; this JAX runs on " + jax.default_backend())
+    assert compiler_options() == CPU_OPTIONS
+    model = solver.build_model(bvh.default_skeleton(), capture.COCO17)
+    obj = Objective(model, solver.FitConfig())
+    n, f32 = model.kp_index.size, jnp.float32
+    x = jnp.zeros(obj.dim, f32)
+    data = FrameData(jnp.zeros((n, 2), f32), jnp.ones(n, f32), jnp.eye(3, dtype=f32), x, jnp.ones(obj.dim, f32))
+    args = (x, (data, *_inputs()[1:]))
+    if _library_fusions(jax.jit(obj.residuals), *args) == 0:
+        pytest.skip("this XLA compiles the residuals without YNNPACK fusions by default: nothing to compare")
+    assert _library_fusions(jit(obj.residuals), *args) == 0
+
+
+def test_options_an_xla_refuses_are_dropped(monkeypatch) -> None:
+    """An XLA that no longer knows an option gets its defaults (the programs still compile and run)."""
+    from solver import cache
+
+    monkeypatch.setattr(cache, "CPU_OPTIONS", {"xla_cpu_no_such_option_anywhere": True})
+    cache.compiler_options.cache_clear()
+    try:
+        assert cache.compiler_options() is None
+        np.testing.assert_allclose(np.asarray(cache.jit(lambda v: v * 2.0)(jnp.arange(3.0))), [0.0, 2.0, 4.0])
+    finally:
+        cache.compiler_options.cache_clear()
