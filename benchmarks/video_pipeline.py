@@ -2,8 +2,9 @@
 
 On the shared clip with the YOLO11n-pose model, in one run: decode alone (read every frame), then `monocap video`'s
 pipeline (`monocap.pipeline.run_video`: load, detect, fit, write) cold (first fit in this process: JAX compilation,
-or loading it from the persistent cache), then ``--repeats`` rounds of detection alone (decode + model + tracking,
-what `monocap detect` does) and the warm pipeline, one after the other. Timings on this shared 2-core machine move
+or loading it from the persistent cache), then ``--repeats`` rounds of detection alone (load the model, decode,
+detect, track the person: what `monocap detect` does, and what the pipeline does before its fit) and the warm
+pipeline, one after the other. Timings on this shared 2-core machine move
 by 10-20% from run to run, so the table shows each warm figure's fastest round (and the median), and the ratio is
 taken between the fastest rounds. Prints the table, the ratios and the fitted BVH's reprojection RMSE.
 
@@ -31,10 +32,11 @@ def _decode(video: Path, end: str | None) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
-def _detect(video: Path, model, end: str | None) -> tuple[int, float]:
-    from capture import detect_video, open_video
+def _detect(video: Path, model_path: Path, threads: int | None, end: str | None) -> tuple[int, float]:
+    from capture import detect_video, load_model, open_video
 
     t0 = time.perf_counter()
+    model = load_model(str(model_path), threads=threads)  # as the pipeline does on every run
     track, _ = detect_video(open_video(video, end=end), model)
     return track.num_frames, time.perf_counter() - t0
 
@@ -71,7 +73,7 @@ def main() -> None:
 
         cold = pipeline("cold")
         for _ in range(max(args.repeats, 1)):
-            detect_s.append(_detect(args.video, model, args.end)[1])
+            detect_s.append(_detect(args.video, args.model, args.threads, args.end)[1])
             warm.append(pipeline("warm"))
 
     print(f"{args.video.name}: {frames} frames {first.shape[1]}x{first.shape[0]}, model {args.model.name}")
@@ -83,7 +85,7 @@ def main() -> None:
         print(f"{name:28s} {best:8.2f} {frames / best if best > 0 else float('inf'):9.1f} {median}")
 
     row("decode alone", [decode_s])
-    row("detection alone (+decode)", detect_s)
+    row("detection alone (load+decode)", detect_s)
     for label, rounds in (("cold", [cold]), (f"warm, fastest of {len(warm)}", warm)):
         print(f"pipeline, {label}:")
         for key, name in (("load", "load model + skeleton"), ("detect", "decode + detect"), ("fit", "fit"),

@@ -3,13 +3,14 @@
 Stages: clean the track (weights, outliers, left/right swaps) and low-pass it, measuring its noise level on the way
 (it sets the weight of the reprojection term); choose the camera (given; from a field of view or focal length; or
 the focal length estimated over the sequence); solve keyframes from several starts (root depth from the torso's size
-in the image, facing tried in eight directions, the neutral pose of the prior) and keep the best; solve every frame
-independently from the interpolated keyframes; track frame to frame from the first keyframe and, backward, from the
-last one (warm start from a constant-velocity prediction: the momentum carries each limb through the moments where
-its forward/backward depth ambiguity is undecided, and the limits forbid the mirrored knee or elbow), keeping per
-frame the best of the three; solve the whole sequence at once with an acceleration penalty (`solver.sequence`); put
-the result in a Y-up world with the floor at y = 0 (from the camera's extrinsics when given, else from the body's
-mean up direction and the lowest foot points); write channels in each joint's own Euler order.
+in the image, facing tried in eight directions, the neutral pose of the prior) and keep the best (the keyframes the
+focal search sampled: once, from the facing it found there); solve every frame independently from the interpolated
+keyframes; track frame to frame from the first keyframe and, backward, from the last one (warm start from a
+constant-velocity prediction: the momentum carries each limb through the moments where its forward/backward depth
+ambiguity is undecided, and the limits forbid the mirrored knee or elbow), keeping per frame the best of the three;
+solve the whole sequence at once with an acceleration penalty (`solver.sequence`); put the result in a Y-up world
+with the floor at y = 0 (from the camera's extrinsics when given, else from the body's mean up direction and the
+lowest foot points); write channels in each joint's own Euler order.
 
 World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
 """
@@ -186,6 +187,37 @@ def best_of_starts(
             r_best[i] = np.asarray(axis_angle_to_matrix(xs[k, b, 3:6])) @ starts[i][1][b]
             x_best[i, 3:6] = 0.0
     return x_best, r_best
+
+
+def _resolve_facings(
+    solves: Any, focal: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, dim: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The focal search's sample frames solved again at the estimated focal length, each from its best facing at
+    the middle field of view moved along its viewing ray to keep its image size (`solver.focal`; the camera at the
+    origin): one damped solve per frame (`FitConfig.start_damping`, a hypothesis to keep) instead of eight.
+    Returns ``(x [samples, dim], R_world_root [samples, 3, 3])`` with the root increment folded in."""
+    import jax.numpy as jnp
+
+    from .objective import camera_arrays, tile_camera
+
+    frames = focal.frames
+    x0 = focal.x.copy()
+    x0[:, :3] *= camera.fx / focal.middle_fx
+    damping = jnp.asarray(solves.obj.config.start_damping, jnp.float32)
+    cams = tile_camera(camera_arrays(camera), frames.size)
+    x, _ = solves.independent(
+        jnp.asarray(x0, jnp.float32),
+        jnp.asarray(focal.r, jnp.float32),
+        jnp.asarray(xy[frames], jnp.float32),
+        jnp.asarray(w[frames], jnp.float32),
+        jnp.zeros(dim, jnp.float32),
+        cams,
+        damping,
+    )
+    x = np.asarray(x, dtype=np.float64)
+    r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), focal.r)
+    x[:, 3:6] = 0.0
+    return x, r
 
 
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
@@ -421,19 +453,31 @@ def _fit(
     dim = obj.dim
     timings["setup"] = time.perf_counter() - t0
 
+    keys = _keyframes(np.nonzero(torso_ok)[0])
+    focal = None
     if not extrinsics_known and not focal_px and not fov_deg:
         t1 = time.perf_counter()
         from .focal import estimate_focal
 
-        focal = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], torso_ok, dim)
+        focal = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], keys, dim)
         camera, focal_estimated, focal_typical = focal.camera, not focal.typical, focal.typical
         timings["focal"] = time.perf_counter() - t1
     cam = camera_arrays(camera)
 
     # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each -----
+    # (the focal search's samples, which are keyframes, from their best facing there: one solve each at the estimate)
     t1 = time.perf_counter()
-    keys = _keyframes(np.nonzero(torso_ok)[0])
-    x_keys, r_keys = best_of_starts(solves, model, camera, xy[keys], w_fit[keys], fit_xy[keys][:, torso], dim)
+    x_keys, r_keys = np.zeros((keys.size, dim)), np.zeros((keys.size, 3, 3))
+    todo = np.ones(keys.size, dtype=bool)
+    if focal is not None:
+        at = np.searchsorted(keys, focal.frames)
+        x_keys[at], r_keys[at] = _resolve_facings(solves, focal, camera, xy, w_fit, dim)
+        todo[at] = False
+    if np.any(todo):
+        rest = keys[todo]
+        x_keys[todo], r_keys[todo] = best_of_starts(
+            solves, model, camera, xy[rest], w_fit[rest], fit_xy[rest][:, torso], dim
+        )
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------

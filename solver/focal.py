@@ -23,7 +23,11 @@ the full multi-start at every candidate. A second, finer grid around the cheapes
 changed the error on 50 synthetic captures (6 motions, fields of view of 35/50/70 degrees, 3 azimuths, realistic
 noise) from a mean of 17.1% to 16.5% and not its median (8.5%), for half again the search's time. (Taking the
 grid's solutions at the candidate nearest the estimate as the fit's keyframes, instead of solving those frames from
-eight facings again, saved 0.17 s on the real clip but raised its reprojection RMSE from 8.2 to 8.7 px.)
+eight facings again, saved 0.17 s on the real clip but raised its reprojection RMSE from 8.2 to 8.7 px.) The
+samples are keyframes of the fit (the fit passes its keyframes as ``candidates``), and the fit solves them once more
+at the estimate from the facing kept in step 1 (`FocalEstimate.x`), one solve each instead of eight: 0.13 -> 0.02 s
+on the real clip, its RMSE 8.15 -> 8.11 px; on the 6 synthetic walks and turns below the same focal lengths and a
+summed MPJPE of 154.3 -> 152.2 mm.
 
 How well it works depends on the motion: perspective shows in the relative image scale of body parts at different
 depths, so motion toward and away from the camera (walking, turning) fixes the focal length (within 10% in 15 of
@@ -53,10 +57,16 @@ TYPICAL_FOV_DEG = 60.0
 @dataclass(frozen=True)
 class FocalEstimate:
     """The camera with the estimated focal length; ``typical``: the keypoints did not fix the focal length and the
-    camera has `TYPICAL_FOV_DEG`."""
+    camera has `TYPICAL_FOV_DEG`. ``frames [samples]``, ``x [samples, dim]`` and ``r [samples, 3, 3]``: the sample
+    frames and their best facing's solution at the middle field of view (focal length ``middle_fx``; root increment
+    folded into ``r``), which the fit re-solves at the estimate instead of trying every facing again there."""
 
     camera: Camera
     typical: bool = False
+    frames: np.ndarray | None = None
+    x: np.ndarray | None = None
+    r: np.ndarray | None = None
+    middle_fx: float = 0.0
 
 
 def _focal_for_fov(span: int, fov_deg: np.ndarray | float) -> np.ndarray:
@@ -103,16 +113,15 @@ def estimate_focal(
     xy: np.ndarray,
     w: np.ndarray,
     torso_xy: np.ndarray,
-    torso_ok: np.ndarray,
+    candidates: np.ndarray,
     dim: int,
 ) -> FocalEstimate:
     """The camera with its focal length (fx = fy) estimated (principal point at the image centre).
 
     Args: ``xy [frames, n, 2]`` and ``w [frames, n]`` the mapped keypoints; ``torso_xy [frames, 4, 2]`` the
-    shoulders and hips; ``torso_ok [frames]`` frames usable for it. The camera must sit at the world origin
-    (the fit's provisional extrinsics).
+    shoulders and hips; ``candidates``: the frames to sample from (indices, sorted; the fit passes its keyframes, so
+    that the samples are keyframes). The camera must sit at the world origin (the fit's provisional extrinsics).
     """
-    candidates = np.nonzero(torso_ok)[0]
     frames = candidates[np.linspace(0, candidates.size - 1, min(SAMPLES, candidates.size)).round().astype(int)]
     frames = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])  # short tracks: the last repeated
     sample_xy, sample_w = xy[frames], w[frames]
@@ -137,4 +146,4 @@ def estimate_focal(
         if a > 0 and grid[k - 1] <= -b / (2 * a) <= grid[k + 1]:
             best = float(-b / (2 * a))
     f = float(_focal_for_fov(long_side, np.exp(best)))
-    return FocalEstimate(replace(camera, fx=f, fy=f), typical)
+    return FocalEstimate(replace(camera, fx=f, fy=f), typical, frames, x, r, middle.fx)

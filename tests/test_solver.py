@@ -263,3 +263,45 @@ def test_keyframes_fill_whole_batches_and_span_the_clip(usable: int, count: int)
         assert keys.size % KEY_BATCH == 0
     if usable >= KEY_BATCH * KEY_STEP:  # (shorter clips get one batch: keyframes closer together)
         assert abs(usable / keys.size - KEY_STEP) <= KEY_STEP / 2
+
+
+def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again(capture) -> None:
+    """Where the focal length is estimated, the keyframes the search sampled are solved once at the estimate, from
+    their best facing at the search's middle focal length (`fit._resolve_facings`), instead of from eight facings
+    again (`fit.best_of_starts`): both give the same poses (world keypoints within 2 mm; 0.05 mm measured), near the
+    truth."""
+    from dataclasses import replace
+
+    from solver.fit import _PROVISIONAL_R, _keyframes, _resolve_facings, _solves, _target, best_of_starts
+    from solver.focal import FocalEstimate
+
+    config = solver.FitConfig()
+    _, model = _target(capture.motion.skeleton, capture.layout, None, config)
+    obj, solves = _solves(model, config, capture.layout.name)
+    track = capture.clean
+    kp, torso = (
+        model.kp_index,
+        [track.layout.index(k) for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")],
+    )
+    xy, w = np.nan_to_num(track.xy[:, kp]), np.clip(np.nan_to_num(track.score[:, kp]), 0.0, 1.0)
+    keys = _keyframes(np.arange(track.num_frames))
+    camera = replace(capture.camera, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
+    middle = replace(camera, fx=0.7 * camera.fx, fy=0.7 * camera.fy)  # the search's middle: not the estimate
+    x_mid, r_mid = best_of_starts(solves, model, middle, xy[keys], w[keys], track.xy[keys][:, torso], obj.dim)
+    estimate = FocalEstimate(camera, False, keys, x_mid, r_mid, middle.fx)
+    x_once, r_once = _resolve_facings(solves, estimate, camera, xy, w, obj.dim)
+    x_all, r_all = best_of_starts(solves, model, camera, xy[keys], w[keys], track.xy[keys][:, torso], obj.dim)
+
+    def points(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.stack([np.asarray(obj.keypoints_world(np.asarray(a, np.float32), np.asarray(b, np.float32)))
+                         for a, b in zip(x, r, strict=True)])  # fmt: skip
+
+    once, every = points(x_once, r_once), points(x_all, r_all)
+    height = 1.75 / bvh.guess_units(capture.motion).metres_per_unit  # skeleton units per 1.75 m
+    gap_mm = 1750.0 * np.linalg.norm(once - every, axis=-1).mean(axis=1) / height
+    assert gap_mm.max() < 2.0, gap_mm.round(1)
+    # and near the truth, compared in the camera's frame (the fit's provisional world is the camera's, turned)
+    cam = capture.camera
+    truth = capture.points_world[keys] @ cam.R_cam_world.T + cam.t_cam_world
+    error_mm = 1750.0 * np.linalg.norm(once @ _PROVISIONAL_R.T - truth, axis=-1).mean() / height
+    assert error_mm < 20.0, error_mm

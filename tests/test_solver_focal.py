@@ -46,7 +46,7 @@ def _estimate(cost):
     camera = Camera(WIDTH, HEIGHT, 1000.0, 1000.0, WIDTH / 2, HEIGHT / 2, R_cam_world=np.diag([1.0, -1.0, -1.0]))
     solves = _Solves(cost)
     dim = 6 + 3 * model.num_free
-    return focal.estimate_focal(solves, model, camera, xy, w, torso, np.ones(n, bool), dim), solves
+    return focal.estimate_focal(solves, model, camera, xy, w, torso, np.arange(n), dim), solves
 
 
 def _focal(fov_deg: float) -> float:
