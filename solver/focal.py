@@ -87,13 +87,14 @@ def _grid_costs(
     sample frames per candidate ``[CANDIDATES]``."""
     import jax.numpy as jnp
 
-    from .objective import camera_arrays, stack_cameras
+    from .objective import camera_arrays, tile_camera
 
     f0 = camera.fx
     x0 = np.repeat(x[None], focals.size, axis=0)  # [candidates, samples, dim]
     x0[..., :3] *= (focals / f0)[:, None, None]  # along the viewing rays: the same image size at focal f
-    cams = stack_cameras([camera_arrays(replace(camera, fx=f, fy=f)) for f in focals for _ in range(SAMPLES)])
     n = focals.size * SAMPLES
+    per_lane = np.repeat(focals, SAMPLES).astype(np.float32)  # [n]: the candidate of each (candidate, frame) pair
+    cams = replace(tile_camera(camera_arrays(camera), n), f=jnp.asarray(np.stack([per_lane, per_lane], axis=1)))
     _, costs = solves.independent(
         jnp.asarray(x0.reshape(n, -1), jnp.float32),
         jnp.asarray(np.tile(r, (focals.size, 1, 1)), jnp.float32),

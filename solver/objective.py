@@ -89,11 +89,6 @@ def tile_camera(cam: CameraArrays, n: int) -> CameraArrays:
     return jax.tree.map(lambda a: jnp.broadcast_to(a, (n, *a.shape)), cam)
 
 
-def stack_cameras(cams: list[CameraArrays]) -> CameraArrays:
-    """One camera per frame ``[n, ...]`` from a list of ``n`` cameras."""
-    return jax.tree.map(lambda *a: jnp.stack(a), *cams)
-
-
 def _so3_jacobian(phi: Any, left: bool = False) -> Any:
     """The right (or left) Jacobian of SO(3)'s exponential at ``phi [..., 3]``: ``d Exp(phi) = Exp(phi)
     [J_r dphi]x = [J_l dphi]x Exp(phi)``; ``J = I -+ a [phi]x + b [phi]x^2`` with ``a = (1 - cos t) / t^2``,
