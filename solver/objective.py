@@ -7,12 +7,12 @@ the model's reference pose, ``R_parent_joint = R_ref @ Exp(delta)``; the referen
 skeletons). Joints that are not free keep their reference rotation. Camera: OpenCV axes,
 ``x_cam = R @ x_world + t``; pixels.
 
-Two derivatives, the same matrix: the solves' Levenberg-Marquardt steps take the Jacobian in closed form
-(`Objective.jacobian`: about 20 us per frame in a batch of 128, against about 40 us for materialising the
-linearisation, whose cost is pushing ``dim`` tangents through it); the residuals themselves carry an analytic
-derivative (``jax.custom_jvp`` rules on the forward kinematics and the image terms, about half the cost of forward
-mode through every joint's 3x3 products) for optimistix's linearisation at each step, which it applies to one
-tangent (the trust region's predicted decrease). Small stacked matrix products are written as broadcast products
+Two derivatives, the same matrix: the solves take the Jacobian in closed form (`Objective.jacobian`: about 20 us
+per frame in a batch of 128, against about 40 us for materialising a linearisation, whose cost is pushing ``dim``
+tangents through it; `solver.descent` never linearises); the residuals themselves carry an analytic derivative
+(``jax.custom_jvp`` rules on the forward kinematics and the image terms, about half the cost of forward mode
+through every joint's 3x3 products) for JAX's own differentiation of them: ``jax.jacfwd``, optimistix's generic
+solvers (the tests compare ours against them). Small stacked matrix products are written as broadcast products
 (`_mul`): XLA on CPU runs a batched ``dot`` of 3x3 blocks about 5x slower.
 
 Residual blocks, in this order (weights in `FitConfig`): robust reprojection, depth guard, hinge and flexion limits,

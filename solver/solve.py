@@ -4,10 +4,11 @@ candidates, flip proposals), frame-to-frame tracking and the sequence solve's li
 Every solve is optimistix's Levenberg-Marquardt (trust region, acceptance and stopping as
 `optimistix.LevenbergMarquardt`) with the damped normal equations formed from the residuals' structure and solved by
 Cholesky (`solver.descent`: the same steps as ``lx.Normal(lx.Cholesky())``, about 1.5x cheaper each), the Jacobian
-in closed form (`Objective.jacobian`; about 50 unknowns, about 170 residuals). ``throw=False`` everywhere: a frame
-that does not converge keeps its last iterate and is flagged instead of failing the batch. One compiled batched
-solve serves every per-frame stage (the multi-start's damped first step is an argument, not a second program: a
-first fit compiles in about 22 s instead of 30).
+in closed form (`Objective.jacobian`, evaluated at accepted points only; about 50 unknowns, about 170 residuals).
+``throw=False`` everywhere: a frame that does not converge keeps its last iterate and is flagged instead of failing
+the batch. One compiled batched solve serves every per-frame stage (the multi-start's damped first step is an
+argument, not a second program: a first fit compiled in about 22 s instead of 30; 17 s since optimistix's
+linearisation is no longer compiled).
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
 the batched solves, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache
@@ -46,16 +47,9 @@ def _solve(
     """One frame's solve from ``x0``; ``damping``: Levenberg-Marquardt's damping at the first step (a scalar,
     traced or not). The descent takes the Jacobian from `Objective.jacobian`."""
     lm = LevenbergMarquardt(
-        rtol=1e-5,
-        atol=1e-5,
-        dense_rows=obj.dense_rows,
-        initial_damping=damping,
-        jacobian=obj.jacobian,
-        args=(data, cam),
+        rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, jacobian=obj.jacobian, initial_damping=damping
     )
-    sol = optx.least_squares(
-        obj.residuals, lm, x0, args=(data, cam), max_steps=steps, throw=False, options={"jac": "fwd"}
-    )
+    sol = optx.least_squares(obj.residuals, lm, x0, args=(data, cam), max_steps=steps, throw=False)
     ok = sol.result == optx.RESULTS.successful
     return sol.value, ok, sol.stats["num_steps"]
 

@@ -51,14 +51,12 @@ def test_rows_after_dense_rows_each_depend_on_one_unknown(frame_problem) -> None
     assert per_row[: obj.dense_rows].max() > 1  # the reprojection rows are dense (the test would see a mix-up)
 
 
-@pytest.mark.parametrize("closed_form", [False, True])
 @pytest.mark.parametrize("steps", [10, 40, 150])
-def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(
-    frame_problem, steps: int, closed_form: bool
-) -> None:
+def test_solver_takes_the_steps_of_optimistix_levenberg_marquardt(frame_problem, steps: int) -> None:
     """Same trust-region decisions, same iterates: after 10 and 40 steps and when converged (about 100 steps from
-    this start; the first few are rejected while the trust region shrinks) the two solvers agree, with the Jacobian
-    materialised from the linearisation or in closed form (`Objective.jacobian`, as the fit's solves use it)."""
+    this start; the first few are rejected while the trust region shrinks) ours (structured normal equations, the
+    Jacobian in closed form at accepted points, `Objective.jacobian`) and optimistix's (the linearisation at every
+    trial point, the generic normal-equations solve) agree."""
     import jax
     import lineax as lx
     import optimistix as optx
@@ -67,8 +65,7 @@ def test_structured_descent_takes_the_steps_of_optimistix_levenberg_marquardt(
 
     obj, data, cam, x0 = frame_problem
     generic = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5, linear_solver=lx.Normal(lx.Cholesky()))
-    extra = {"jacobian": obj.jacobian, "args": (data, cam)} if closed_form else {}
-    ours = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, **extra)
+    ours = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, jacobian=obj.jacobian)
     out = []
     with jax.enable_x64(True):
         for lm in (generic, ours):
@@ -101,7 +98,9 @@ def test_first_step_is_damped_by_the_initial_damping(frame_problem) -> None:
 
         jac = np.asarray(jax.jacfwd(residuals)(x0))
         r = np.asarray(residuals(x0))
-        lm = LevenbergMarquardt(rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, initial_damping=damping)
+        lm = LevenbergMarquardt(
+            rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, jacobian=obj.jacobian, initial_damping=damping
+        )
         sol = optx.least_squares(obj.residuals, lm, jax.numpy.asarray(x0), args=(data, cam), max_steps=2, throw=False)
         x1 = np.asarray(sol.value)
         expected = x0 - np.linalg.solve(jac.T @ jac + damping * np.eye(x0.size), jac.T @ r)
