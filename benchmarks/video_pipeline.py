@@ -4,9 +4,10 @@ On the shared clip with the YOLO11n-pose model, in one run: decode alone (read e
 pipeline (`monocap.pipeline.run_video`: load, detect, fit, write) cold (first fit in this process: JAX compilation,
 or loading it from the persistent cache), then ``--repeats`` rounds of detection alone (load the model, decode,
 detect, track the person: what `monocap detect` does, and what the pipeline does before its fit) and the warm
-pipeline, one after the other. Timings on this shared 2-core machine move
-by 10-20% from run to run, so the table shows each warm figure's fastest round (and the median), and the ratio is
-taken between the fastest rounds. Prints the table, the ratios and the fitted BVH's reprojection RMSE.
+pipeline, one after the other. Timings on this shared 2-core machine move by 10-20% from run to run, so the table
+shows each warm figure's fastest round (and the median), the ratio is taken between the fastest rounds, and per
+round (each pipeline against the detection run just before it). Prints the table, the ratios and the fitted BVH's
+reprojection RMSE.
 
 Run: ``python benchmarks/video_pipeline.py [--video V.mp4] [--model M.onnx] [--end N] [--threads T] [--repeats R]``.
 """
@@ -96,6 +97,11 @@ def main() -> None:
     print(f"pipeline / detection alone: {best_warm / best_detect:.3f} warm, {cold[0] / best_detect:.3f} cold "
           f"(fastest rounds; medians: {statistics.median(t for t, _ in warm) / statistics.median(detect_s):.3f} "
           "warm; goal: at most 1.15)")  # fmt: skip
+    # each round's pipeline against the detection run just before it (the machine's speed drifts over a minute:
+    # neighbours share it)
+    per_round = sorted(t / d for (t, _), d in zip(warm, detect_s, strict=True))
+    print(f"per round (warm pipeline / the detection alone just before it): median {statistics.median(per_round):.3f}, "
+          f"range {per_round[0]:.3f}-{per_round[-1]:.3f} over {len(per_round)} rounds")  # fmt: skip
     d = warm[-1][1].result.diagnostics
     how = "typical camera" if d.focal_typical else ("estimated" if d.focal_estimated else "given")
     print(
