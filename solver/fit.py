@@ -204,19 +204,16 @@ def _resolve_facings(
     x0 = focal.x.copy()
     x0[:, :3] *= camera.fx / focal.middle_fx
     damping = jnp.asarray(solves.obj.config.start_damping, jnp.float32)
+    pull = jnp.zeros(dim, jnp.float32)
     cams = tile_camera(camera_arrays(camera), frames.size)
-    x, _ = solves.independent(
-        jnp.asarray(x0, jnp.float32),
-        jnp.asarray(focal.r, jnp.float32),
-        jnp.asarray(xy[frames], jnp.float32),
-        jnp.asarray(w[frames], jnp.float32),
-        jnp.zeros(dim, jnp.float32),
-        cams,
-        damping,
+    x, r, _ = _solve_frames(
+        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams, damping),
+        x0,
+        focal.r,
+        xy[frames],
+        w[frames],
+        frames.size,
     )
-    x = np.asarray(x, dtype=np.float64)
-    r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), focal.r)
-    x[:, 3:6] = 0.0
     return x, r
 
 
