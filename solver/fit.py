@@ -298,10 +298,10 @@ def _sequence_solve(
     x0 = x_all.copy()
     x0[:, 3:6] = matrix_to_axis_angle(np.einsum("fij,fkj->fik", r_all, anchors))  # r_all = Exp(omega) @ anchor
 
-    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         per_frame = [x, anchors[frames], xy[frames], w[frames]]
-        r, jac = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
-        return r, jac
+        data, h, g = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
+        return data, h, g
 
     weights = np.full(x0.shape[1], fps**2 / config.accel_scale)
     weights[:3] /= model.bone_scale

@@ -7,10 +7,11 @@ translation, so that an acceleration of `FitConfig.accel_scale` rad/s^2 (or bone
 a 1-pixel reprojection error at any frame rate. The root rotation is ``Exp(omega_t) @ anchor_t`` with smooth
 anchors, so ``omega`` is a small increment whose acceleration stands for the root's.
 
-Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (the jitted, vmapped Jacobian of
-the per-frame residuals), adds the acceleration term, and solves the block-banded normal equations exactly with a
-banded Cholesky (`scipy.linalg.solveh_banded`: half bandwidth ``2 * dim``; cost linear in the frame count).
-Long sequences are solved in overlapping windows of `WINDOW` frames, each keeping its interior.
+Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (per frame, ``J^T J`` and ``J^T
+r`` of the residuals, formed in the jitted, vmapped solve code), adds the acceleration term, and solves the
+block-banded normal equations exactly with a banded Cholesky (`scipy.linalg.solveh_banded`: half bandwidth ``2 *
+dim``; cost linear in the frame count). Long sequences are solved in overlapping windows of `WINDOW` frames, each
+keeping its interior.
 """
 
 from __future__ import annotations
@@ -77,8 +78,9 @@ def solve_sequence(
     """Levenberg-Marquardt over a whole trajectory.
 
     Args:
-        linearize: ``linearize(x [k, dim], frames [k]) -> (r [k, m], J [k, m, dim])``: the residuals and their
-            Jacobians (numpy arrays) of the given frames (indices into the sequence) at ``x``.
+        linearize: ``linearize(x [k, dim], frames [k]) -> (cost [k], JtJ [k, dim, dim], Jtr [k, dim])``: per frame
+            (indices into the sequence) at ``x``, the summed squared residuals and the normal equations' pieces of
+            their linearisation (numpy arrays; `normal_equations` makes them from residuals and Jacobians).
         x0: the starting trajectory ``[frames, dim]``.
         weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate).
         iterations: at most this many accepted steps per window.
@@ -104,6 +106,12 @@ def solve_sequence(
     return out, info
 
 
+def normal_equations(r: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What `solve_sequence`'s ``linearize`` returns, from residuals ``r [k, m]`` and Jacobians ``J [k, m, dim]``:
+    ``(sum r^2 [k], J^T J [k, dim, dim], J^T r [k, dim])``."""
+    return np.sum(r**2, axis=1), np.matmul(jac.transpose(0, 2, 1), jac), np.einsum("fmi,fm->fi", jac, r)
+
+
 def _solve_window(
     linearize: Any,
     x0: np.ndarray,
@@ -124,13 +132,11 @@ def _solve_window(
         return float(data + np.sum((_accel(x) * weights) ** 2))
 
     x = x0.copy()
-    r, jac = linearize(x, frames)
-    cost = cost0 = total(x, float(np.sum(r**2)))
+    data, h, g = linearize(x, frames)
+    cost = cost0 = total(x, float(np.sum(data)))
     mu, nu = 1e-3, 2.0
     done = evaluations = 0
     for _ in range(iterations):
-        h = np.matmul(jac.transpose(0, 2, 1), jac)  # J^T J per frame (batched BLAS: 15x np.einsum's time here)
-        g = np.einsum("fmi,fm->fi", jac, r)
         acc = _accel(x) * smooth
         g_s = np.zeros_like(x)  # D^T (S^2 D x)
         g_s[:-2] += acc
@@ -150,12 +156,12 @@ def _solve_window(
                 continue
             x_new = x + step.reshape(n, dim)
             evaluations += 1
-            r_new, jac_new = linearize(x_new, frames)
-            c_new = total(x_new, float(np.sum(r_new**2)))
+            data_new, h_new, g_new = linearize(x_new, frames)
+            c_new = total(x_new, float(np.sum(data_new)))
             # predicted decrease of the quadratic model |r + J dx|^2 + |S D (x + dx)|^2: -g.dx + mu dx.diag.dx
             predicted = float(-grad @ step + mu * np.sum(diag_h * step**2))
             if np.isfinite(c_new) and c_new < cost:
-                x, r, jac = x_new, r_new, jac_new
+                x, h, g = x_new, h_new, g_new
                 rel = (cost - c_new) / max(cost, 1e-12)
                 rho = (cost - c_new) / max(predicted, 1e-300)
                 cost = c_new

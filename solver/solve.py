@@ -104,11 +104,17 @@ class Solves:
         early once ``cancel`` (a `threading.Event`) is set."""
         return sum(f.prepare(cancel) for f in vars(self).values() if isinstance(f, StoredFunction))
 
-    def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
-        """Per-frame residuals without the pull block ``[m]`` and their Jacobian ``[m, dim]`` (`Objective.jacobian`)."""
+    def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any, Any]:
+        """A frame's linearisation without the pull block, as normal-equation pieces (`solver.sequence`): the summed
+        squared residuals ``[]``, ``J^T J [dim, dim]`` and ``J^T r [dim]`` (`Objective.jacobian`; the rows after
+        `Objective.dense_rows` depend on one unknown each, so their share of ``J^T J`` is a diagonal). Formed here
+        rather than in numpy: a tenth of the data to move, and XLA's batched product."""
         args = (FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
-        dim = self.obj.dim
-        return self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
+        dim, dense = self.obj.dim, self.obj.dense_rows
+        r, jac = self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
+        rows, single = jac[:dense], jac[dense:]
+        normal = rows.T @ rows + jnp.diag(jnp.sum(single * single, axis=0))
+        return jnp.sum(r * r), normal, jac.T @ r
 
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)

@@ -33,8 +33,8 @@ def test_linear_problem_matches_the_dense_least_squares_solution() -> None:
     b = rng.normal(size=(n, m))
     weights = rng.uniform(0.5, 3.0, dim)
 
-    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames]
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return sequence.normal_equations(np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames])
 
     x, info = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
     # the same problem stacked densely: block-diagonal data rows and the second-difference rows
@@ -54,8 +54,8 @@ def test_windows_of_a_long_sequence_agree_with_one_solve(monkeypatch: pytest.Mon
     a = rng.normal(size=(n, m, dim))
     b = np.cumsum(rng.normal(size=(n, m)), axis=0)
 
-    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames]
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return sequence.normal_equations(np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames])
 
     weights = np.full(dim, 2.0)
     whole, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
@@ -75,13 +75,13 @@ def test_nonlinear_problem_reaches_scipy_least_squares_minimum() -> None:
     def residual(x: np.ndarray) -> np.ndarray:  # [n, 3] per frame: a smooth nonlinear map of x_t
         return np.stack([np.sin(x[:, 0]) + x[:, 1] - target[:, 0], x[:, 0] * x[:, 1] - target[:, 1], 0.3 * x[:, 0]], 1)
 
-    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert frames.size == n  # one window
         jac = np.zeros((n, 3, dim))
         jac[:, 0, 0], jac[:, 0, 1] = np.cos(x[:, 0]), 1.0
         jac[:, 1, 0], jac[:, 1, 1] = x[:, 1], x[:, 0]
         jac[:, 2, 0] = 0.3
-        return residual(x), jac
+        return sequence.normal_equations(residual(x), jac)
 
     x0 = np.full((n, dim), 0.3)
     x, _ = sequence.solve_sequence(linearize, x0, weights, iterations=100, tol=1e-14)
