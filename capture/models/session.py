@@ -27,6 +27,7 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -101,13 +102,13 @@ class Session:
             if not path.is_file():
                 raise CaptureError(f"model file not found: {path}")
             data, load = path.read_bytes(), str(path)  # a path lets onnxruntime find external weight files
-        looks_onnx, fixed = _read_onnx(data)
-        if not looks_onnx:
+        if not _looks_like_model_proto(data):
             raise CaptureError(f"not an ONNX model: {self.source} (pass an .onnx file, 'markers' or a model name)")
         cores = int(threads) if threads else default_threads()
-        fixed = fixed if calls_in_flight else None  # a caller that makes one call at a time keeps every thread on it
-        self.in_flight = (cores if threads else cores + 1) if fixed else 1
         try:
+            # a caller that makes one call at a time keeps every thread on it: no need to know the batch
+            fixed = _fixed_batch(ort, load) if calls_in_flight else None
+            self.in_flight = (cores if threads else cores + 1) if fixed else 1
             options = session_options(1 if fixed else cores)
             self._session = ort.InferenceSession(load, options, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own pybind exception types
@@ -167,26 +168,19 @@ class Session:
         return [np.concatenate([p[j] for p in parts]) for j in range(len(self.outputs))]
 
 
-def _read_onnx(data: bytes) -> tuple[bool, int | None]:
-    """Whether ``data`` looks like a serialised ModelProto, and the fixed batch size (first axis) of its first
-    input (None when dynamic or unknown).
+def _looks_like_model_proto(data: bytes) -> bool:
+    """Whether ``data`` starts like a serialised ModelProto: a protobuf field key of fields 1-20 with wire type 0 or
+    2 (a video, an image or a text file does not); onnxruntime's parser then decides."""
+    return len(data) >= 2 and data[0] in {(f << 3) | w for f in range(1, 21) for w in (0, 2)}
 
-    Cheap checks: it starts with a protobuf field key of ModelProto (fields 1-20, wire type 0 or 2) and parses with
-    the `onnx` package when that is installed."""
-    if len(data) < 2 or data[0] not in {(f << 3) | w for f in range(1, 21) for w in (0, 2)}:
-        return False, None
-    try:
-        import onnx
-    except ImportError:  # pragma: no cover - onnx is a dependency, but onnxruntime alone suffices
-        return True, None
-    try:
-        graph = onnx.load_model_from_string(data).graph
-    except Exception:  # protobuf DecodeError and friends
-        return False, None
-    if not (len(graph.node) > 0 or len(graph.output) > 0):
-        return False, None
-    weights = {t.name for t in graph.initializer}
-    inputs = [i for i in graph.input if i.name not in weights]
-    dims = inputs[0].type.tensor_type.shape.dim if inputs else []
-    fixed = dims[0].dim_value if dims and dims[0].HasField("dim_value") and dims[0].dim_value > 0 else None
-    return True, fixed
+
+def _fixed_batch(ort: Any, load: str | bytes) -> int | None:
+    """The fixed batch size (first axis) of the model's first input, None when dynamic: read from a session
+    without graph optimisation (about 10 ms for YOLO11n; parsing the model with the `onnx` package instead cost
+    0.6 s in a new process, its import alone)."""
+    probe = ort.SessionOptions()
+    probe.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    probe.intra_op_num_threads = 1
+    shape = ort.InferenceSession(load, probe, providers=["CPUExecutionProvider"]).get_inputs()[0].shape
+    first = shape[0] if shape else None
+    return first if isinstance(first, int) and first > 0 else None
