@@ -15,6 +15,7 @@ Settings (CPU execution provider):
   decodes and post-processes. One 640x640 frame on two threads leaves much of the second core idle. Measured
   (YOLO11n-pose 640, 2 cores, `monocap detect`'s loop with decoding and tracking, ms per frame): 2 threads one
   call at a time 66; 1 thread each with 2 / 3 / 4 calls in flight 59 / 56 / 58; 2 threads each with 2 in flight 61.
+  The batch is read from a session without graph optimisation (`_fixed_batch`) before the real one is made.
 - no spinning of idle pool threads (``session.intra_op.allow_spinning = 0``): between inference calls the caller
   decodes video and tracks people on the same cores; spinning workers would steal that time for a gain of
   microseconds per call. Measured (YOLO11n-pose 640, 2 threads, busy 2-core machine): 98 ms of CPU per frame
@@ -181,6 +182,6 @@ def _fixed_batch(ort: Any, load: str | bytes) -> int | None:
     probe = ort.SessionOptions()
     probe.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     probe.intra_op_num_threads = 1
-    shape = ort.InferenceSession(load, probe, providers=["CPUExecutionProvider"]).get_inputs()[0].shape
-    first = shape[0] if shape else None
+    inputs = ort.InferenceSession(load, probe, providers=["CPUExecutionProvider"]).get_inputs()
+    first = inputs[0].shape[0] if inputs and inputs[0].shape else None
     return first if isinstance(first, int) and first > 0 else None
