@@ -37,6 +37,13 @@ class _State(eqx.Module):
     gradient: Any  # J^T r [dim]
 
 
+def structured_normal(jac: Any, dense_rows: int) -> Any:
+    """``J^T J [dim, dim]`` of ``J [m, dim]`` whose rows from ``dense_rows`` on each depend on one unknown: the dense
+    rows' product plus the diagonal of the rest."""
+    dense, single = jac[:dense_rows], jac[dense_rows:]
+    return dense.T @ dense + jnp.diag(jnp.sum(single * single, axis=0))
+
+
 class NormalEquationsDescent(optx.AbstractDescent):
     """Damped Gauss-Newton steps for residual vectors whose rows from ``dense_rows`` on each depend on one unknown.
 
@@ -54,9 +61,7 @@ class NormalEquationsDescent(optx.AbstractDescent):
     def query(self, y: Any, f_info: optx.FunctionInfo.ResidualJac, state: _State) -> _State:
         del state, y
         jac = f_info.jac.as_matrix()  # [m, dim]
-        dense, single = jac[: self.dense_rows], jac[self.dense_rows :]
-        normal = dense.T @ dense + jnp.diag(jnp.sum(single * single, axis=0))
-        return _State(normal, jac.T @ f_info.residual)
+        return _State(structured_normal(jac, self.dense_rows), jac.T @ f_info.residual)
 
     def step(self, step_size: Any, state: _State) -> tuple[Any, optx.RESULTS]:
         # as optimistix.DampedNewtonDescent: lambda = 1 / step_size, the largest float for a vanishing step size

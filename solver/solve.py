@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .cache import StoredFunction
-from .descent import LevenbergMarquardt
+from .descent import LevenbergMarquardt, structured_normal
 from .objective import CameraArrays, FrameData, Objective
 
 REFINE_BATCH = 128
@@ -106,15 +106,13 @@ class Solves:
 
     def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any, Any]:
         """A frame's linearisation without the pull block, as normal-equation pieces (`solver.sequence`): the summed
-        squared residuals ``[]``, ``J^T J [dim, dim]`` and ``J^T r [dim]`` (`Objective.jacobian`; the rows after
-        `Objective.dense_rows` depend on one unknown each, so their share of ``J^T J`` is a diagonal). Formed here
-        rather than in numpy: a tenth of the data to move, and XLA's batched product."""
+        squared residuals ``[]``, ``J^T J [dim, dim]`` (`descent.structured_normal`) and ``J^T r [dim]``
+        (`Objective.jacobian`). Formed here rather than in numpy: a tenth of the data to move, and XLA's batched
+        product."""
         args = (FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
         dim, dense = self.obj.dim, self.obj.dense_rows
         r, jac = self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
-        rows, single = jac[:dense], jac[dense:]
-        normal = rows.T @ rows + jnp.diag(jnp.sum(single * single, axis=0))
-        return jnp.sum(r * r), normal, jac.T @ r
+        return jnp.sum(r * r), structured_normal(jac, dense), jac.T @ r
 
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
