@@ -65,12 +65,17 @@ def exported_dir() -> Path:
 
 
 def enable_compilation_cache() -> None:
-    """Point JAX at the persistent cache (once per process; a read-only home just disables it)."""
+    """Point JAX at the persistent cache (once per process; a read-only home just disables it), and ask it for the
+    solver's CPU devices (`solver.devices.configure`: before JAX's first computation, which is why it is here, in
+    what every fit and `solver.warm_up` call first)."""
     global _done
     if _done:
         return
     import jax
 
+    from . import devices
+
+    devices.configure()
     path = cache_dir()
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -137,10 +142,17 @@ class StoredFunction:
     runs as plain `jax.jit`.
     """
 
-    def __init__(self, fn: Callable[..., Any], key: str):
-        """``fn``: a `jax.jit` function; ``key``: what else shapes its program (skeleton, config, name)."""
+    def __init__(self, fn: Callable[..., Any], key: str, split: tuple[bool, ...] | None = None):
+        """``fn``: a `jax.jit` function; ``key``: what else shapes its program (skeleton, config, name).
+
+        ``split``: per positional argument, whether its arrays are split along their first axis over the solver's
+        devices (`solver.devices.mesh`; the others go whole to every device). ``fn`` is then the program of one
+        device's share (first axes divided by the device count), run on every device at once (`jax.shard_map`),
+        and every output is joined along its first axis; the stored program is that of the share. With one device,
+        or first axes the count does not divide, ``fn`` runs on the whole arguments."""
         self._fn = fn
         self._key = key
+        self._split = split
         self._calls: dict[tuple, Callable[..., Any]] = {}
         self.stored: list[Path] = []  # the files this function's programs were loaded from or written to
         self.unexported: list[tuple] = []  # signatures that could not be exported (they run as plain jit)
@@ -151,12 +163,61 @@ class StoredFunction:
 
         leaves, tree = jax.tree.flatten(args)
         leaves = [jnp.asarray(leaf) for leaf in leaves]
-        signature = (str(tree), tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves))
+        flags = self._leaf_flags(args)
+        shapes = tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves)
+        signature = (str(tree), shapes, flags, self._devices_for(flags, shapes))
         call = self._calls.get(signature)
         if call is None:
-            call = self._calls[signature] = self._program(signature, leaves, tree)
+            call = self._calls[signature] = self._program(signature, tree)
             self._remember(signature)
         return call(*leaves)
+
+    def _leaf_flags(self, args: tuple) -> tuple[bool, ...]:
+        """Per leaf of ``args``: split over the devices or not."""
+        import jax
+
+        if self._split is None:
+            return tuple(False for _ in jax.tree.leaves(args))
+        return tuple(
+            flag for arg, split in zip(args, self._split, strict=True) for flag in [split] * len(jax.tree.leaves(arg))
+        )
+
+    def _devices_for(self, flags: tuple[bool, ...], shapes: tuple) -> int:
+        """How many devices a call with leaves of these shapes splits over (1: unsplit)."""
+        from . import devices
+
+        n = devices.count() if any(flags) else 1
+        divides = all((not f) or (len(s) > 0 and s[0] % n == 0) for f, (s, _) in zip(flags, shapes, strict=True))
+        return n if n > 1 and divides else 1
+
+    @staticmethod
+    def _run(program: Callable[..., Any], signature: tuple) -> Any:
+        """``program`` (one device's share of a call with ``signature``) jitted, over the signature's devices."""
+        _, _, flags, n = signature
+        if n == 1:
+            return jit(program)
+        import jax
+        from jax.sharding import PartitionSpec
+
+        from . import devices
+
+        specs = tuple(PartitionSpec(devices.AXIS) if f else PartitionSpec() for f in flags)
+        return jit(
+            jax.shard_map(
+                program, mesh=devices.mesh(), in_specs=specs, out_specs=PartitionSpec(devices.AXIS), check_vma=False
+            )
+        )
+
+    @staticmethod
+    def _share(signature: tuple) -> list[Any]:
+        """The abstract arguments of one device's share of a call with ``signature``."""
+        import jax
+
+        _, shapes, flags, n = signature
+        return [
+            jax.ShapeDtypeStruct((shape[0] // n, *shape[1:]) if f else shape, dtype)
+            for f, (shape, dtype) in zip(flags, shapes, strict=True)
+        ]
 
     def prepare(self, cancel: Any = None) -> int:
         """Load and compile, ahead of any call, the stored program of every signature this function was called with
@@ -165,6 +226,7 @@ class StoredFunction:
         call as usual."""
         import ast
 
+        import jax
         from jax import export
 
         ready = 0
@@ -179,9 +241,12 @@ class StoredFunction:
                 continue
             path = self.path_for(signature)
             try:
+                if signature[3] != self._devices_for(signature[2], signature[1]):
+                    continue  # stored for another device count
                 exported = export.deserialize(bytearray(path.read_bytes()))
-                program = jit(exported.call)
-                compiled = program.lower(*exported.in_avals).compile()
+                program = self._run(exported.call, signature)
+                whole = [jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in signature[1]]
+                compiled = program.lower(*whole).compile()
             except Exception:  # absent, corrupt, incompatible: the first call deals with it
                 continue
             self._calls[signature] = _Prepared(compiled, program)
@@ -220,13 +285,14 @@ class StoredFunction:
         digest = hashlib.sha256(f"{code_fingerprint()}|{self._key}|{signature}".encode()).hexdigest()
         return exported_dir() / f"{digest[:40]}.jaxexport"
 
-    def _program(self, signature: tuple, leaves: list[Any], tree: Any) -> Callable[..., Any]:
+    def _program(self, signature: tuple, tree: Any) -> Callable[..., Any]:
+        """The stored program for ``signature`` (traced, exported and stored first when absent), ready to call."""
         import jax
         from jax import export
 
         path = self.path_for(signature)
         try:
-            program = jit(export.deserialize(bytearray(path.read_bytes())).call)
+            program = self._run(export.deserialize(bytearray(path.read_bytes())).call, signature)
             self.stored.append(path)
             _touch(path)
             return program
@@ -237,19 +303,20 @@ class StoredFunction:
             return self._fn(*jax.tree.unflatten(tree, flat_args))
 
         try:
-            exported = export.export(jax.jit(flat))(*[jax.ShapeDtypeStruct(a.shape, a.dtype) for a in leaves])
+            exported = export.export(jax.jit(flat))(*self._share(signature))
         except Exception:  # not exportable: run it as plain jit
             self.unexported.append(signature)
-            return jit(flat)
+            return self._run(flat, signature)
         if _write_atomically(path, exported.serialize()):
             self.stored.append(path)
             _prune(path.parent, keep=path)
-        return jit(exported.call)
+        return self._run(exported.call, signature)
 
 
 class _Prepared:
     """A program compiled ahead (`StoredFunction.prepare`), with its jitted form for arguments the compiled one
-    refuses (it raises TypeError for types other than those it was compiled for; weak types it accepts)."""
+    refuses (it raises TypeError for types other than those it was compiled for, weak types it accepts, and
+    ValueError for arrays placed other than it expects)."""
 
     def __init__(self, compiled: Any, program: Callable[..., Any]):
         self._compiled = compiled
@@ -259,7 +326,7 @@ class _Prepared:
         if self._compiled is not None:
             try:
                 return self._compiled(*leaves)
-            except TypeError:
+            except (TypeError, ValueError):
                 self._compiled = None
         return self._program(*leaves)
 

@@ -68,12 +68,33 @@ class NormalEquationsDescent(optx.AbstractDescent):
         pred = step_size > jnp.finfo(step_size.dtype).eps
         lam = jnp.where(pred, 1.0 / jnp.where(pred, step_size, 1.0), jnp.finfo(step_size.dtype).max)
         n = state.gradient.shape[0]
-        factor = jax.scipy.linalg.cho_factor(state.normal + lam * jnp.eye(n, dtype=state.normal.dtype), lower=True)
-        dx = -jax.scipy.linalg.cho_solve(factor, state.gradient)
+        dx = -spd_solve(state.normal + lam * jnp.eye(n, dtype=state.normal.dtype), state.gradient)
         ok = jnp.all(jnp.isfinite(dx))
         return jnp.where(ok, dx, 0.0), optx.RESULTS.where(
             ok, optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
         )
+
+
+def _spd_solve_one(a: Any, b: Any) -> Any:
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a, lower=True), b)
+
+
+@jax.custom_batching.custom_vmap
+def spd_solve(a: Any, b: Any) -> Any:
+    """``a^-1 b`` for a symmetric positive definite ``a [n, n]`` and ``b [n]``, by Cholesky. Batched (under
+    `jax.vmap`) on CPU it factorises one matrix after another (`jax.lax.map`) instead of calling LAPACK's batched
+    kernel, which spreads the batch over XLA's thread pool and deadlocks when two devices run it at once (see
+    `solver.devices`); elsewhere it is the plain batched solve."""
+    return _spd_solve_one(a, b)
+
+
+@spd_solve.def_vmap
+def _spd_solve_vmap(axis_size: int, in_batched: Any, a: Any, b: Any) -> tuple[Any, bool]:
+    a = a if in_batched[0] else jnp.broadcast_to(a, (axis_size, *a.shape))
+    b = b if in_batched[1] else jnp.broadcast_to(b, (axis_size, *b.shape))
+    if jax.default_backend() == "cpu":
+        return jax.lax.map(lambda ab: _spd_solve_one(*ab), (a, b)), True
+    return jax.vmap(_spd_solve_one)(a, b), True
 
 
 class DampedTrustRegion(optx.ClassicalTrustRegion):

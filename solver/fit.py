@@ -29,6 +29,7 @@ import bvh
 from bvh.rotations import axis_angle_to_matrix
 from capture import Camera, JointMap, Track2D
 
+from . import devices
 from .config import FitConfig
 from .diagnostics import FitDiagnostics
 from .errors import SolverError
@@ -496,16 +497,20 @@ def _fit(
     vel = np.full(dim, np.sqrt(config.velocity_weight * gain), dtype=np.float32)
     passes = [(0, 1), (-1, -1)] if config.bidirectional and keys.size > 1 else [(0, 1)]
     reported = [0, 0]  # frames tracked, frames reported
+    lanes = devices.count()  # legs tracked side by side, one per device
 
-    def run(order: np.ndarray, x_start: np.ndarray, r_start: np.ndarray, x_out: np.ndarray, r_out: np.ndarray) -> None:
-        carry = (jnp.asarray(x_start, jnp.float32), jnp.asarray(x_start, jnp.float32), jnp.asarray(r_start))
-        carry = tuple(jnp.asarray(c, jnp.float32) for c in carry)
+    def run(group: list[tuple[np.ndarray, int, np.ndarray, np.ndarray]]) -> None:
+        """Track up to ``lanes`` legs at once: (frame order, keyframe index, x out, R out) each."""
+        group = group + [(np.zeros(0, int), group[0][1], group[0][2], group[0][3])] * (lanes - len(group))
+        starts = [(x_keys[k], x_keys[k], r_keys[k]) for _, k, _, _ in group]
+        carry = tuple(jnp.asarray(np.stack(c), jnp.float32) for c in zip(*starts, strict=True))
         chunk = config.chunk
-        for s in range(0, order.size, chunk):
-            idx = order[s : s + chunk]
-            pad = chunk - idx.size
-            sel = np.concatenate([idx, np.full(pad, idx[-1])])
-            active = np.concatenate([np.ones(idx.size, bool), np.zeros(pad, bool)])
+        for s in range(0, max(order.size for order, _, _, _ in group), chunk):
+            sel, active = np.zeros((lanes, chunk), int), np.zeros((lanes, chunk), bool)
+            for p, (order, _, _, _) in enumerate(group):
+                idx = order[s : s + chunk]
+                if idx.size:
+                    sel[p], active[p, : idx.size] = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])]), True
             carry, (xc, rc, _, _) = solves.track(
                 carry,
                 jnp.asarray(xy[sel], jnp.float32),
@@ -514,9 +519,11 @@ def _fit(
                 cam,
                 jnp.asarray(vel),
             )
-            x_out[idx] = np.asarray(xc)[: idx.size]
-            r_out[idx] = np.asarray(rc)[: idx.size]
-            reported[0] += idx.size
+            xc, rc = np.asarray(xc), np.asarray(rc)
+            for p, (order, _, x_out, r_out) in enumerate(group):
+                idx = order[s : s + chunk]
+                x_out[idx], r_out[idx] = xc[p, : idx.size], rc[p, : idx.size]
+                reported[0] += idx.size
             if progress:
                 due = reported[0] // len(passes) - reported[1]
                 reported[1] += due
@@ -528,15 +535,19 @@ def _fit(
     x_all, r_all = x_ind.copy(), r_ind.copy()
     best = cost_ind
     if config.tracking:
+        outputs, legs = [], []
         for key_i, direction in passes:
             k = int(keys[key_i])
             x_p, r_p = np.zeros((n_frames, dim)), np.zeros((n_frames, 3, 3))
+            outputs.append((x_p, r_p))
             first, second = np.arange(k, n_frames), np.arange(k - 1, -1, -1)
             if direction < 0:
                 first, second = np.arange(k, -1, -1), np.arange(k + 1, n_frames)
-            run(first, x_keys[key_i], r_keys[key_i], x_p, r_p)
-            if second.size:  # the other way from the same keyframe
-                run(second, x_keys[key_i], r_keys[key_i], x_p, r_p)
+            legs += [(first, key_i, x_p, r_p), (second, key_i, x_p, r_p)]  # the second: the other way from the key
+        legs = sorted((leg for leg in legs if leg[0].size), key=lambda leg: -leg[0].size)  # long ones side by side
+        for g in range(0, len(legs), lanes):
+            run(legs[g : g + lanes])
+        for x_p, r_p in outputs:
             x_p[:, 3:6] = 0.0
             c_p = cost(x_p, r_p)
             take = c_p < best

@@ -90,14 +90,18 @@ class Solves:
         self.obj = obj
         cfg = obj.config
 
-        def stored(name: str, fn: Any) -> StoredFunction:
-            return StoredFunction(jax.jit(fn), f"{key}:{name}")
+        def stored(name: str, fn: Any, split: tuple[bool, ...]) -> StoredFunction:
+            return StoredFunction(jax.jit(fn), f"{key}:{name}", split)
 
-        self.track = stored("track", partial(self._track, steps=cfg.tracking_steps))
-        self.refine = stored("refine", partial(self._refine, steps=cfg.refine_steps))
-        self.independent = stored("independent", partial(self._independent, steps=cfg.init_steps // 2))
-        self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)))
-        self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)))
+        frames, whole = True, False  # arguments split over the devices (`solver.devices`) or given whole to each
+        per_frame = (frames, frames, frames, frames, whole)
+        self.track = stored("track", partial(self._track_passes, steps=cfg.tracking_steps), (*per_frame, whole))
+        self.refine = stored("refine", partial(self._refine, steps=cfg.refine_steps), (*per_frame, whole))
+        self.independent = stored(
+            "independent", partial(self._independent, steps=cfg.init_steps // 2), per_frame + (frames, whole)
+        )
+        self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)), per_frame)
+        self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)), per_frame)
 
     def prepare(self, cancel: Any = None) -> int:
         """Load and compile ahead every program these functions ran with before (`StoredFunction.prepare`); stops
@@ -117,8 +121,18 @@ class Solves:
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
 
+    def _track_passes(
+        self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int
+    ) -> Any:
+        """`_track` of one tracking pass per device: every array argument and output with a leading axis of
+        passes (one here, one device's share; `Solves.track` is called with as many passes as `devices.count`)."""
+        out = self._track(jax.tree.map(lambda a: a[0], carry), xy[0], w[0], active[0], cam, vel_w, steps=steps)
+        return jax.tree.map(lambda a: a[None], out)
+
     def _track(self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int) -> Any:
-        """Track a chunk of frames: ``xy [chunk, n, 2]``, ``w [chunk, n]``, ``active [chunk]`` (padding False).
+        """Track a chunk of frames: ``xy [chunk, n, 2]``, ``w [chunk, n]``, ``active [chunk]`` (padding False: its
+        solve is discarded and the carry kept; skipping it with a `jax.lax.cond` made every call slower: 13 -> 18-27
+        ms, with more CPU time than wall time).
 
         carry: ``(x_prev [dim], x_prev2 [dim], anchor [3, 3])`` where ``x`` holds the root increment of that frame.
         Returns the new carry and per frame ``(x [dim], R_world_root [3, 3], ok, steps)``.

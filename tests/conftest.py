@@ -8,7 +8,12 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+# the CPU as two devices, as `solver.devices` sets it up on a machine with two or more cores (CI has two), so the
+# tests run the programs a user's fit runs, split over both; set before any test starts JAX's backend
+os.environ.setdefault("MONOCAP_CPU_DEVICES", "2")
+import jax
+
+jax.config.update("jax_num_cpu_devices", int(os.environ["MONOCAP_CPU_DEVICES"]))
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
