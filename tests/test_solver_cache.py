@@ -218,3 +218,38 @@ def test_options_an_xla_refuses_are_dropped(monkeypatch) -> None:
         np.testing.assert_allclose(np.asarray(cache.jit(lambda v: v * 2.0)(jnp.arange(3.0))), [0.0, 2.0, 4.0])
     finally:
         cache.compiler_options.cache_clear()
+
+
+def _make_split(traces: list[int]) -> StoredFunction:
+    """Per-lane ``x [lanes, 3]`` split over the devices, ``scale [3]`` given whole to each."""
+
+    def fn(x: jax.Array, scale: jax.Array) -> tuple[jax.Array, jax.Array]:
+        traces.append(x.shape[0])  # the lanes one program sees (while tracing)
+        return x * scale, jnp.sum(x, axis=1)
+
+    return StoredFunction(jax.jit(fn), "split", split=(True, False))
+
+
+def test_split_function_runs_a_share_per_device_and_stores_the_share(cache) -> None:
+    """Split over the two test devices, each program sees half of the lanes (its share is what is stored, and what
+    a new instance prepares ahead); lanes the count does not divide run unsplit; the results are the function's."""
+    from jax import export
+
+    traces: list[int] = []
+    fn = _make_split(traces)
+    scale = jnp.asarray([1.0, -2.0, 0.5], jnp.float32)
+    rng = np.random.default_rng(1)
+    even, odd = (jnp.asarray(rng.normal(size=(n, 3)), jnp.float32) for n in (6, 5))
+    for x in (even, odd):
+        out, total = fn(x, scale)
+        np.testing.assert_allclose(np.asarray(out), np.asarray(x) * np.asarray(scale), rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(total), np.asarray(x).sum(axis=1), rtol=1e-5)
+    assert traces == [3, 5]  # 6 lanes: 3 per device; 5 lanes: all on one
+    assert [sig[3] for sig in fn.signatures] == [2, 1]
+    assert len(fn(even, scale)[0].sharding.device_set) == 2
+    shares = sorted(export.deserialize(bytearray(p.read_bytes())).in_avals[0].shape for p in fn.stored)
+    assert shares == [(3, 3), (5, 3)]
+    again = _make_split(traces)
+    assert again.prepare() == 2  # compiled ahead, split as before
+    np.testing.assert_array_equal(np.asarray(again(even, scale)[0]), np.asarray(fn(even, scale)[0]))
+    assert traces == [3, 5]
