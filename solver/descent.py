@@ -9,8 +9,8 @@ size adapted and steps accepted by optimistix's `ClassicalTrustRegion`, Cauchy t
   step and multiplies it out in full, while most of a frame's residual rows (the pose prior and the pull toward a
   target) depend on a single unknown each, so their share of ``J^T J`` is a diagonal; it forms ``J^T J`` once per
   accepted point from the dense rows and the diagonal of the rest and solves each damped system by Cholesky
-  (positive definite for any ``lambda > 0``): on a frame (48 unknowns, 171 residuals of which 81 are dense) a step
-  costs about 1.5x less;
+  (`spd_solve`; positive definite for any ``lambda > 0``): on a frame (48 unknowns, 171 residuals of which 81 are
+  dense) a step costs about 1.5x less;
 - the Jacobian (`LevenbergMarquardt`): optimistix's Gauss-Newton linearises the residual function at every trial
   point (``jax.linearize``) and pushes the trial step through the linearisation for the trust region's predicted
   reduction; here the residuals are evaluated at the trial point and the Jacobian, in closed form

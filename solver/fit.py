@@ -7,10 +7,11 @@ in the image, facing tried in eight directions, the neutral pose of the prior) a
 focal search sampled: once, from the facing it found there); solve every frame independently from the interpolated
 keyframes; track frame to frame from the first keyframe and, backward, from the last one (warm start from a
 constant-velocity prediction: the momentum carries each limb through the moments where its forward/backward depth
-ambiguity is undecided, and the limits forbid the mirrored knee or elbow), keeping per frame the best of the three;
-solve the whole sequence at once with an acceleration penalty (`solver.sequence`); put the result in a Y-up world
-with the floor at y = 0 (from the camera's extrinsics when given, else from the body's mean up direction and the
-lowest foot points); write channels in each joint's own Euler order.
+ambiguity is undecided, and the limits forbid the mirrored knee or elbow; the two passes side by side, one per CPU
+device, `solver.devices`), keeping per frame the best of the three; solve the whole sequence at once with an
+acceleration penalty (`solver.sequence`); put the result in a Y-up world with the floor at y = 0 (from the camera's
+extrinsics when given, else from the body's mean up direction and the lowest foot points); write channels in each
+joint's own Euler order.
 
 World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
 """
@@ -45,7 +46,8 @@ KEY_BATCH = 16  # = focal.SAMPLES; KEY_BATCH * solve.STARTS = solve.REFINE_BATCH
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
 # One fit at a time per process: two threads running the compiled solves at once were seen to hang on CPU (both
-# waiting inside XLA, on this 2-core machine), so concurrent callers wait for each other instead.
+# waiting inside XLA, on this 2-core machine; most likely jaxlib's batched Cholesky, which deadlocked two devices the
+# same way, see `solver.devices`), and a fit keeps both cores busy anyway; concurrent callers wait for each other.
 _FIT_LOCK = threading.RLock()
 
 

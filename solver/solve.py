@@ -15,6 +15,9 @@ the batched solves, `STARTS` starts), so each skeleton compiles once; the persis
 (`solver.cache`) makes a second process skip compilation. `REFINE_BATCH` is a compromise: per frame, a batch of 256
 costs about 8% less than one of 128 (vmapped loops run until the slowest frame of the batch is done either way), but
 a clip shorter than a batch pays for the padding: 128 costs a 100-frame clip half of what 256 does.
+
+On a machine with two or more cores the batched solves give each of two CPU devices half of their frames, and the
+tracking runs two passes at once, one per device (`solver.devices`; the programs stored are one device's share).
 """
 
 from __future__ import annotations
