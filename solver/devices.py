@@ -11,8 +11,9 @@ the last) side by side. Measured on this 2-core machine, same process: a 128-fra
 
 One hazard decides how the solves factorise their normal equations on CPU (`solver.descent.spd_solve`): jaxlib
 0.10's batched LAPACK Cholesky hands its matrices to the intra-op thread pool and waits for them on a pool thread,
-so two devices running it at once hold both threads of a 2-core pool and wait forever (seen here as a hang; the
-same happened before with two Python threads running solves at once). The solves therefore factorise one matrix
+so two devices running it at once hold both threads of a 2-core pool and wait forever (seen here as a hang, with
+both pool threads inside the kernel's wait; most likely also why two Python threads running solves at once hung
+before, see `solver.fit`). The solves therefore factorise one matrix
 at a time on CPU (no batch to spread), which costs the single-device batched solve nothing measurable (120-144 ms
 against 125).
 
