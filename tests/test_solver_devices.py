@@ -167,16 +167,6 @@ def test_batched_spd_solve_on_two_devices_finishes_and_solves() -> None:
     """Batched `descent.spd_solve` on two devices at once (in a new process, where the device count can be set):
     it finishes (jaxlib's batched Cholesky hung here, each device's kernel waiting on the other's pool thread) and
     solves the systems (against numpy in float64)."""
-    done = subprocess.run(
-        [sys.executable, "-c", SPD_SCRIPT], capture_output=True, text=True, timeout=120, env=_env_without_jax_devices()
-    )
+    done = subprocess.run([sys.executable, "-c", SPD_SCRIPT], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert float(done.stdout.strip().splitlines()[-1]) < 1e-3
-
-
-def _env_without_jax_devices() -> dict[str, str]:
-    import os
-
-    env = {k: v for k, v in os.environ.items() if k not in ("JAX_NUM_CPU_DEVICES",)}
-    env["PYTHONPATH"] = os.pathsep.join([str(p) for p in sys.path if p])
-    return env
