@@ -558,16 +558,17 @@ def _fit(
         progress(n_frames - reported[1])
     timings["tracking"] = time.perf_counter() - t1
 
-    # --- limb depth-flip proposals: each limb's first bone mirrored in depth, kept where the frame's cost drops ---
+    # --- limb depth-flip proposals: each limb bone mirrored in depth, kept where the frame's cost drops ---
     flipped = np.zeros(n_frames, dtype=bool)
     if config.flip_proposals:
         t1 = time.perf_counter()
         from .flips import apply_flips
+        from .solve import REFINE_BATCH
 
         def solve_from(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, ...]:
             return _independent_frames(solves, x0, anchors, xy[frames], w_track[frames], cam)
 
-        x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from)
+        x_all, r_all, flipped = apply_flips(model, x_all, r_all, best, camera.position, solve_from, batch=REFINE_BATCH)
         timings["flips"] = time.perf_counter() - t1
 
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------

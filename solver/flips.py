@@ -1,14 +1,17 @@
 """Limb depth-flip proposals: the other side of each limb's forward/backward ambiguity, tried frame by frame.
 
-Seen by one camera, an upper arm or a thigh pointing toward the camera and the same bone pointing away by the same
-angle project almost alike (exactly alike under weak perspective): the bone's direction ``u`` and its mirror
-``u' = u - 2 (u . v) v`` about the plane perpendicular to the viewing ray ``v`` through the limb's root. Local
-solvers started on one side stay there. For each limb (the joint the shoulder or hip keypoint sits on) this builds
-the start with that bone turned onto its mirror direction (the rest of the limb carried along), solves the frames
-where the bone points clearly out of the image plane from it, and chooses per frame between it and the current
-solution by a two-state Viterbi pass over time: the per-frame costs (reprojection, priors and limits: the limits are
-what tell the two apart) plus a cost for every switch, so that a limb changes side only for a run of frames that
-pays for it, not frame by frame.
+Seen by one camera, a limb bone pointing toward the camera and the same bone pointing away by the same angle project
+almost alike (exactly alike under weak perspective): the bone's direction ``u`` and its mirror
+``u' = u - 2 (u . v) v`` about the plane perpendicular to the viewing ray ``v`` through the bone's root. Local
+solvers started on one side stay there. For each limb bone (upper arm, forearm, thigh, shank: the joint the
+shoulder, elbow, hip or knee keypoint sits on) this builds the start with that bone turned onto its mirror direction
+(the rest of the limb carried along), solves the frames where the bone points clearly out of the image plane from
+it, and chooses per frame between it and the current solution by a two-state Viterbi pass over time: the per-frame
+costs (reprojection, priors and limits: the limits are what tell the two apart) plus a cost for every switch, so
+that a bone changes side only for a run of frames that pays for it, not frame by frame. The second bones count
+as much as the first: an elbow or knee bent toward the camera instead of away is a flip of its own (on the round
+trip, adding them took the clean mean 31.4 -> 28.4 mm; mirroring whole limbs as well, or a second round, gained
+nothing more).
 
 Conventions: as `solver.objective` (unknowns ``x [frames, dim]`` with a zero root increment, root rotations
 ``[frames, 3, 3]``, world frame of the camera's extrinsics).
@@ -26,11 +29,15 @@ from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
 from .model import BodyModel, world_pose
 
-LIMBS = (
+LIMBS = (  # the limb bones tried, as (root, tip) keypoints
     ("left_shoulder", "left_elbow"),
     ("right_shoulder", "right_elbow"),
     ("left_hip", "left_knee"),
     ("right_hip", "right_knee"),
+    ("left_elbow", "left_wrist"),
+    ("right_elbow", "right_wrist"),
+    ("left_knee", "left_ankle"),
+    ("right_knee", "right_ankle"),
 )
 SWITCH = 3.0  # cost of switching a limb between its two sides from one frame to the next, in medians of the cost
 MIN_DEPTH = 0.3  # frames whose bone is closer than this (|cos| to the viewing ray) to the image plane are not tried
@@ -39,8 +46,9 @@ STRIDE = 3  # the coarse pass solves every STRIDE-th tried frame of each limb (`
 
 @dataclass(frozen=True)
 class FlipStart:
-    """The flip start of one limb. ``x [frames, dim]``; ``depth [frames]``: |cos| of the angle between the bone
-    and the viewing ray (0: the bone lies in the image plane and is its own mirror; 1: it points along the ray)."""
+    """The flip start of one limb bone, named by its root keypoint (``limb``). ``x [frames, dim]``; ``depth
+    [frames]``: |cos| of the angle between the bone and the viewing ray (0: the bone lies in the image plane and is
+    its own mirror; 1: it points along the ray)."""
 
     limb: str
     x: np.ndarray
@@ -60,8 +68,8 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def limb_flip_starts(
     model: BodyModel, x: np.ndarray, r_root: np.ndarray, camera_position: np.ndarray
 ) -> list[FlipStart]:
-    """One start per limb (same root rotations ``r_root``): that limb's first bone mirrored in depth about the
-    viewing ray through its root joint."""
+    """One start per limb bone of `LIMBS` that the model maps and moves (same root rotations ``r_root``): that bone
+    mirrored in depth about the viewing ray through its root joint, the rest of its limb carried along."""
     local, pos, rot = world_pose(model, x, r_root)
     kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     names = list(model.joint_map.as_dict())
@@ -144,6 +152,23 @@ def _near(tried: np.ndarray, flagged: np.ndarray, reach: int) -> np.ndarray:
     return tried[near]
 
 
+def coarse_samples(counts: list[int], batch: int | None = None) -> list[np.ndarray]:
+    """Which of each limb bone's tried frames the coarse pass solves: positions ``[k]`` into each bone's ``counts``
+    tried frames, evenly spread. Every `STRIDE`-th by default; with ``batch`` (the solve's batch size: it pads the
+    last batch anyway) about as many in all, rounded to whole batches (at least one, at most every tried frame) and
+    shared among the bones in proportion to their counts."""
+    if batch is None:
+        return [np.arange(0, n, STRIDE) for n in counts]
+    total = sum(counts)
+    if total == 0:
+        return [np.zeros(0, dtype=np.int64) for _ in counts]
+    want = min(total, max(1, round(total / STRIDE / batch)) * batch)
+    share = np.asarray(counts, dtype=np.float64) * want / total
+    k = np.floor(share).astype(np.int64)
+    k[np.argsort(k - share)[: want - int(k.sum())]] += 1  # largest remainders first
+    return [np.round(np.linspace(0, n - 1, m)).astype(np.int64) for n, m in zip(counts, k, strict=True)]
+
+
 def apply_flips(
     model: BodyModel,
     x: np.ndarray,
@@ -152,6 +177,7 @@ def apply_flips(
     camera_position: np.ndarray,
     solve: Any,
     rounds: int = 1,
+    batch: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame, replace ``x`` by a solved limb-flip proposal where that lowers the cost ``best [frames]``.
 
@@ -159,13 +185,14 @@ def apply_flips(
     ``x0 [len(frames), dim]``. Only frames whose bone points out of the image plane by at least `MIN_DEPTH` are tried
     (in the others both sides are close to one solution: there the flipped side costs what the current one does; on
     the 10-case sweep this keeps the error and costs a third of trying every frame). Coarse to fine: every
-    `STRIDE`-th tried frame of each limb is solved first and the sides chosen over those samples alone (each standing
-    for `STRIDE` frames); only around the samples where that chooses the flipped side are the other tried frames
-    solved, and the sides are then chosen over every solved frame (a tried frame left unsolved keeps its side). A
-    flip that pays for its two switches lasts several frames, so it shows in the samples; where no limb flips
-    (most clips) this solves a `STRIDE`-th of the proposals. Every limb's proposals of a pass are built from the same
-    solution and solved in one batch; they are then taken limb by limb, each only where it beats the cost reached so
-    far. More rounds let two limbs flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
+    `STRIDE`-th tried frame of each limb bone is solved first (with ``batch``, about as many, filling whole batches of
+    the solve: `coarse_samples`) and the sides chosen over those samples alone (each standing for the frames between
+    it and the next); only around the samples where that chooses the flipped side are the other tried frames solved,
+    and the sides are then chosen over every solved frame (a tried frame left unsolved keeps its side). A flip that
+    pays for its two switches lasts several frames, so it shows in the samples; where no limb flips (most clips)
+    this solves a `STRIDE`-th of the proposals. Every bone's proposals of a pass are built from the same solution
+    and solved in one batch; they are then taken bone by bone, each only where it beats the cost reached so far.
+    More rounds let two bones flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
     """
     x, r_root, best = x.copy(), r_root.copy(), best.copy()
     n_frames = x.shape[0]
@@ -178,7 +205,8 @@ def apply_flips(
             break
         props = _Proposals(starts, r_root, solve)
 
-        coarse = [f[::STRIDE] for f in tried]
+        picks = coarse_samples([f.size for f in tried], batch)
+        coarse = [f[p] for f, p in zip(tried, picks, strict=True)]
         props.solve(coarse)
         finer = []
         for n, f in enumerate(tried):
@@ -186,10 +214,11 @@ def apply_flips(
             if c.size == 0:
                 finer.append(c)
                 continue
-            side = choose_sides(STRIDE * best[c], STRIDE * props.cost[n][c], switch)
+            span = f.size / c.size  # tried frames per sample
+            side = choose_sides(span * best[c], span * props.cost[n][c], switch)
             flagged = np.zeros(f.size, dtype=bool)
-            flagged[::STRIDE] = side
-            candidates = _near(f, flagged, STRIDE - 1)
+            flagged[picks[n]] = side
+            candidates = _near(f, flagged, int(np.ceil(span)) - 1)
             finer.append(candidates[~props.solved[n][candidates]])
         props.solve(finer)
 

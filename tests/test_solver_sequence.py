@@ -204,11 +204,12 @@ def test_limb_side_choice_is_the_brute_force_optimum() -> None:
         assert total(choose_sides(keep, flip, switch)) == pytest.approx(best)
 
 
-def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspective() -> None:
-    """A flip start turns the upper arm onto its mirror about the plane perpendicular to the viewing ray: the elbow's
-    offset from the shoulder keeps its component across the ray and changes the sign of the one along it."""
+def test_mirrored_bone_starts_keep_the_projection_of_the_bone_under_weak_perspective() -> None:
+    """A flip start turns one limb bone (here the left upper arm, then the left forearm) onto its mirror about the
+    plane perpendicular to the viewing ray through the bone's root: the tip's offset from the root keeps its
+    component across the ray and changes the sign of the one along it; the root does not move."""
     from bvh.rotations import axis_angle_to_matrix
-    from solver.flips import limb_flip_starts
+    from solver.flips import LIMBS, limb_flip_starts
 
     skeleton = bvh.default_skeleton()
     model = solver.build_model(skeleton, COCO17)
@@ -219,7 +220,7 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspe
     r_root = axis_angle_to_matrix(rng.normal(0, 0.3, (3, 3)))
     camera = np.array([0.5, 1.5, 4.0])
     starts = limb_flip_starts(model, x, r_root, camera)
-    assert len(starts) == 4
+    assert [st.limb for st in starts] == [a for a, _ in LIMBS]  # COCO-17 maps every limb bone
 
     def points(xs: np.ndarray) -> np.ndarray:
         local = np.broadcast_to(np.eye(3), (3, skeleton.num_joints, 3, 3)).copy()
@@ -231,18 +232,23 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_elbow_under_weak_perspe
         return bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
 
     names = list(model.joint_map.as_dict())
-    sh, el = names.index("left_shoulder"), names.index("left_elbow")
-    before, after = points(x), points(starts[0].x)
-    np.testing.assert_allclose(after[:, sh], before[:, sh], atol=1e-9)  # the limb's root does not move
-    v = before[:, sh] - camera
-    v /= np.linalg.norm(v, axis=-1, keepdims=True)
-    u0, u1 = before[:, el] - before[:, sh], after[:, el] - after[:, sh]
-    along0, along1 = np.sum(u0 * v, axis=-1), np.sum(u1 * v, axis=-1)
-    np.testing.assert_allclose(along1, -along0, atol=1e-9)
-    np.testing.assert_allclose(u1 - along1[:, None] * v, u0 - along0[:, None] * v, atol=1e-9)
-    # the reported depth share is |cos| between the bone and the ray
-    np.testing.assert_allclose(starts[0].depth, np.abs(along0) / np.linalg.norm(u0, axis=-1), atol=1e-9)
-    assert starts[0].limb == "left_shoulder"
+    before = points(x)
+    for root, tip in (("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist")):
+        start = next(st for st in starts if st.limb == root)
+        after = points(start.x)
+        a, b = names.index(root), names.index(tip)
+        np.testing.assert_allclose(after[:, a], before[:, a], atol=1e-9)  # the bone's root does not move
+        v = before[:, a] - camera
+        v /= np.linalg.norm(v, axis=-1, keepdims=True)
+        u0, u1 = before[:, b] - before[:, a], after[:, b] - after[:, a]
+        along0, along1 = np.sum(u0 * v, axis=-1), np.sum(u1 * v, axis=-1)
+        np.testing.assert_allclose(along1, -along0, atol=1e-9)
+        np.testing.assert_allclose(u1 - along1[:, None] * v, u0 - along0[:, None] * v, atol=1e-9)
+        # the reported depth share is |cos| between the bone and the ray
+        np.testing.assert_allclose(start.depth, np.abs(along0) / np.linalg.norm(u0, axis=-1), atol=1e-9)
+        # only that bone's joint turns: the other keypoints above it and on the other limbs stay put
+        moved = np.any(np.abs(after - before) > 1e-9, axis=(0, 2))
+        assert not moved[names.index("right_wrist")] and not moved[names.index("left_knee")]
 
 
 def _flip_case(monkeypatch, flip_cost: float):
