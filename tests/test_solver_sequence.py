@@ -251,6 +251,28 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_bone_under_weak_perspec
         assert not moved[names.index("right_wrist")] and not moved[names.index("left_knee")]
 
 
+def test_coarse_samples_fill_whole_batches_shared_in_proportion() -> None:
+    """The coarse pass's samples: every STRIDE-th tried frame without a batch size; with one, about as many rounded to
+    whole batches (or every frame, when there are fewer), shared among the bones in proportion to their tried
+    frames, evenly spread from each bone's first tried frame to its last."""
+    from solver.flips import STRIDE, coarse_samples
+
+    counts = [300, 100, 0, 377]
+    for got, n in zip(coarse_samples(counts), counts, strict=True):
+        np.testing.assert_array_equal(got, np.arange(0, n, STRIDE))
+    picks = coarse_samples(counts, batch=128)
+    total = sum(counts)
+    assert sum(p.size for p in picks) == 128 * round(total / STRIDE / 128) == 256
+    for p, n in zip(picks, counts, strict=True):
+        assert abs(p.size - 256 * n / total) < 1.0
+        if n:
+            assert p[0] == 0 and p[-1] == n - 1 and np.all(np.diff(p) >= 1)
+            gaps = np.diff(p)
+            assert gaps.max() - gaps.min() <= 1  # evenly spread
+    assert [p.size for p in coarse_samples([5, 3], batch=128)] == [5, 3]  # fewer than a batch: every frame
+    assert [p.size for p in coarse_samples([0, 0], batch=128)] == [0, 0]
+
+
 def _flip_case(monkeypatch, flip_cost: float):
     """A 16-frame case for `apply_flips` with a solve that returns each proposal unchanged and costs a left-arm
     flip ``flip_cost`` in frames 3..10 (and more than the current solution, 100, elsewhere)."""
