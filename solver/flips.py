@@ -41,7 +41,10 @@ LIMBS = (  # the limb bones tried, as (root, tip) keypoints
 )
 SWITCH = 3.0  # cost of switching a limb between its two sides from one frame to the next, in medians of the cost
 MIN_DEPTH = 0.3  # frames whose bone is closer than this (|cos| to the viewing ray) to the image plane are not tried
-STRIDE = 3  # the coarse pass solves every STRIDE-th tried frame of each limb (`apply_flips`)
+# the coarse pass solves about every STRIDE-th tried frame of each limb bone (`apply_flips`, `coarse_samples`):
+# with eight bones, 5 keeps a 100-frame clip's coarse pass to one batch of the solve (3 took two, 0.11 s instead of
+# 0.06); the round trip gave the same figures at 3, 6 and 10 (its 105-frame cases fill one batch either way)
+STRIDE = 5
 
 
 @dataclass(frozen=True)

@@ -251,18 +251,20 @@ def test_mirrored_bone_starts_keep_the_projection_of_the_bone_under_weak_perspec
         assert not moved[names.index("right_wrist")] and not moved[names.index("left_knee")]
 
 
-def test_coarse_samples_fill_whole_batches_shared_in_proportion() -> None:
+def test_coarse_samples_fill_whole_batches_shared_in_proportion(monkeypatch) -> None:
     """The coarse pass's samples: every STRIDE-th tried frame without a batch size; with one, about as many rounded to
     whole batches (or every frame, when there are fewer), shared among the bones in proportion to their tried
     frames, evenly spread from each bone's first tried frame to its last."""
-    from solver.flips import STRIDE, coarse_samples
+    from solver import flips
+    from solver.flips import coarse_samples
 
+    monkeypatch.setattr(flips, "STRIDE", 3)
     counts = [300, 100, 0, 377]
     for got, n in zip(coarse_samples(counts), counts, strict=True):
-        np.testing.assert_array_equal(got, np.arange(0, n, STRIDE))
+        np.testing.assert_array_equal(got, np.arange(0, n, 3))
     picks = coarse_samples(counts, batch=128)
     total = sum(counts)
-    assert sum(p.size for p in picks) == 128 * round(total / STRIDE / 128) == 256
+    assert sum(p.size for p in picks) == 256  # 777 / 3 = 259 samples: two batches of 128
     for p, n in zip(picks, counts, strict=True):
         assert abs(p.size - 256 * n / total) < 1.0
         if n:
