@@ -17,6 +17,12 @@ before, see `solver.fit`). The solves therefore factorise one matrix
 at a time on CPU (no batch to spread), which costs the single-device batched solve nothing measurable (120-144 ms
 against 125).
 
+BLAS (OpenBLAS, under numpy, scipy and jaxlib's LAPACK calls) runs one thread during a fit (`one_blas_thread`):
+its default on this 2-core machine is two, and two threads made the sequence solve's banded Cholesky twice as slow
+(a 1,000-frame fit 5.08 -> 3.9-4.0 s with one, its sequence solve 2.47 -> 1.43-1.48 s; the bands are a few hundred
+wide, too narrow to pay for the threads' hand-offs), the fit's cores being the devices' already. The benchmarks had
+hidden it: they set ``OPENBLAS_NUM_THREADS=1`` for their scipy peer, which a user's process does not.
+
 ``MONOCAP_CPU_DEVICES`` (1 to `MAX_DEVICES`) overrides the count, for comparisons; a process whose JAX backend
 started before the solver configured it (a library user who ran JAX first) keeps the devices it has.
 """
@@ -27,6 +33,8 @@ import contextlib
 import os
 from functools import lru_cache
 from typing import Any
+
+from threadpoolctl import ThreadpoolController
 
 MAX_DEVICES = 2  # the tracking has two passes; batches are multiples of 16 frames
 ENV = "MONOCAP_CPU_DEVICES"
@@ -82,3 +90,18 @@ def count() -> int:
     """The number of devices of `mesh` (1 without one)."""
     m = mesh()
     return 1 if m is None else int(m.size)
+
+
+@lru_cache(maxsize=1)
+def _threadpools() -> ThreadpoolController:
+    """The process's native thread pools (found once: scanning the loaded libraries takes milliseconds). SciPy's
+    LAPACK (the sequence solve's, and jaxlib's CPU kernels') is loaded first, so that the scan finds its BLAS."""
+    import scipy.linalg  # noqa: F401 - loads SciPy's OpenBLAS, a library of its own beside numpy's
+
+    return ThreadpoolController()
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """A context in which every BLAS library loaded in the process (numpy's, scipy's) runs one thread; the previous
+    counts come back on leaving it. Process-wide while it lasts, as BLAS's thread count is."""
+    return _threadpools().limit(limits=1, user_api="blas")

@@ -382,9 +382,10 @@ def fit(
         progress: called with the number of frames done, for progress bars (tracking, then refinement: the total
             is twice the frame count).
 
-    Thread-safe: fits from several threads run one after the other (see ``_FIT_LOCK``).
+    Thread-safe: fits from several threads run one after the other (see ``_FIT_LOCK``). BLAS runs one thread
+    meanwhile (`solver.devices.one_blas_thread`).
     """
-    with _FIT_LOCK:
+    with _FIT_LOCK, devices.one_blas_thread():
         return _fit(track, skeleton, camera, joint_map, config, fov_deg, focal_px, progress)
 
 

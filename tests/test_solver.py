@@ -196,6 +196,39 @@ def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
         np.testing.assert_allclose(res.motion.values, fitted.motion.values, atol=1e-6)
 
 
+def test_the_fit_runs_blas_on_one_thread_and_gives_the_count_back(
+    capture: synthetic.SyntheticCapture, fitted: solver.FitResult, monkeypatch
+) -> None:
+    """Inside a fit every BLAS library of the process (numpy's and SciPy's) runs one thread, as seen from within the
+    sequence solve's banded Cholesky (twice as slow on two threads on this machine), and the counts the process had
+    come back afterwards; the motion is the one fitted before."""
+    import importlib
+
+    import scipy.linalg  # noqa: F401 - SciPy's BLAS loaded, as in any fit
+    from threadpoolctl import threadpool_info
+
+    def counts() -> dict[str, int]:
+        return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+
+    sequence = importlib.import_module("solver.sequence")
+    real = sequence.solveh_banded
+    seen: list[dict[str, int]] = []
+
+    def spy(*args, **kwargs):
+        seen.append(counts())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sequence, "solveh_banded", spy)
+    before = counts()
+    result = solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    assert seen, "the sequence solve ran no banded solve"
+    for inside in seen:
+        assert set(inside) == set(before)  # every BLAS library, SciPy's included
+        assert set(inside.values()) == {1}
+    assert counts() == before
+    np.testing.assert_allclose(result.motion.values, fitted.motion.values, atol=1e-6)
+
+
 @pytest.mark.parametrize("where", ["random", "rest"])
 def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capture, where: str) -> None:
     """The residuals' derivatives on a skeleton whose reference pose is not the rest pose (every joint turned), at
