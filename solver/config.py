@@ -60,8 +60,7 @@ class FitConfig:
             carried into a wrong depth in one direction is usually right in the other; per frame the better is kept.
         flip_proposals: before the temporal solve, try each limb bone (upper arm, forearm, thigh, shank) mirrored in
             depth in every frame where it points out of the image plane (`solver.flips`) and choose its side over
-            time by cost
-            (the share of frames where a side was changed is `FitDiagnostics.flipped_share`).
+            time by cost (the share of frames where a side was changed is `FitDiagnostics.flipped_share`).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.

@@ -20,8 +20,8 @@ against 125).
 BLAS (OpenBLAS, under numpy, scipy and jaxlib's LAPACK calls) runs one thread during a fit (`one_blas_thread`):
 its default on this 2-core machine is two, and two threads made the sequence solve's banded Cholesky twice as slow
 (a 1,000-frame fit 5.08 -> 3.9-4.0 s with one, its sequence solve 2.47 -> 1.43-1.48 s; the bands are a few hundred
-wide, too narrow to pay for the threads' hand-offs), the fit's cores being the devices' already. The benchmarks had
-hidden it: they set ``OPENBLAS_NUM_THREADS=1`` for their scipy peer, which a user's process does not.
+wide, too narrow to pay for the threads' hand-offs), the fit's cores being the devices' already. The solver
+benchmark had hidden it: it sets ``OPENBLAS_NUM_THREADS=1`` for its scipy peer, which a user's process does not.
 
 ``MONOCAP_CPU_DEVICES`` (1 to `MAX_DEVICES`) overrides the count, for comparisons; a process whose JAX backend
 started before the solver configured it (a library user who ran JAX first) keeps the devices it has.

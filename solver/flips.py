@@ -10,8 +10,8 @@ it, and chooses per frame between it and the current solution by a two-state Vit
 costs (reprojection, priors and limits: the limits are what tell the two apart) plus a cost for every switch, so
 that a bone changes side only for a run of frames that pays for it, not frame by frame. The second bones count
 as much as the first: an elbow or knee bent toward the camera instead of away is a flip of its own (on the round
-trip, adding them took the clean mean 31.4 -> 28.4 mm; mirroring whole limbs as well, or a second round, gained
-nothing more).
+trip, adding them took the means 31.4 / 49.5 / 71.7 -> 28.2 / 49.0 / 70.8 mm, clean / realistic / hard;
+mirroring whole limbs as well, or a second round, gained nothing more).
 
 Conventions: as `solver.objective` (unknowns ``x [frames, dim]`` with a zero root increment, root rotations
 ``[frames, 3, 3]``, world frame of the camera's extrinsics).
