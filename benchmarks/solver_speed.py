@@ -7,12 +7,14 @@ dropout, torso occlusion), camera known.
 
 - ``solver.fit``: the first call runs in a fresh, empty persistent cache (a temporary ``MONOCAP_CACHE_DIR``), so
   it compiles; then two more calls; steady = the faster of those two; compile = first call - steady.
-- Baseline (BLAS limited to one thread, see below): per frame, ``scipy.optimize.least_squares`` (trf) on
-  ``solver.objective.Objective(model, FitConfig()).residuals`` of that frame, with a jitted ``jax.jacfwd``
+- Baseline (BLAS held to one thread while it runs: with JAX's thread pool alive, two OpenBLAS threads made scipy's
+  small SVDs, its trf steps, about 20x slower on this 2-core machine, 0.5 ms -> 20-80 ms for 100x60; `solver.fit`
+  holds BLAS to one thread itself, so it runs as in a user's process): per frame, ``scipy.optimize.least_squares``
+  (trf) on ``solver.objective.Objective(model, FitConfig()).residuals`` of that frame, with a jitted ``jax.jacfwd``
   Jacobian, the same weights (the fit's track cleaning), warm-started from the previous frame's solution and pulled
-  toward it with the tracking weight (``velocity_weight``); the root rotation is re-anchored after each frame as
-  the solver does. Its first frame starts at the TRUE pose (an advantage the solver does not get). It runs on the
-  first ``--baseline-frames`` frames (frames/s is per frame); both MPJPEs are also given on that subset.
+  toward it with the tracking weight (``velocity_weight``); the root rotation is re-anchored after each frame as the
+  solver does. Its first frame starts at the TRUE pose (an advantage the solver does not get). It runs on the first
+  ``--baseline-frames`` frames (frames/s is per frame); both MPJPEs are also given on that subset.
 - Second process: this script is run twice as a child (``--child``: import, make a short capture, fit it) with one
   new temporary cache: first run cold, second warm; the time is from process start to the end of the fit.
 
@@ -34,17 +36,13 @@ import tempfile
 import time
 from typing import Any
 
-os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# One BLAS thread: with JAX's thread pool alive, multi-threaded OpenBLAS made scipy's small SVDs (the baseline's trf
-# steps) about 20x slower on this 2-core machine (0.5 ms -> 20-80 ms for 100x60). Child processes do not inherit it.
-_BLAS_DEFAULT = "OPENBLAS_NUM_THREADS" not in os.environ
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("JAX_PLATFORMS", "cpu")  # before JAX is imported (below, through bvh)
 
-import numpy as np  # noqa: E402 - after the environment is set
-from _common import fmt, jsonable, setting, table  # noqa: E402 - after the environment is set
+import numpy as np
+from _common import fmt, jsonable, setting, table
 
-import bvh  # noqa: E402 - after the environment is set
-import synthetic  # noqa: E402 - after the environment is set
+import bvh
+import synthetic
 
 _STARTED = time.perf_counter()  # the child's clock starts once the light imports are done
 GOAL_FPS = 500.0
@@ -176,8 +174,6 @@ def _second_process(frames: int) -> list[dict[str, float]]:
     out = []
     with tempfile.TemporaryDirectory(prefix="monocap-cache-") as cache:
         env = {**os.environ, "MONOCAP_CACHE_DIR": cache, "JAX_PLATFORMS": "cpu"}
-        if _BLAS_DEFAULT:
-            env.pop("OPENBLAS_NUM_THREADS", None)  # as a user's process would run
         for _ in range(2):
             t0 = time.perf_counter()
             proc = subprocess.run(
@@ -243,7 +239,11 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
         "timings_s": dict(res.diagnostics.timings),
     }
     print(f"solver.fit: {runs[0]:.1f} s first call, {steady:.2f} s steady", file=sys.stderr, flush=True)
-    base = _baseline(cap, n_base)
+    import scipy.optimize  # noqa: F401 - SciPy's BLAS loaded before the limit looks for the libraries
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        base = _baseline(cap, n_base)
     print(f"baseline: {base['seconds']:.1f} s for {n_base} frames", file=sys.stderr, flush=True)
     second = _second_process(args.child_frames)
 
