@@ -9,12 +9,13 @@ dropout, torso occlusion), camera known.
   it compiles; then two more calls; steady = the faster of those two; compile = first call - steady.
 - Baseline (BLAS held to one thread while it runs: with JAX's thread pool alive, two OpenBLAS threads made scipy's
   small SVDs, its trf steps, about 20x slower on this 2-core machine, 0.5 ms -> 20-80 ms for 100x60; `solver.fit`
-  holds BLAS to one thread itself, so it runs as in a user's process): per frame, ``scipy.optimize.least_squares``
-  (trf) on ``solver.objective.Objective(model, FitConfig()).residuals`` of that frame, with a jitted ``jax.jacfwd``
-  Jacobian, the same weights (the fit's track cleaning), warm-started from the previous frame's solution and pulled
-  toward it with the tracking weight (``velocity_weight``); the root rotation is re-anchored after each frame as the
-  solver does. Its first frame starts at the TRUE pose (an advantage the solver does not get). It runs on the first
-  ``--baseline-frames`` frames (frames/s is per frame); both MPJPEs are also given on that subset.
+  holds BLAS to one thread itself, `solver.devices.one_blas_thread`, so it runs as in a user's process): per frame,
+  ``scipy.optimize.least_squares`` (trf) on ``solver.objective.Objective(model, FitConfig()).residuals`` of that
+  frame, with a jitted ``jax.jacfwd`` Jacobian, the same weights (the fit's track cleaning), warm-started from the
+  previous frame's solution and pulled toward it with the tracking weight (``velocity_weight``); the root rotation
+  is re-anchored after each frame as the solver does. Its first frame starts at the TRUE pose (an advantage the
+  solver does not get). It runs on the first ``--baseline-frames`` frames (frames/s is per frame); both MPJPEs are
+  also given on that subset.
 - Second process: this script is run twice as a child (``--child``: import, make a short capture, fit it) with one
   new temporary cache: first run cold, second warm; the time is from process start to the end of the fit.
 
@@ -239,10 +240,9 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
         "timings_s": dict(res.diagnostics.timings),
     }
     print(f"solver.fit: {runs[0]:.1f} s first call, {steady:.2f} s steady", file=sys.stderr, flush=True)
-    import scipy.optimize  # noqa: F401 - SciPy's BLAS loaded before the limit looks for the libraries
-    from threadpoolctl import threadpool_limits
+    from solver.devices import one_blas_thread
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         base = _baseline(cap, n_base)
     print(f"baseline: {base['seconds']:.1f} s for {n_base} frames", file=sys.stderr, flush=True)
     second = _second_process(args.child_frames)
