@@ -195,7 +195,13 @@ def test_fit_progress_counts_the_clips_frames(fitted):
     m = re.search(r"^fit: (\d+) frames in ([0-9.]+) s \(([0-9.]+) frames/s\)", err, re.MULTILINE)
     assert m, err
     assert int(m.group(1)) == FRAMES
-    assert float(m.group(3)) == pytest.approx(FRAMES / float(m.group(2)), rel=0.1, abs=0.1)
+    # The line rounds both figures to 0.1: the time shown stands for any time within 0.05 s of it, so the rate
+    # shown must lie between the frames over the longest and over the shortest of those times (counting a frame
+    # twice would put it at twice that).
+    seconds, rate = float(m.group(2)), float(m.group(3))
+    fastest = FRAMES / max(seconds - 0.05, 1e-9)
+    slowest = FRAMES / (seconds + 0.05)
+    assert slowest - 0.05 <= rate <= fastest + 0.05, err
 
 
 def test_the_summary_line_says_when_a_typical_camera_replaced_the_estimate() -> None:
