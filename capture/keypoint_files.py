@@ -348,11 +348,14 @@ def _read_long(p: Path, text: str, header: list[str], header_line: int, meta: di
         raise CaptureError(f"{p}: no keypoint rows after the header")
     col = {name: columns[i] for i, name in enumerate(low)}
     frames = _frames(col["frame"], p, lines)
-    names = [c.strip().lower() for c in col["keypoint"]]
-    first_line = dict(zip(reversed(names), reversed(lines), strict=True))  # the first line of each name
+    cells = col["keypoint"]
+    clean = {cell: cell.strip().lower() for cell in dict.fromkeys(cells)}  # a file has few distinct cells
+    first_line: dict[str, int] = {}  # the first line of each name
+    for cell, name in clean.items():
+        first_line.setdefault(name, lines[cells.index(cell)])
     layout = _layout_for(p, meta, set(first_line), first_line)
-    index = {k: i for i, k in enumerate(layout.keypoints)}
-    kp = np.array([index[n] for n in names], dtype=np.int64)
+    code = {cell: layout.keypoints.index(name) for cell, name in clean.items()}
+    kp = np.fromiter(map(code.__getitem__, cells), dtype=np.int64, count=len(cells))
     x = _numbers(col["x"], "x", p, lines)
     y = _numbers(col["y"], "y", p, lines)
     _check_pairs(x, y, p, lines)
@@ -370,7 +373,7 @@ def _read_long(p: Path, text: str, header: list[str], header_line: int, meta: di
         i = int(order[dup[0] + 1])
         first = int(order[dup[0]])
         raise CaptureError(
-            f"{p}:{lines[i]}: duplicate row for frame {frames[i]} keypoint {names[i]!r} (first at line "
+            f"{p}:{lines[i]}: duplicate row for frame {frames[i]} keypoint {clean[cells[i]]!r} (first at line "
             f"{lines[first]}); give each keypoint of a frame once"
         )
     xy = np.full((n_frames * layout.num_keypoints, 2), np.nan)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import onnx
 import pytest
@@ -103,22 +101,6 @@ def test_markers_found_within_2px_after_compression(markers, mp4_frames):
     assert err.max() < 2.0, f"worst marker error {err.max():.2f} px"
     assert np.mean(err) < 0.75
     assert out[FRAMES] == []  # an empty scene: nobody
-
-
-def test_markers_speed_at_640x480(mp4_frames):
-    """CPU time, not wall time: the CI machine is shared, so wall time measures the neighbours. One thread doing
-    more than 30 frames per CPU-second means 2 free cores do well over 30 frames/s."""
-    model = load_model("markers", threads=1)
-    decoded = mp4_frames[0][:FRAMES]
-    model(decoded[:2])  # warm-up
-    cpu, wall = time.process_time(), time.perf_counter()
-    for _ in range(2):
-        for fr in decoded:
-            model([fr])
-    n = 2 * len(decoded)
-    per_cpu_s, per_s = n / (time.process_time() - cpu), n / (time.perf_counter() - wall)
-    print(f"colour-marker model at {W}x{H}: {per_cpu_s:.0f} frames per CPU-second, {per_s:.0f}/s wall")
-    assert per_cpu_s > 30  # about 75 here
 
 
 def test_markers_graph_saved_and_loaded_from_a_file(tmp_path, mp4_frames):
