@@ -14,8 +14,9 @@ The objective per frame is a sum of squared residuals (Levenberg-Marquardt minim
   point within 35 degrees of straight backward), all measured from a straight standing pose;
 - temporal smoothness: while tracking, ``velocity_weight`` pulls each frame toward the prediction from the previous
   two frames (constant velocity); the whole-sequence solve then penalises every joint's acceleration
-  (``accel_scale``) over all frames at once (or, with ``accel_scale = 0``, a refinement pulls each frame toward a
-  zero-phase low-passed trajectory with ``smooth_weight``);
+  (``accel_scale``, robust beyond ``accel_robust`` times it, weighed by the measured noise) over all frames at
+  once (or, with ``accel_scale = 0``, a refinement pulls each frame toward a zero-phase low-passed trajectory with
+  ``smooth_weight``);
 - noise: the reprojection term is weighed by the noise level measured on the track (``noise_weighting``), so that
   clean tracks lean on the data and noisy ones on the priors.
 
@@ -49,6 +50,14 @@ class FitConfig:
         accel_scale: the whole-sequence solve (`solver.sequence`): the joint acceleration, rad/s^2 (bone lengths/s^2
             for the root), that weighs as much as a 1-pixel reprojection error on a track with 2 px of noise;
             smaller is smoother. 0 turns it off (the per-frame refinement toward a low-pass runs instead).
+        accel_robust: the acceleration penalty is Cauchy's robust loss of this scale (in units of ``accel_scale``):
+            quadratic for the small accelerations noise makes, growing only logarithmically beyond about
+            ``accel_robust * accel_scale``, so that sudden moves are kept sharp while the noise is smoothed; 0 makes
+            it quadratic.
+        accel_noise_weighting: weigh the acceleration penalty by ``(measured noise / 2 px) ** accel_noise_weighting``
+            (clipped to [1/16, 9]): with the data's ``noise_weighting`` the two sum to the maximum a posteriori
+            weighting (2) for the temporal prior, so that a clean track is smoothed a quarter as hard as one with
+            2 px of noise and a 4 px one about three times as hard; 0 turns it off.
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
@@ -87,7 +96,9 @@ class FitConfig:
     smooth_cutoff_hz: float = 6.0
     smooth_weight: float = 100.0
     final_smoothing: bool = True
-    accel_scale: float = 40.0
+    accel_scale: float = 7.0
+    accel_robust: float = 4.0
+    accel_noise_weighting: float = 1.5
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True

@@ -24,7 +24,8 @@ class FitDiagnostics:
         rmse_px: RMS reprojection error over weighted keypoints.
         timings: seconds per stage.
         noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
-            data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`).
+            data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`); accel_gain: the
+            weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`).
         flipped_share: share of frames where the flip proposals (`solver.flips`) changed a limb's depth side (not a
             flag: the fit's choice there, not a doubt about the data).
     """
@@ -39,6 +40,7 @@ class FitDiagnostics:
     timings: dict[str, float] = field(default_factory=dict)
     noise_px: float = float("nan")
     data_gain: float = 1.0
+    accel_gain: float = 1.0
     flipped_share: float = 0.0
     focal_typical: bool = False
 
@@ -60,6 +62,7 @@ class FitDiagnostics:
             "flagged_share": self.flagged_share,
             "noise_px": None if not np.isfinite(self.noise_px) else round(self.noise_px, 3),
             "data_gain": round(self.data_gain, 3),
+            "accel_gain": round(self.accel_gain, 3),
             "flipped_share": round(self.flipped_share, 3),
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},

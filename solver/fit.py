@@ -289,8 +289,11 @@ def _sequence_solve(
     w: np.ndarray,
     cam: Any,
     fps: float,
+    accel_gain: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`solver.sequence.solve_sequence` from the tracked trajectory; returns ``(trans, delta, R_world_root)``."""
+    """`solver.sequence.solve_sequence` from the tracked trajectory; returns ``(trans, delta, R_world_root)``.
+
+    ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`)."""
     from bvh.rotations import matrix_to_axis_angle
 
     from .sequence import solve_sequence
@@ -306,9 +309,9 @@ def _sequence_solve(
         data, h, g = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
         return data, h, g
 
-    weights = np.full(x0.shape[1], fps**2 / config.accel_scale)
+    weights = np.full(x0.shape[1], fps**2 * np.sqrt(accel_gain) / config.accel_scale)
     weights[:3] /= model.bone_scale
-    x, _ = solve_sequence(linearize, x0, weights)
+    x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust)
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     return x[:, :3], x[:, 6:], r_root
 
@@ -433,6 +436,8 @@ def _fit(
     gain = (REFERENCE_NOISE_PX / max(noise_px, 1e-9)) ** config.noise_weighting
     gain = float(np.clip(gain, 1.0 / 9.0, 16.0))
     w_fit = w * gain
+    # the whole-sequence solve's acceleration prior: with the data's gain, weighed by the noise as MAP would
+    accel_gain = float(np.clip((noise_px / REFERENCE_NOISE_PX) ** config.accel_noise_weighting, 1.0 / 16.0, 9.0))
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
     torso = _torso_indices(track)
     torso_ok = usable & np.all(cleaned.weight[:, torso] > 0, axis=1)
@@ -576,7 +581,7 @@ def _fit(
     t1 = time.perf_counter()
     fps = track.fps
     if config.accel_scale > 0 and n_frames >= 3:
-        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps)
+        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain)
         if progress:
             progress(n_frames)
     else:
@@ -629,6 +634,7 @@ def _fit(
         timings=timings,
         noise_px=noise_px,
         data_gain=gain,
+        accel_gain=accel_gain,
         flipped_share=float(np.mean(flipped)),
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

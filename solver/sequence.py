@@ -1,14 +1,18 @@
 """The whole-sequence solve: every frame's objective plus an acceleration penalty, solved together.
 
-Minimises ``sum_t |r_t(x_t)|^2 + sum_t |S (x_{t+1} - 2 x_t + x_{t-1})|^2`` over all frames at once, where ``r_t`` is
-the per-frame residual vector of `solver.objective` (robust reprojection, pose prior, hinges and limits; no pull)
-and ``S`` is diagonal: ``sqrt(accel_weight)`` per radian for rotations, the same per ``bone_scale`` for the root
-translation, so that an acceleration of `FitConfig.accel_scale` rad/s^2 (or bone lengths/s^2) weighs as much as
-a 1-pixel reprojection error at any frame rate. The root rotation is ``Exp(omega_t) @ anchor_t`` with smooth
-anchors, so ``omega`` is a small increment whose acceleration stands for the root's.
+Minimises ``sum_t |r_t(x_t)|^2 + sum_t sum_d rho(z_td)`` over all frames at once, with ``z_t = S (x_{t+1} - 2 x_t +
+x_{t-1})`` the weighted acceleration, where ``r_t`` is the per-frame residual vector of `solver.objective` (robust
+reprojection, pose prior, hinges and limits; no pull) and ``S`` is diagonal: ``sqrt(accel_weight)`` per radian for
+rotations, the same per ``bone_scale`` for the root translation, so that an acceleration of `FitConfig.accel_scale`
+rad/s^2 (or bone lengths/s^2) weighs as much as a 1-pixel reprojection error at any frame rate. ``rho`` is the square
+(``robust = 0``) or Cauchy's loss ``c^2 log(1 + z^2 / c^2)`` of scale ``c = robust``: the same as the square for
+small accelerations (the noise), growing only logarithmically for large ones, so that a sudden move (a kick, a
+dance hit, a golf downswing) is not spread over its neighbours. The root rotation is ``Exp(omega_t) @ anchor_t``
+with smooth anchors, so ``omega`` is a small increment whose acceleration stands for the root's.
 
 Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (per frame, ``J^T J`` and ``J^T
-r`` of the residuals, formed in the jitted, vmapped solve code), adds the acceleration term, and solves the
+r`` of the residuals, formed in the jitted, vmapped solve code), adds the acceleration term (robust: reweighted at
+the current trajectory, IRLS), and solves the
 block-banded normal equations exactly with a banded Cholesky (`scipy.linalg.solveh_banded`: half bandwidth ``2 *
 dim``; cost linear in the frame count). Long sequences are solved in overlapping windows of `WINDOW` frames, each
 keeping its interior.
@@ -26,16 +30,18 @@ OVERLAP = 40  # frames of context on each side of a window's kept part
 ITERATIONS = 8
 
 
-def _second_difference_gram(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Diagonals 0, 1 and 2 of ``D^T D`` for the second-difference operator ``D [(n - 2), n]``."""
-    d0, d1, d2 = np.zeros(n), np.zeros(max(n - 1, 0)), np.zeros(max(n - 2, 0))
-    for t in range(n - 2):  # row t of D: (1, -2, 1) on columns t, t+1, t+2
-        c = (1.0, -2.0, 1.0)
-        for a in range(3):
-            d0[t + a] += c[a] * c[a]
-        d1[t] += c[0] * c[1]
-        d1[t + 1] += c[1] * c[2]
-        d2[t] += c[0] * c[2]
+def _second_difference_gram(row_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonals 0, 1 and 2 ``[n, dim]``, ``[n - 1, dim]``, ``[n - 2, dim]`` of ``D^T W D`` per unknown, for the
+    second-difference operator ``D [(n - 2), n]`` and row weights ``W [(n - 2), dim]``."""
+    m, dim = row_weights.shape
+    n = m + 2
+    d0, d1, d2 = np.zeros((n, dim)), np.zeros((n - 1, dim)), np.zeros((m, dim))
+    c = (1.0, -2.0, 1.0)  # row t of D: (1, -2, 1) on columns t, t+1, t+2
+    for a in range(3):
+        d0[a : a + m] += c[a] * c[a] * row_weights
+    d1[:m] += c[0] * c[1] * row_weights
+    d1[1 : m + 1] += c[1] * c[2] * row_weights
+    d2 += c[0] * c[2] * row_weights
     return d0, d1, d2
 
 
@@ -50,17 +56,16 @@ class _Banded:
         self.cols = t * dim + b
         self.a, self.b = a, b
 
-    def assemble(self, h_data: np.ndarray, smooth: np.ndarray, gram: tuple, damping: np.ndarray) -> np.ndarray:
+    def assemble(self, h_data: np.ndarray, gram: tuple) -> np.ndarray:
+        """The undamped banded normal matrix: the frames' ``J^T J [n, dim, dim]`` plus the acceleration term's
+        ``D^T W D`` (`_second_difference_gram`)."""
         n, dim = self.n, self.dim
         ab = np.zeros((self.bw + 1, n * dim))
         ab[self.rows, self.cols] = h_data[:, self.a, self.b]
         d0, d1, d2 = gram
-        diag = np.arange(n * dim)
-        ab[0, diag] += (d0[:, None] * smooth[None, :]).reshape(-1) + damping
-        if n > 1:
-            ab[dim, : (n - 1) * dim] += (d1[:, None] * smooth[None, :]).reshape(-1)
-        if n > 2:
-            ab[2 * dim, : (n - 2) * dim] += (d2[:, None] * smooth[None, :]).reshape(-1)
+        ab[0] += d0.reshape(-1)
+        ab[dim, : (n - 1) * dim] += d1.reshape(-1)
+        ab[2 * dim, : (n - 2) * dim] += d2.reshape(-1)
         return ab
 
 
@@ -74,6 +79,7 @@ def solve_sequence(
     weights: np.ndarray,
     iterations: int = ITERATIONS,
     tol: float = 1e-5,
+    robust: float = 0.0,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt over a whole trajectory.
 
@@ -83,6 +89,7 @@ def solve_sequence(
             their linearisation (numpy arrays; `normal_equations` makes them from residuals and Jacobians).
         x0: the starting trajectory ``[frames, dim]``.
         weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate).
+        robust: the Cauchy scale ``c`` of the weighted acceleration (0: a quadratic penalty).
         iterations: at most this many accepted steps per window.
         tol: stop when an accepted step lowers the cost by less than this share of it.
 
@@ -98,7 +105,7 @@ def solve_sequence(
         s = max(kept - OVERLAP, 0)
         e = min(kept + WINDOW, n)
         e_ctx = min(e + OVERLAP, n) if e < n else n
-        xw, part = _solve_window(linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol)
+        xw, part = _solve_window(linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol, robust)
         out[kept:e] = xw[kept - s : e - s]
         for k in info:
             info[k] += part[k]
@@ -119,17 +126,29 @@ def _solve_window(
     weights: np.ndarray,
     iterations: int,
     tol: float,
+    robust: float,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt with Nielsen's damping update (H. B. Nielsen, "Damping parameter in Marquardt's
     method", IMM-REP-1999-05): after an accepted step of gain ratio ``rho`` (actual over predicted decrease) the
     damping is scaled by ``max(1/3, 1 - (2 rho - 1)^3)``, after a rejected one by ``nu`` (doubling each time)."""
     n, dim = x0.shape
     smooth = weights**2
-    gram = _second_difference_gram(n)
     band = _Banded(n, dim)
 
+    def accel_cost(x: np.ndarray) -> float:
+        z2 = (_accel(x) * weights) ** 2
+        return float(np.sum(z2 if robust <= 0 else robust**2 * np.log1p(z2 / robust**2)))
+
+    def row_weights(x: np.ndarray) -> np.ndarray:
+        """``[n - 2, dim]``: ``S^2``, times the Cauchy loss's weight ``1 / (1 + z^2 / c^2)`` at the current
+        accelerations ``z`` when robust (iteratively reweighted: the Gauss-Newton model of the Cauchy term, whose
+        gradient it gives exactly)."""
+        if robust <= 0:
+            return np.broadcast_to(smooth, (n - 2, dim))
+        return smooth / (1.0 + (_accel(x) * weights) ** 2 / robust**2)
+
     def total(x: np.ndarray, data: float) -> float:
-        return float(data + np.sum((_accel(x) * weights) ** 2))
+        return float(data) + accel_cost(x)
 
     x = x0.copy()
     data, h, g = linearize(x, frames)
@@ -137,14 +156,15 @@ def _solve_window(
     mu, nu = 1e-3, 2.0
     done = evaluations = 0
     for _ in range(iterations):
-        acc = _accel(x) * smooth
-        g_s = np.zeros_like(x)  # D^T (S^2 D x)
+        rw = row_weights(x)
+        acc = _accel(x) * rw
+        g_s = np.zeros_like(x)  # D^T (W D x): the acceleration term's gradient (halved)
         g_s[:-2] += acc
         g_s[1:-1] -= 2.0 * acc
         g_s[2:] += acc
         grad = (g + g_s).reshape(-1)
         diag_h = np.einsum("fii->fi", h).reshape(-1) + 1e-6
-        ab = band.assemble(h, smooth, gram, np.zeros(n * dim))
+        ab = band.assemble(h, _second_difference_gram(rw))
         undamped = ab[0].copy()
         improved = False
         for _try in range(6):

@@ -96,6 +96,60 @@ def test_nonlinear_problem_reaches_scipy_least_squares_minimum() -> None:
     np.testing.assert_allclose(x.reshape(-1), ref.x, atol=1e-4)
 
 
+def _observed_directly(target: np.ndarray):
+    """``linearize`` for residuals ``x_t - target_t`` (each frame observes its unknowns, Jacobian the identity)."""
+    dim = target.shape[1]
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return sequence.normal_equations(x - target[frames], np.broadcast_to(np.eye(dim), (frames.size, dim, dim)))
+
+    return linearize
+
+
+def _step_with_noise(n: int, dim: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``[n, dim]`` twice: slow ramps with a sudden jump of 4 in the middle, and the same with noise of 0.05."""
+    t = np.arange(n)[:, None]
+    clean = 0.02 * t * np.arange(1, dim + 1) + 4.0 * (t >= n // 2)
+    return clean, clean + 0.05 * np.random.default_rng(seed).normal(size=(n, dim))
+
+
+def test_robust_acceleration_reaches_the_minimum_of_the_cauchy_objective() -> None:
+    """With ``robust`` the acceleration term is Cauchy's ``c^2 log(1 + z^2 / c^2)`` of the weighted acceleration
+    ``z``: the iteratively reweighted solve reaches the minimum that a general minimiser (scipy's BFGS on the same
+    cost, written out here) finds from the same start."""
+    from scipy.optimize import minimize
+
+    n, dim, c = 24, 2, 0.5
+    _, target = _step_with_noise(n, dim, seed=4)
+    weights = np.array([3.0, 1.5])
+
+    def cost(v: np.ndarray) -> float:
+        x = v.reshape(n, dim)
+        z = (x[2:] - 2 * x[1:-1] + x[:-2]) * weights
+        return float(np.sum((x - target) ** 2) + np.sum(c**2 * np.log1p(z**2 / c**2)))
+
+    x, info = sequence.solve_sequence(_observed_directly(target), target, weights, iterations=200, tol=1e-15, robust=c)
+    ref = minimize(cost, target.reshape(-1), method="BFGS", options={"gtol": 1e-10, "maxiter": 10_000})
+    assert info["cost"] == pytest.approx(cost(x.reshape(-1)), rel=1e-12)
+    assert cost(x.reshape(-1)) <= ref.fun * (1 + 1e-7)
+    np.testing.assert_allclose(x.reshape(-1), ref.x, atol=1e-4)
+
+
+def test_robust_acceleration_keeps_a_sudden_move_that_the_quadratic_one_smears() -> None:
+    """A jump between two frames is a large acceleration: the quadratic penalty spreads it over its neighbours,
+    the Cauchy one (same weight for small accelerations) lets it through and still smooths the noise around it."""
+    n, dim = 60, 1
+    clean, target = _step_with_noise(n, dim, seed=5)
+    weights = np.array([6.0])
+    linearize = _observed_directly(target)
+    quad, _ = sequence.solve_sequence(linearize, target, weights, iterations=100, tol=1e-14)
+    robust, _ = sequence.solve_sequence(linearize, target, weights, iterations=100, tol=1e-14, robust=1.0)
+    near = slice(n // 2 - 3, n // 2 + 3)
+    assert np.max(np.abs(robust[near] - clean[near])) < 0.25 * np.max(np.abs(quad[near] - clean[near]))
+    far = np.r_[5 : n // 2 - 5, n // 2 + 5 : n - 5]
+    assert np.sqrt(np.mean((robust[far] - clean[far]) ** 2)) < np.sqrt(np.mean((target[far] - clean[far]) ** 2))
+
+
 # --- reference pose ---------------------------------------------------------------------------------------------
 def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
     require(SHARED_BVH)
