@@ -135,6 +135,25 @@ def test_diagnostics_cover_every_frame(capture: synthetic.SyntheticCapture, fitt
     assert not d.focal_estimated
 
 
+def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
+    capture: synthetic.SyntheticCapture, fitted: solver.FitResult
+) -> None:
+    """4 px of Gaussian noise per axis reads as about 4 px (what the 2D prefilter removes, scaled to the whole band),
+    and the whole-sequence solve's acceleration term is weighed by it as `FitConfig.accel_noise_weighting` says:
+    harder for the noisy track than for the clean one."""
+    noisy, _ = synthetic.add_noise(capture.clean, synthetic.NoiseConfig(pixel_sigma=4.0, occlusion=False))
+    d = solver.fit(noisy, capture.motion.skeleton, camera=capture.camera).diagnostics
+    clean = fitted.diagnostics
+    assert d.noise_px == pytest.approx(4.0, rel=0.2)
+    assert clean.noise_px < 0.5
+    config = solver.FitConfig()
+    for diag in (d, clean):
+        expected = np.clip((diag.noise_px / 2.0) ** config.accel_noise_weighting, 1 / 16, 9)
+        assert diag.accel_gain == pytest.approx(expected)
+        assert diag.to_json()["accel_gain"] == pytest.approx(expected, abs=1e-3)
+    assert d.accel_gain > 1.5 > 0.5 > clean.accel_gain
+
+
 # --- errors -----------------------------------------------------------------------------------------------------
 def _one_line(err: pytest.ExceptionInfo) -> str:
     text = str(err.value)
