@@ -56,8 +56,9 @@ class FitConfig:
             it quadratic.
         accel_noise_weighting: weigh the acceleration penalty by ``(measured noise / 2 px) ** accel_noise_weighting``
             (clipped to [1/16, 9]): with the data's ``noise_weighting`` the two sum to the maximum a posteriori
-            weighting (2) for the temporal prior, so that a clean track is smoothed a quarter as hard as one with
-            2 px of noise and a 4 px one about three times as hard; 0 turns it off.
+            weighting (2) for the temporal prior: the penalty weighs 2.8 times as much on a track with 4 px of noise
+            as on one with 2 px, and on a clean track as little as a sixteenth (an acceleration scale four times
+            as large); 0 turns it off.
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
