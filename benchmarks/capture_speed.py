@@ -102,27 +102,24 @@ def _render(frames: int) -> tuple[list[np.ndarray], np.ndarray]:
     return [renderer.render(i) for i in range(motion.num_frames)], cap.clean.xy
 
 
-def _per_frame(model: Callable, frames: list[np.ndarray]) -> Callable[[], list]:
-    return lambda: [model([fr]) for fr in frames]
+def _detector(spec: str, images: list[np.ndarray], truth: np.ndarray, repeats: int) -> tuple[float, float, float]:
+    """Frames per CPU-second and per wall second of the model ``spec`` on one thread, one frame per call, and its
+    median keypoint error in px against ``truth [frames, 17, 2]`` (frames where it found nobody left out)."""
+    model = capture.load_model(spec, threads=1)
+    model(images[:2])  # warm-up: the first run of an onnxruntime session allocates
+    cpu, wall, out = _timed(lambda: [model([fr]) for fr in images], repeats)
+    err = np.nanmedian([np.hypot(*(p[0][0].xy - t).T) for p, t in zip(out, truth, strict=True) if p[0]])
+    return len(images) / cpu, len(images) / wall, float(err)
 
 
 def detector_speed(frames: int, repeats: int) -> None:
     images, truth = _render(frames)
-    markers = capture.load_model("markers", threads=1)
-    markers(images[:2])  # warm-up: the first run of an onnxruntime session allocates
-    cpu, wall, out = _timed(_per_frame(markers, images), repeats)
-    n = len(images)
-    err = np.nanmedian([np.hypot(*(p[0][0].xy - t).T) for p, t in zip(out, truth, strict=True)])
-    print(f"## Detectors on {n} frames of a `monocap synth` walk at 640x480, one thread")
+    rows = [("markers", *_detector("markers", images, truth, repeats))]
+    if YOLO.is_file():
+        rows.append(("yolo11n-pose.onnx", *_detector(str(YOLO), images, truth, repeats)))
+    print(f"## Detectors on {len(images)} frames of a `monocap synth` walk at 640x480, one thread")
     print("| model | frames per CPU-second | frames/s wall | ratio (this / YOLO11n-pose, CPU) | median error px |")
     print("|---|---|---|---|---|")
-    rows = [("markers", n / cpu, n / wall, err)]
-    if YOLO.is_file():
-        yolo = capture.load_model(str(YOLO), threads=1)
-        yolo(images[:2])
-        y_cpu, y_wall, y_out = _timed(_per_frame(yolo, images), repeats)
-        y_err = np.nanmedian([np.hypot(*(p[0][0].xy - t).T) for p, t in zip(y_out, truth, strict=True) if p[0]])
-        rows.append(("yolo11n-pose.onnx", n / y_cpu, n / y_wall, y_err))
     for name, per_cpu, per_wall, e in rows:
         ratio = f"{per_cpu / rows[1][1]:.1f}x" if len(rows) > 1 else "(no YOLO model at ../shared/models)"
         print(f"| {name} | {per_cpu:.1f} | {per_wall:.1f} | {ratio} | {e:.2f} |")
