@@ -151,3 +151,12 @@ def focal_option() -> Any:
 
 def height_option() -> Any:
     return typer.Option(None, "--height", help="Scale the skeleton to this stature in metres.")
+
+
+def smooth_option() -> Any:
+    return typer.Option(
+        1.0,
+        "--smooth",
+        help="Temporal smoothing, relative to the default 1: more (2-8) for slow motions such as gait or a golf "
+        "address (less jitter), less (0.25-0.5) for fast ones such as dance (less lag); 0 turns it off.",
+    )

@@ -37,6 +37,7 @@ from .options import apply_filter, check_camera_choice, check_filter, model_path
 from .outputs import atomic_output, check_not_input
 
 Progress = Callable[[int], None]
+MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
 Bars = Callable[[str, "int | None"], AbstractContextManager[Progress]]
 
 
@@ -63,6 +64,7 @@ class FitSetup:
         fov_deg: horizontal field of view in degrees; focal_px: focal length in pixels. None of the three: the
             focal length is estimated from the track.
         height_m: stature in metres to scale the skeleton to (None: its own).
+        smooth: the temporal smoothing's weight relative to the default (`solver.FitConfig.smoothing`; 0: none).
     """
 
     skeleton: Path | None = None
@@ -71,12 +73,18 @@ class FitSetup:
     fov_deg: float | None = None
     focal_px: float | None = None
     height_m: float | None = None
+    smooth: float = 1.0
 
     def check(self) -> None:
         """MonocapError on contradictory or invalid options (before any work is done)."""
         check_camera_choice(self.camera, self.fov_deg, self.focal_px)
         if self.height_m is not None and not 0.3 <= self.height_m <= 3.0:
             raise MonocapError(f"--height {self.height_m:g}: expected a stature in metres, between 0.3 and 3")
+        if not 0.0 <= self.smooth <= MAX_SMOOTH:
+            raise MonocapError(
+                f"--smooth {self.smooth:g}: expected a weight between 0 (no smoothing) and {MAX_SMOOTH:g}; 1 is the "
+                "default, more for slow motions, less for fast ones"
+            )
 
     def inputs(self) -> list[Path | None]:
         return [self.skeleton, self.joint_map, self.camera]
@@ -164,7 +172,7 @@ def fit_config(setup: FitSetup) -> Any:
     """The `solver.FitConfig` a fit of ``setup`` runs with."""
     import solver
 
-    return solver.FitConfig(height=setup.height_m)
+    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth)
 
 
 def _halved(progress: Progress) -> Progress:

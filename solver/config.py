@@ -26,7 +26,11 @@ of the skeleton, optionally scaled by `FitConfig.height`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+# fields read only by host code after the compiled solves (the whole-sequence solve's numpy code): they do not shape
+# the compiled programs, so changing them (``monocap fit --smooth``) compiles nothing (`FitConfig.traced`)
+HOST_SIDE = ("accel_scale", "accel_robust", "accel_noise_weighting", "smoothing")
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,11 @@ class FitConfig:
             weighting (2) for the temporal prior: the penalty weighs 2.8 times as much on a track with 4 px of noise
             as on one with 2 px, and on a clean track as little as a sixteenth (an acceleration scale four times
             as large); 0 turns it off.
+        smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
+            tuned on the round trip, larger for slow, deliberate motions (less jitter, more lag on fast moves),
+            smaller for fast ones; 0 skips the temporal solve (the per-frame solves as tracked: every keypoint's
+            noise shows). It weighs the small accelerations (noise) more; a large one (a sudden move, beyond the
+            robust threshold, which moves down as the weight grows) pulls as before.
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
@@ -100,6 +109,7 @@ class FitConfig:
     accel_scale: float = 7.0
     accel_robust: float = 4.0
     accel_noise_weighting: float = 1.5
+    smoothing: float = 1.0
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True
@@ -112,3 +122,8 @@ class FitConfig:
     prefilter_hz: float = 8.0
     start_damping: float = 1e4
     chunk: int = 16
+
+    def traced(self) -> FitConfig:
+        """This config with the `HOST_SIDE` fields at their defaults: what the compiled solves depend on (their key
+        in the process and on disk)."""
+        return replace(self, **{name: getattr(FitConfig, name) for name in HOST_SIDE})

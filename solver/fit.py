@@ -309,9 +309,17 @@ def _sequence_solve(
         data, h, g = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
         return data, h, g
 
-    weights = np.full(x0.shape[1], fps**2 * np.sqrt(accel_gain) / config.accel_scale)
+    weights = np.full(x0.shape[1], fps**2 * np.sqrt(accel_gain * config.smoothing) / config.accel_scale)
     weights[:3] /= model.bone_scale
-    x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust)
+    # the root's rotation is Exp(omega) @ anchor: its angular velocity is about the anchors' own (log of A_{t+1}
+    # A_t^T, world frame) plus omega's, so its acceleration is omega's plus the anchors'; without that known part
+    # a smooth omega would hand the output the anchors' residual noise (the low-pass leaves what is below its cutoff)
+    offset = np.zeros((n - 2, x0.shape[1]))
+    spin = matrix_to_axis_angle(np.einsum("fij,fkj->fik", anchors[1:], anchors[:-1]))
+    offset[:, 3:6] = spin[1:] - spin[:-1]
+    # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
+    # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
+    x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     return x[:, :3], x[:, 6:], r_root
 
@@ -580,7 +588,11 @@ def _fit(
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
-    if config.accel_scale > 0 and n_frames >= 3:
+    if config.smoothing <= 0:  # no temporal solve: the per-frame solves as tracked
+        trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
+        if progress:
+            progress(n_frames)
+    elif config.accel_scale > 0 and n_frames >= 3:
         trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain)
         if progress:
             progress(n_frames)

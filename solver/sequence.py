@@ -8,7 +8,10 @@ rad/s^2 (or bone lengths/s^2) weighs as much as a 1-pixel reprojection error at 
 (``robust = 0``) or Cauchy's loss ``c^2 log(1 + z^2 / c^2)`` of scale ``c = robust``: the same as the square for
 small accelerations (the noise), growing only logarithmically for large ones, so that a sudden move (a kick, a
 dance hit, a golf downswing) is not spread over its neighbours. The root rotation is ``Exp(omega_t) @ anchor_t``
-with smooth anchors, so ``omega`` is a small increment whose acceleration stands for the root's.
+with low-passed anchors, so ``omega`` is a small increment; the anchors' own acceleration is passed as ``offset``
+(to first order the root's is ``omega``'s plus the anchors'), so that the penalty smooths the root's rotation, not
+the increment (a smooth increment on anchors that keep noise below the low-pass's cutoff kept that noise: heavier
+smoothing then made the output jitter more).
 
 Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (per frame, ``J^T J`` and ``J^T
 r`` of the residuals, formed in the jitted, vmapped solve code), adds the acceleration term (robust: reweighted at
@@ -80,6 +83,7 @@ def solve_sequence(
     iterations: int = ITERATIONS,
     tol: float = 1e-5,
     robust: float = 0.0,
+    offset: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt over a whole trajectory.
 
@@ -90,6 +94,8 @@ def solve_sequence(
         x0: the starting trajectory ``[frames, dim]``.
         weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate).
         robust: the Cauchy scale ``c`` of the weighted acceleration (0: a quadratic penalty).
+        offset: a known part of every acceleration ``[frames - 2, dim]``, added to ``D x`` before weighting (for
+            unknowns that are increments on a moving anchor: the anchor's own acceleration); None: zero.
         iterations: at most this many accepted steps per window.
         tol: stop when an accepted step lowers the cost by less than this share of it.
 
@@ -99,13 +105,18 @@ def solve_sequence(
     if n < 3:
         return x0, {"cost0": float("nan"), "cost": float("nan"), "iterations": 0, "evaluations": 0}
     out = x0.copy()
+    offset = np.zeros((n - 2, x0.shape[1])) if offset is None else np.asarray(offset, dtype=np.float64)
+    if offset.shape != (n - 2, x0.shape[1]):
+        raise ValueError(f"offset has shape {offset.shape}; expected {(n - 2, x0.shape[1])}")
     info = {"cost0": 0.0, "cost": 0.0, "iterations": 0, "evaluations": 0}
     kept = 0
     while kept < n:
         s = max(kept - OVERLAP, 0)
         e = min(kept + WINDOW, n)
         e_ctx = min(e + OVERLAP, n) if e < n else n
-        xw, part = _solve_window(linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol, robust)
+        xw, part = _solve_window(
+            linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol, robust, offset[s : e_ctx - 2]
+        )
         out[kept:e] = xw[kept - s : e - s]
         for k in info:
             info[k] += part[k]
@@ -127,6 +138,7 @@ def _solve_window(
     iterations: int,
     tol: float,
     robust: float,
+    offset: np.ndarray,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt with Nielsen's damping update (H. B. Nielsen, "Damping parameter in Marquardt's
     method", IMM-REP-1999-05): after an accepted step of gain ratio ``rho`` (actual over predicted decrease) the
@@ -135,8 +147,11 @@ def _solve_window(
     smooth = weights**2
     band = _Banded(n, dim)
 
+    def accel(x: np.ndarray) -> np.ndarray:
+        return _accel(x) + offset
+
     def accel_cost(x: np.ndarray) -> float:
-        z2 = (_accel(x) * weights) ** 2
+        z2 = (accel(x) * weights) ** 2
         return float(np.sum(z2 if robust <= 0 else robust**2 * np.log1p(z2 / robust**2)))
 
     def row_weights(x: np.ndarray) -> np.ndarray:
@@ -145,7 +160,7 @@ def _solve_window(
         gradient it gives exactly)."""
         if robust <= 0:
             return np.broadcast_to(smooth, (n - 2, dim))
-        return smooth / (1.0 + (_accel(x) * weights) ** 2 / robust**2)
+        return smooth / (1.0 + (accel(x) * weights) ** 2 / robust**2)
 
     def total(x: np.ndarray, data: float) -> float:
         return float(data) + accel_cost(x)
@@ -157,7 +172,7 @@ def _solve_window(
     done = evaluations = 0
     for _ in range(iterations):
         rw = row_weights(x)
-        acc = _accel(x) * rw
+        acc = accel(x) * rw
         g_s = np.zeros_like(x)  # D^T (W D x): the acceleration term's gradient (halved)
         g_s[:-2] += acc
         g_s[1:-1] -= 2.0 * acc

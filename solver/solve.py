@@ -62,7 +62,7 @@ _CACHE: dict[tuple, Solves] = {}
 
 def solves_for_model(obj: Objective, layout_name: str) -> Solves:
     """`solves_for` keyed by what shapes the compiled code: the skeleton (names, offsets, channels), the reference
-    pose, the keypoint layout, the joint map and the config."""
+    pose, the keypoint layout, the joint map and the config's traced fields (`FitConfig.traced`)."""
     m, sk = obj.model, obj.model.skeleton
     key = (
         sk.names,
@@ -71,7 +71,7 @@ def solves_for_model(obj: Objective, layout_name: str) -> Solves:
         m.reference.tobytes(),
         layout_name,
         repr(m.joint_map.to_json()),
-        obj.config,
+        obj.config.traced(),
     )
     return solves_for(obj, key)
 

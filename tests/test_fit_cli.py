@@ -91,6 +91,7 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
         assert key in data, key
     assert data["inputs"]["keypoints"] == str(capture_dir / "keypoints.csv")
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
+    assert data["options"]["smooth"] == 1.0
     truth_cam = json.loads((capture_dir / "camera.json").read_text())
     assert data["camera"]["fx"] == pytest.approx(truth_cam["fx"])
     assert data["focal_estimated"] is False and data["focal_typical"] is False
@@ -136,6 +137,14 @@ def test_camera_fov_and_focal_are_exclusive(cli, capture_dir, tmp_path):
     )
     _one_line_error(code, err)
     assert "mutually exclusive" in err
+    _no_outputs(tmp_path)
+
+
+@pytest.mark.parametrize("value", ["-1", "1000", "nan"])
+def test_smooth_out_of_range_is_one_line_error_and_no_output(cli, capture_dir, tmp_path, value):
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--smooth", value)
+    _one_line_error(code, err)
+    assert f"--smooth {value}" in err and "between 0" in err
     _no_outputs(tmp_path)
 
 

@@ -135,14 +135,20 @@ def test_diagnostics_cover_every_frame(capture: synthetic.SyntheticCapture, fitt
     assert not d.focal_estimated
 
 
+@pytest.fixture(scope="module")
+def noisy_fit(capture: synthetic.SyntheticCapture) -> solver.FitResult:
+    """The capture with 4 px of Gaussian noise per axis, fitted."""
+    noisy, _ = synthetic.add_noise(capture.clean, synthetic.NoiseConfig(pixel_sigma=4.0, occlusion=False))
+    return solver.fit(noisy, capture.motion.skeleton, camera=capture.camera)
+
+
 def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
-    capture: synthetic.SyntheticCapture, fitted: solver.FitResult
+    fitted: solver.FitResult, noisy_fit: solver.FitResult
 ) -> None:
     """4 px of Gaussian noise per axis reads as about 4 px (what the 2D prefilter removes, scaled to the whole band),
     and the whole-sequence solve's acceleration term is weighed by it as `FitConfig.accel_noise_weighting` says:
     harder for the noisy track than for the clean one."""
-    noisy, _ = synthetic.add_noise(capture.clean, synthetic.NoiseConfig(pixel_sigma=4.0, occlusion=False))
-    d = solver.fit(noisy, capture.motion.skeleton, camera=capture.camera).diagnostics
+    d = noisy_fit.diagnostics
     clean = fitted.diagnostics
     assert d.noise_px == pytest.approx(4.0, rel=0.2)
     assert clean.noise_px < 0.5
@@ -152,6 +158,34 @@ def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
         assert diag.accel_gain == pytest.approx(expected)
         assert diag.to_json()["accel_gain"] == pytest.approx(expected, abs=1e-3)
     assert d.accel_gain > 1.5 > 0.5 > clean.accel_gain
+
+
+def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints() -> None:
+    """`FitConfig.smoothing` (``--smooth``) on a slow motion (arm raises, 2 px of noise): 0 (no temporal solve)
+    jitters most and reprojects closest to the noisy keypoints; 1 and 4 jitter less and less, and come closer to
+    the truth's accelerations, which are far below the unsmoothed fit's. Changing it compiles nothing (the compiled
+    solves are keyed by `FitConfig.traced`)."""
+    from solver import solve
+
+    motion = synthetic.builtin_motion("arm_raises", duration=50 / 30.0, fps=30.0)
+    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    noisy, _ = synthetic.add_noise(cap.clean, synthetic.NoiseConfig(pixel_sigma=2.0, occlusion=False))
+    jitter, accel_err, rmse = {}, {}, {}
+    compiled = []
+    for s in (0.0, 1.0, 4.0):
+        res = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(smoothing=s))
+        compiled.append(set(solve._CACHE))
+        pred = synthetic.keypoint_positions(res.motion, cap.joint_map)
+        jitter[s] = synthetic.mean_acceleration(pred)
+        accel_err[s] = synthetic.acceleration_error(pred, cap.points_world)
+        rmse[s] = res.diagnostics.rmse_px
+    assert jitter[0.0] > 3.0 * jitter[1.0] > 4.5 * jitter[4.0]
+    assert jitter[0.0] > 10.0 * synthetic.mean_acceleration(cap.points_world)
+    assert accel_err[0.0] > accel_err[1.0] > accel_err[4.0]
+    assert rmse[0.0] < rmse[1.0] < rmse[4.0]
+    assert compiled[0] == compiled[1] == compiled[2]  # the first fit's solves served the other smoothings
+    assert solver.FitConfig(smoothing=4.0, accel_scale=3.0).traced() == solver.FitConfig()
+    assert solver.FitConfig(prior_weight=5.0).traced() != solver.FitConfig()
 
 
 # --- errors -----------------------------------------------------------------------------------------------------

@@ -150,6 +150,37 @@ def test_robust_acceleration_keeps_a_sudden_move_that_the_quadratic_one_smears()
     assert np.sqrt(np.mean((robust[far] - clean[far]) ** 2)) < np.sqrt(np.mean((target[far] - clean[far]) ** 2))
 
 
+def test_increments_on_a_moving_anchor_are_smoothed_as_the_whole_values() -> None:
+    """``offset`` is the anchor's own acceleration: unknowns ``x = u - anchor`` solved with it reach exactly the
+    smooth ``u`` of the problem posed on ``u`` itself (robust or not), while without it the result keeps the
+    anchor's wiggles (the penalty then smooths the increment, not the value: what the root rotation's anchors did)."""
+    n, dim = 40, 2
+    _, target = _step_with_noise(n, dim, seed=6)
+    anchor = 0.3 * np.sin(np.arange(n)[:, None] * np.array([2.1, 2.9]))  # fast wiggles, nowhere in the target
+    weights = np.array([5.0, 2.0])
+    offset = anchor[2:] - 2.0 * anchor[1:-1] + anchor[:-2]
+    for robust in (0.0, 1.0):
+        direct, _ = sequence.solve_sequence(
+            _observed_directly(target), target, weights, iterations=200, tol=1e-15, robust=robust
+        )
+        anchored, _ = sequence.solve_sequence(
+            _observed_directly(target - anchor),
+            target - anchor,
+            weights,
+            iterations=200,
+            tol=1e-15,
+            robust=robust,
+            offset=offset,
+        )
+        np.testing.assert_allclose(anchored + anchor, direct, atol=1e-7)
+        ignored, _ = sequence.solve_sequence(
+            _observed_directly(target - anchor), target - anchor, weights, iterations=200, tol=1e-15, robust=robust
+        )
+        assert np.sqrt(np.mean((ignored + anchor - direct) ** 2)) > 0.05
+    with pytest.raises(ValueError, match="offset has shape"):
+        sequence.solve_sequence(_observed_directly(target), target, weights, offset=offset[1:])
+
+
 # --- reference pose ---------------------------------------------------------------------------------------------
 def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
     require(SHARED_BVH)

@@ -39,6 +39,7 @@ def register(app: typer.Typer) -> None:
         fov: float | None = opt.fov_option(),
         focal: float | None = opt.focal_option(),
         height: float | None = opt.height_option(),
+        smooth: float = opt.smooth_option(),
         keypoints_out: Path | None = typer.Option(
             None, "--keypoints-out", help="Also save the detected keypoints (long CSV + .json sidecar)."
         ),
@@ -59,7 +60,7 @@ def register(app: typer.Typer) -> None:
             step=step,
             filter=filter,
             threads=threads,
-            setup=FitSetup(skeleton, map_file, camera, fov, focal, height),
+            setup=FitSetup(skeleton, map_file, camera, fov, focal, height, smooth),
             keypoints_out=keypoints_out,
             preview=preview,
         )
