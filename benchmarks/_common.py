@@ -93,7 +93,9 @@ def _inliers(cap: synthetic.SyntheticCapture) -> np.ndarray:
     return np.isfinite(cap.noisy.xy[..., 0]) & ~nt.outlier & own
 
 
-def run_case(cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same_map: bool = False) -> dict[str, Any]:
+def run_case(
+    cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same_map: bool = False, config: Any = None
+) -> dict[str, Any]:
     """Fit ``cap.noisy`` on the truth's own skeleton and measure the result against the truth.
 
     The fit is given the truth file's content as its skeleton file (as ``monocap fit --skeleton truth.bvh`` does),
@@ -102,13 +104,15 @@ def run_case(cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same
     With ``camera_known`` the capture's camera is given to the fit (MPJPE with no alignment at all); without it the
     focal length and world frame are estimated, and the MPJPE is reported after one rigid alignment of the whole
     sequence (``mpjpe_rigid``) beside the unaligned figure. ``same_map`` gives the fit the capture's own joint map
-    (by default the fit derives its own by name rules from the skeleton's rest pose).
+    (by default the fit derives its own by name rules from the skeleton's rest pose). ``config``: the
+    `solver.FitConfig` (None: the defaults).
     """
     import solver
 
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
-    res = solver.fit(cap.noisy, cap.motion, camera, cap.joint_map if same_map else None)
+    config = solver.FitConfig() if config is None else config
+    res = solver.fit(cap.noisy, cap.motion, camera, cap.joint_map if same_map else None, config)
     seconds = time.perf_counter() - t0
     scale = mm_per_unit(cap.motion)
     truth = cap.points_world * scale  # [F, K, 3] mm, NaN where unmapped

@@ -14,9 +14,9 @@ The objective per frame is a sum of squared residuals (Levenberg-Marquardt minim
   point within 35 degrees of straight backward), all measured from a straight standing pose;
 - temporal smoothness: while tracking, ``velocity_weight`` pulls each frame toward the prediction from the previous
   two frames (constant velocity); the whole-sequence solve then penalises every joint's acceleration
-  (``accel_scale``, robust beyond ``accel_robust`` times it, weighed by the measured noise) over all frames at
-  once (or, with ``accel_scale = 0``, a refinement pulls each frame toward a zero-phase low-passed trajectory with
-  ``smooth_weight``);
+  (``accel_scale``, robust beyond ``accel_robust`` times it, weighed by the measured noise, then per unknown by
+  how much it moves: ``accel_adapt``) over all frames at once (or, with ``accel_scale = 0``, a refinement pulls
+  each frame toward a zero-phase low-passed trajectory with ``smooth_weight``);
 - noise: the reprojection term is weighed by the noise level measured on the track (``noise_weighting``), so that
   clean tracks lean on the data and noisy ones on the priors.
 
@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 
 # fields read only by host code after the compiled solves (the whole-sequence solve's numpy code): they do not shape
 # the compiled programs, so changing them (``monocap fit --smooth``) compiles nothing (`FitConfig.traced`)
-HOST_SIDE = ("accel_scale", "accel_robust", "accel_noise_weighting", "smoothing")
+HOST_SIDE = ("accel_scale", "accel_robust", "accel_noise_weighting", "accel_adapt", "smoothing")
 
 
 @dataclass(frozen=True)
@@ -59,10 +59,14 @@ class FitConfig:
             ``accel_robust * accel_scale``, so that sudden moves are kept sharp while the noise is smoothed; 0 makes
             it quadratic.
         accel_noise_weighting: weigh the acceleration penalty by ``(measured noise / 2 px) ** accel_noise_weighting``
-            (clipped to [1/16, 9]): with the data's ``noise_weighting`` the two sum to the maximum a posteriori
+            (clipped to [1/256, 9]): with the data's ``noise_weighting`` the two sum to the maximum a posteriori
             weighting (2) for the temporal prior: the penalty weighs 2.8 times as much on a track with 4 px of noise
-            as on one with 2 px, and on a clean track as little as a sixteenth (an acceleration scale four times
-            as large); 0 turns it off.
+            as on one with 2 px, and on a clean track as little as a 256th (an acceleration scale 16 times as
+            large); 0 turns it off.
+        accel_adapt: solve the whole sequence a second time with each unknown's acceleration weight scaled by how
+            little it moved in the first solve (`solver.sequence.adapted_weights` with this spread: unknowns at the
+            median level get ``accel_adapt^2`` times the weight, still ones up to 16 times, the most moving ones
+            down to a quarter); 0 solves once with one weight for all.
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, deliberate motions (less jitter, more lag on fast moves),
             smaller for fast ones; 0 skips the temporal solve (the per-frame solves as tracked: every keypoint's
@@ -106,9 +110,10 @@ class FitConfig:
     smooth_cutoff_hz: float = 6.0
     smooth_weight: float = 100.0
     final_smoothing: bool = True
-    accel_scale: float = 7.0
+    accel_scale: float = 1.75
     accel_robust: float = 4.0
     accel_noise_weighting: float = 1.5
+    accel_adapt: float = 2.0
     smoothing: float = 1.0
     noise_weighting: float = 0.5
     tracking: bool = True

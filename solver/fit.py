@@ -42,6 +42,9 @@ from .world import level_and_floor
 Progress = Callable[[int], None]
 KEY_STEP = 6  # keyframes for the multi-start facing search: about every KEY_STEP-th usable frame (`_keyframes`)
 REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale is set for
+# the range of the acceleration penalty's noise gain (`FitConfig.accel_noise_weighting`): down to a 256th on clean
+# tracks (an acceleration scale 16 times as large), up to 9 times at 6 px and more
+ACCEL_GAIN_RANGE = (1.0 / 256.0, 9.0)
 KEY_BATCH = 16  # = focal.SAMPLES; KEY_BATCH * solve.STARTS = solve.REFINE_BATCH: the multi-start is one batched solve
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
 _PROVISIONAL_R = np.diag([1.0, -1.0, -1.0])
@@ -296,7 +299,7 @@ def _sequence_solve(
     ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`)."""
     from bvh.rotations import matrix_to_axis_angle
 
-    from .sequence import solve_sequence
+    from .sequence import ADAPT_ITERATIONS, adapted_weights, solve_sequence
     from .solve import REFINE_BATCH
 
     n = x_all.shape[0]
@@ -320,6 +323,11 @@ def _sequence_solve(
     # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
     # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
+    if config.accel_adapt > 0:  # again, each unknown weighed by how much it moved (`solver.sequence.adapted_weights`)
+        weights = adapted_weights(x, weights, config.accel_adapt, offset)
+        x, _ = solve_sequence(
+            linearize, x, weights, iterations=ADAPT_ITERATIONS, robust=config.accel_robust, offset=offset
+        )
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     return x[:, :3], x[:, 6:], r_root
 
@@ -445,7 +453,7 @@ def _fit(
     gain = float(np.clip(gain, 1.0 / 9.0, 16.0))
     w_fit = w * gain
     # the whole-sequence solve's acceleration prior: with the data's gain, weighed by the noise as MAP would
-    accel_gain = float(np.clip((noise_px / REFERENCE_NOISE_PX) ** config.accel_noise_weighting, 1.0 / 16.0, 9.0))
+    accel_gain = float(np.clip((noise_px / REFERENCE_NOISE_PX) ** config.accel_noise_weighting, *ACCEL_GAIN_RANGE))
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
     torso = _torso_indices(track)
     torso_ok = usable & np.all(cleaned.weight[:, torso] > 0, axis=1)

@@ -76,6 +76,28 @@ def _accel(x: np.ndarray) -> np.ndarray:
     return x[2:] - 2.0 * x[1:-1] + x[:-2]
 
 
+ADAPT_RANGE = (0.25, 16.0)  # `adapted_weights`: how much lighter / heavier an unknown's weight may become
+# iterations of the second solve, with the adapted weights, from the first one's trajectory (the round trip gave
+# the same as 8 within 0.3 mm clean and realistic, 1.2 mm better hard; the first solve runs `ITERATIONS`)
+ADAPT_ITERATIONS = 3
+
+
+def adapted_weights(x: np.ndarray, weights: np.ndarray, spread: float, offset: np.ndarray | None = None) -> np.ndarray:
+    """Per-unknown acceleration weights ``[dim]`` from a solved trajectory's own accelerations (empirical Bayes: each
+    unknown's prior scale follows how much it moves).
+
+    With ``a_d`` the RMS over frames of unknown ``d``'s weighted acceleration ``S_d (D x + offset)`` and ``m`` the
+    median of ``a`` over the unknowns, the weight becomes ``S_d * k_d`` with ``k_d^2 = (spread * m / a_d)^2``
+    clipped to `ADAPT_RANGE`: an unknown that barely moves (a standing leg, the trunk during arm raises: its
+    accelerations are the noise the first solve left) is smoothed up to 16 times harder, one that moves far more
+    than the rest (a walker's knees) up to 4 times lighter. ``x [frames, dim]``, ``offset [frames - 2, dim]``.
+    """
+    acc = _accel(x) + (0.0 if offset is None else offset)
+    level = np.sqrt(np.mean((acc * weights) ** 2, axis=0))
+    ratio = spread * np.median(level) / np.maximum(level, 1e-300)
+    return weights * np.sqrt(np.clip(ratio**2, *ADAPT_RANGE))
+
+
 def solve_sequence(
     linearize: Any,
     x0: np.ndarray,

@@ -154,7 +154,7 @@ def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
     assert clean.noise_px < 0.5
     config = solver.FitConfig()
     for diag in (d, clean):
-        expected = np.clip((diag.noise_px / 2.0) ** config.accel_noise_weighting, 1 / 16, 9)
+        expected = np.clip((diag.noise_px / 2.0) ** config.accel_noise_weighting, 1 / 256, 9)
         assert diag.accel_gain == pytest.approx(expected)
         assert diag.to_json()["accel_gain"] == pytest.approx(expected, abs=1e-3)
     assert d.accel_gain > 1.5 > 0.5 > clean.accel_gain
@@ -179,7 +179,7 @@ def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints() -> No
         jitter[s] = synthetic.mean_acceleration(pred)
         accel_err[s] = synthetic.acceleration_error(pred, cap.points_world)
         rmse[s] = res.diagnostics.rmse_px
-    assert jitter[0.0] > 3.0 * jitter[1.0] > 4.5 * jitter[4.0]
+    assert jitter[0.0] > 10.0 * jitter[1.0] and jitter[1.0] > 1.25 * jitter[4.0]
     assert jitter[0.0] > 10.0 * synthetic.mean_acceleration(cap.points_world)
     assert accel_err[0.0] > accel_err[1.0] > accel_err[4.0]
     assert rmse[0.0] < rmse[1.0] < rmse[4.0]

@@ -181,6 +181,34 @@ def test_increments_on_a_moving_anchor_are_smoothed_as_the_whole_values() -> Non
         sequence.solve_sequence(_observed_directly(target), target, weights, offset=offset[1:])
 
 
+def test_adapted_weights_follow_each_unknowns_own_acceleration() -> None:
+    """`adapted_weights` scales each unknown by ``spread * median / own`` RMS weighted acceleration, within
+    `ADAPT_RANGE` (computed here from its definition); a second solve with them comes closer to the truth for a
+    still unknown, a slowly drifting one and a fast one alike, where one weight for all smoothed the fast one
+    flat and the others too little."""
+    n = 90
+    t = np.arange(n)
+    truth = np.stack([np.full(n, 0.3), np.sin(2 * np.pi * t / 12.0), 0.01 * t], axis=1)
+    target = truth + 0.1 * np.random.default_rng(7).normal(size=truth.shape)
+    linearize = _observed_directly(target)
+    weights = np.full(3, 4.0)
+    once, _ = sequence.solve_sequence(linearize, target, weights, iterations=100, tol=1e-14)
+    adapted = sequence.adapted_weights(once, weights, 2.0)
+    acc = once[2:] - 2 * once[1:-1] + once[:-2]
+    level = np.sqrt(np.mean((acc * weights) ** 2, axis=0))
+    lo, hi = sequence.ADAPT_RANGE
+    expected = weights * np.sqrt(np.clip((2.0 * np.median(level) / level) ** 2, lo, hi))
+    np.testing.assert_allclose(adapted, expected, rtol=1e-12)
+    assert np.argmin(adapted) == 1 and adapted[1] == pytest.approx(weights[1] * np.sqrt(lo))  # the sine: lightest
+    twice, _ = sequence.solve_sequence(linearize, once, adapted, iterations=100, tol=1e-14)
+    error = lambda x: np.sqrt(np.mean((x - truth) ** 2, axis=0))  # noqa: E731
+    assert np.all(error(twice) < 0.9 * error(once))
+    # an offset counts as part of the acceleration (the root's anchors), here exactly cancelling the wiggle
+    wiggle = 0.2 * np.sin(t[:, None] * np.array([1.3, 2.2, 0.7]))
+    shifted = sequence.adapted_weights(once - wiggle, weights, 2.0, wiggle[2:] - 2 * wiggle[1:-1] + wiggle[:-2])
+    np.testing.assert_allclose(shifted, adapted, rtol=1e-9)
+
+
 # --- reference pose ---------------------------------------------------------------------------------------------
 def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
     require(SHARED_BVH)
