@@ -59,10 +59,11 @@ class FitConfig:
             ``accel_robust * accel_scale``, so that sudden moves are kept sharp while the noise is smoothed; 0 makes
             it quadratic.
         accel_noise_weighting: weigh the acceleration penalty by ``(measured noise / 2 px) ** accel_noise_weighting``
-            (clipped to [1/256, 9]): with the data's ``noise_weighting`` the two sum to the maximum a posteriori
-            weighting (2) for the temporal prior: the penalty weighs 2.8 times as much on a track with 4 px of noise
-            as on one with 2 px, and on a clean track as little as a 256th (an acceleration scale 16 times as
-            large); 0 turns it off.
+            (clipped to [1/256, 9]): the penalty weighs 8 times as much on a track with 4 px of noise as on one with
+            2 px, a tenth at 0.9 px, and on a clean track as little as a 256th (an acceleration scale 16 times as
+            large); 0 turns it off. With the data's ``noise_weighting`` the maximum a posteriori weighting would be
+            1.5 (the two summing to 2); 3 measured better (the round trip's hard setting 53.8 -> 52.8 mm, a
+            marker-detected walk with 0.44 px of noise 41.9 -> 32.1 mm, clean and realistic within 0.1 mm).
         accel_adapt: solve the whole sequence a second time with each unknown's acceleration weight scaled by how
             little it moved in the first solve (`solver.sequence.adapted_weights` with this spread: unknowns at the
             median level get ``accel_adapt^2`` times the weight, still ones up to 16 times, the most moving ones
@@ -112,7 +113,7 @@ class FitConfig:
     final_smoothing: bool = True
     accel_scale: float = 1.75
     accel_robust: float = 4.0
-    accel_noise_weighting: float = 1.5
+    accel_noise_weighting: float = 3.0
     accel_adapt: float = 2.0
     smoothing: float = 1.0
     noise_weighting: float = 0.5

@@ -43,7 +43,7 @@ Progress = Callable[[int], None]
 KEY_STEP = 6  # keyframes for the multi-start facing search: about every KEY_STEP-th usable frame (`_keyframes`)
 REFERENCE_NOISE_PX = 2.0  # keypoint noise (px per axis) FitConfig.accel_scale is set for
 # the range of the acceleration penalty's noise gain (`FitConfig.accel_noise_weighting`): down to a 256th on clean
-# tracks (an acceleration scale 16 times as large), up to 9 times at 6 px and more
+# tracks (an acceleration scale 16 times as large), up to 9 times at 4.2 px and more
 ACCEL_GAIN_RANGE = (1.0 / 256.0, 9.0)
 KEY_BATCH = 16  # = focal.SAMPLES; KEY_BATCH * solve.STARTS = solve.REFINE_BATCH: the multi-start is one batched solve
 # Provisional world when the camera's pose is unknown: x right, y up, z toward the viewer.
