@@ -157,6 +157,6 @@ def smooth_option() -> Any:
     return typer.Option(
         1.0,
         "--smooth",
-        help="Temporal smoothing, relative to the default 1: more (2-8) for slow motions such as gait or a golf "
-        "address (less jitter), less (0.25-0.5) for fast ones such as dance (less lag); 0 turns it off.",
+        help="Temporal smoothing, relative to the default 1: more (4-16) steadies slow motions (exercises, turning "
+        "on the spot), less (0.25-0.5) follows quick limb swings (walking, running) more closely; 0 turns it off.",
     )

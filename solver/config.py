@@ -69,10 +69,11 @@ class FitConfig:
             median level get ``accel_adapt^2`` times the weight, still ones up to 16 times, the most moving ones
             down to a quarter); 0 solves once with one weight for all.
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
-            tuned on the round trip, larger for slow, deliberate motions (less jitter, more lag on fast moves),
-            smaller for fast ones; 0 skips the temporal solve (the per-frame solves as tracked: every keypoint's
-            noise shows). It weighs the small accelerations (noise) more; a large one (a sudden move, beyond the
-            robust threshold, which moves down as the weight grows) pulls as before.
+            tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic
+            limb swings such as walking (`benchmarks/smoothing.py`); 0 skips the temporal solve (the per-frame
+            solves as tracked: every keypoint's noise shows). It weighs the small accelerations (noise) more; a
+            large one (a sudden move, beyond the robust threshold, which moves down as the weight grows) pulls as
+            before.
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing

@@ -452,7 +452,7 @@ def _fit(
     gain = (REFERENCE_NOISE_PX / max(noise_px, 1e-9)) ** config.noise_weighting
     gain = float(np.clip(gain, 1.0 / 9.0, 16.0))
     w_fit = w * gain
-    # the whole-sequence solve's acceleration prior: with the data's gain, weighed by the noise as MAP would
+    # the whole-sequence solve's acceleration prior, weighed by the noise (more steeply than MAP would)
     accel_gain = float(np.clip((noise_px / REFERENCE_NOISE_PX) ** config.accel_noise_weighting, *ACCEL_GAIN_RANGE))
     usable = np.sum(w > 0, axis=1) >= config.min_keypoints
     torso = _torso_indices(track)
