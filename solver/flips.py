@@ -172,6 +172,60 @@ def coarse_samples(counts: list[int], batch: int | None = None) -> list[np.ndarr
     return [np.round(np.linspace(0, n - 1, m)).astype(np.int64) for n, m in zip(counts, k, strict=True)]
 
 
+def _flip_costs(props: _Proposals, n: int, tried: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """Per-frame cost ``[frames]`` of bone ``n``'s flipped side for `choose_sides`: its solved proposals; untried
+    frames cost what the current side does (both sides alike there); tried but unsolved ones are closed (inf)."""
+    cost_flip = best.copy()
+    cost_flip[tried] = np.inf
+    done = np.nonzero(props.solved[n])[0]
+    cost_flip[done] = props.cost[n][done]
+    return cost_flip
+
+
+def _resolve_poor_frames(
+    props: _Proposals,
+    tried: list[np.ndarray],
+    best: np.ndarray,
+    switch: float,
+    r_root: np.ndarray,
+    solve: Any,
+) -> None:
+    """Solve again, in one batch for every bone, the frames inside a run of flipped frames (as `choose_sides` picks
+    it) whose own proposal solved worse than the current side: from the pose of the nearest frame of the run that
+    solved well (its joint rotations; the frame's own root), keeping the better of the two solves. A proposal
+    started from a frame's own mirrored pose can fall into a poorer minimum than its neighbours'; left as it was,
+    that frame stayed on the other side for one frame, a spike (the frontal squat jittered 16 times the truth's
+    acceleration)."""
+    starts, frames_per_bone = [], []
+    for n, f in enumerate(tried):
+        done = np.nonzero(props.solved[n])[0]
+        side = choose_sides(best, _flip_costs(props, n, f, best), switch)[done] if done.size else done.astype(bool)
+        poor = side & (props.cost[n][done] >= best[done])
+        good = done[side & ~poor]
+        frames = done[poor] if good.size else np.zeros(0, dtype=np.int64)
+        x0 = props.x[n][frames].copy()  # the frame's own root as its proposal solved it
+        if frames.size:
+            nearest = good[np.argmin(np.abs(frames[:, None] - good[None]), axis=1)]
+            x0[:, 6:] = props.x[n][nearest, 6:]
+        starts.append(x0)
+        frames_per_bone.append(frames)
+    frames = np.concatenate(frames_per_bone)
+    if frames.size == 0:
+        return
+    xs, rs, cs = solve(np.concatenate(starts), r_root[frames], frames)
+    at = 0
+    for n, f in enumerate(frames_per_bone):
+        part = slice(at, at + f.size)
+        at += f.size
+        cost = np.where(np.isfinite(cs[part]), cs[part], np.inf)
+        better = cost < props.cost[n][f]
+        props.x[n][f[better]], props.r[n][f[better]], props.cost[n][f[better]] = (
+            xs[part][better],
+            rs[part][better],
+            cost[better],
+        )
+
+
 def apply_flips(
     model: BodyModel,
     x: np.ndarray,
@@ -194,8 +248,11 @@ def apply_flips(
     and the sides are then chosen over every solved frame (a tried frame left unsolved keeps its side). A flip that
     pays for its two switches lasts several frames, so it shows in the samples; where no limb flips (most clips)
     this solves a `STRIDE`-th of the proposals. Every bone's proposals of a pass are built from the same solution
-    and solved in one batch; they are then taken bone by bone, each only where it beats the cost reached so far.
-    More rounds let two bones flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
+    and solved in one batch; the frames inside a chosen run whose own proposal solved poorly are solved again
+    from a neighbour's (`_resolve_poor_frames`); the sides are then taken bone by bone, each run as the choice over
+    time makes it (every frame of it, even one whose cost rose a little: a frame left out was a one-frame spike;
+    on the round trip, jitter 1.92 / 2.55 / 3.19 -> 1.78 / 2.16 / 2.83 clean / realistic / hard). More rounds let
+    two bones flip in one frame. Returns ``(x, r_root, flipped [frames] bool)``.
     """
     x, r_root, best = x.copy(), r_root.copy(), best.copy()
     n_frames = x.shape[0]
@@ -224,16 +281,14 @@ def apply_flips(
             candidates = _near(f, flagged, int(np.ceil(span)) - 1)
             finer.append(candidates[~props.solved[n][candidates]])
         props.solve(finer)
+        _resolve_poor_frames(props, tried, best, switch, r_root, solve)
 
         changed = False
         for n, f in enumerate(tried):
             done = np.nonzero(props.solved[n])[0]
             if done.size == 0:
                 continue
-            cost_flip = best.copy()  # untried frames: both sides alike; tried but unsolved: this side kept
-            cost_flip[f] = np.inf
-            cost_flip[done] = props.cost[n][done]
-            take = choose_sides(best, cost_flip, switch)[done] & (props.cost[n][done] < best[done])
+            take = choose_sides(best, _flip_costs(props, n, f, best), switch)[done]
             if take.any():
                 at = done[take]
                 x[at], r_root[at], best[at] = props.x[n][at], props.r[n][at], props.cost[n][at]

@@ -444,6 +444,51 @@ def test_apply_flips_takes_a_cheaper_run_only_where_the_bone_leaves_the_image_pl
     assert second.min() >= 3 - flips.STRIDE and second.max() <= 10 + flips.STRIDE
 
 
+def test_a_frame_whose_own_proposal_solved_poorly_is_solved_again_from_its_neighbour(monkeypatch) -> None:
+    """Inside the left arm's flipped run, one frame's proposal (started from its own mirrored pose) costs more than
+    the current side; it is solved once more, from the joint rotations of the nearest frame of the run, which costs
+    0 here, and the whole run flips, that frame included (kept out, it would be a one-frame spike)."""
+    from bvh.rotations import axis_angle_to_matrix
+    from solver import flips
+
+    skeleton = bvh.default_skeleton()
+    model = solver.build_model(skeleton, COCO17)
+    rng = np.random.default_rng(11)
+    n = 16
+    x = np.zeros((n, 6 + 3 * model.num_free))
+    x[:, :3] = [0.0, 1.0, 0.0]
+    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.6, (n, 3 * model.num_free))
+    r_root = axis_angle_to_matrix(rng.normal(0, 0.2, (n, 3)))
+    camera = np.array([0.3, 1.4, 4.0])
+    starts = flips.limb_flip_starts(model, x, r_root, camera)
+    monkeypatch.setattr(flips, "MIN_DEPTH", 0.0)  # every frame tried
+    monkeypatch.setattr(flips, "STRIDE", 1)  # and solved in the first batch
+    monkeypatch.setattr(flips, "SWITCH", 1.0)
+    left = starts[0].x
+    poor = 6
+    calls = []
+
+    def solve(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray):
+        calls.append(frames.copy())
+        run = (frames >= 3) & (frames <= 10)
+        own = np.all(np.isclose(x0, left[frames]), axis=1)
+        near = [[g for g in (f - 1, f + 1) if 0 <= g < n] for f in frames]
+        from_neighbour = np.array(
+            [any(np.allclose(x0[i, 6:], left[g, 6:]) for g in near[i]) for i in range(len(frames))]
+        )
+        cost = np.where(run & own, np.where(frames == poor, 150.0, 0.0), 200.0)
+        cost = np.where(run & from_neighbour & ~own, 0.0, cost)
+        return x0, anchors, cost
+
+    x_out, _, flipped = flips.apply_flips(model, x, r_root, np.full(n, 100.0), camera, solve)
+    expected = (np.arange(n) >= 3) & (np.arange(n) <= 10)
+    np.testing.assert_array_equal(flipped, expected)
+    assert len(calls) == 2 and calls[1].tolist() == [poor]  # one more solve, of that frame alone
+    np.testing.assert_allclose(x_out[poor, 6:], left[poor - 1, 6:])  # the pose it was solved from, kept
+    np.testing.assert_allclose(x_out[poor, :6], left[poor, :6])  # with its own root
+    np.testing.assert_allclose(x_out[expected & (np.arange(n) != poor)], left[expected & (np.arange(n) != poor)])
+
+
 def test_apply_flips_solves_only_the_coarse_samples_where_no_flip_pays(monkeypatch) -> None:
     """Where the flipped side costs more everywhere, one batched solve of every STRIDE-th tried frame per limb is
     all, and nothing changes."""
