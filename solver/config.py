@@ -65,9 +65,10 @@ class FitConfig:
             1.5 (the two summing to 2); 3 measured better (the round trip's hard setting 53.8 -> 52.8 mm, a
             marker-detected walk with 0.44 px of noise 41.9 -> 32.1 mm, clean and realistic within 0.1 mm).
         accel_adapt: solve the whole sequence a second time with each unknown's acceleration weight scaled by how
-            little it moved in the first solve (`solver.sequence.adapted_weights` with this spread: unknowns at the
-            median level get ``accel_adapt^2`` times the weight, still ones up to 16 times, the most moving ones
-            down to a quarter); 0 solves once with one weight for all.
+            little it moved in the first solve, measured over a moving window of 2 s (`solver.sequence.
+            adapted_weights` with this spread: unknowns at the median level get ``accel_adapt^2`` times the weight,
+            still ones up to 16 times, the most moving ones down to a quarter); 0 solves once with one weight for
+            all.
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic
             limb swings such as walking (`benchmarks/smoothing.py`); 0 skips the temporal solve (the per-frame

@@ -299,7 +299,7 @@ def _sequence_solve(
     ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`)."""
     from bvh.rotations import matrix_to_axis_angle
 
-    from .sequence import ADAPT_ITERATIONS, adapted_weights, solve_sequence
+    from .sequence import ADAPT_ITERATIONS, ADAPT_WINDOW_S, adapted_weights, solve_sequence
     from .solve import REFINE_BATCH
 
     n = x_all.shape[0]
@@ -324,7 +324,8 @@ def _sequence_solve(
     # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
     if config.accel_adapt > 0:  # again, each unknown weighed by how much it moved (`solver.sequence.adapted_weights`)
-        weights = adapted_weights(x, weights, config.accel_adapt, offset)
+        window = max(3, round(ADAPT_WINDOW_S * fps))
+        weights = adapted_weights(x, weights, config.accel_adapt, offset, window)
         x, _ = solve_sequence(
             linearize, x, weights, iterations=ADAPT_ITERATIONS, robust=config.accel_robust, offset=offset
         )

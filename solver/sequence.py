@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import LinAlgError, solveh_banded
+from scipy.ndimage import uniform_filter1d
 
 WINDOW = 600  # frames per banded solve (memory: about 2 * dim^2 * 8 bytes per frame)
 OVERLAP = 40  # frames of context on each side of a window's kept part
@@ -80,21 +81,38 @@ ADAPT_RANGE = (0.25, 16.0)  # `adapted_weights`: how much lighter / heavier an u
 # iterations of the second solve, with the adapted weights, from the first one's trajectory (the round trip gave
 # the same as 8 within 0.3 mm clean and realistic, 1.2 mm better hard; the first solve runs `ITERATIONS`)
 ADAPT_ITERATIONS = 3
+# seconds of the moving window over which `adapted_weights` measures each unknown's motion in a fit
+ADAPT_WINDOW_S = 2.0
 
 
-def adapted_weights(x: np.ndarray, weights: np.ndarray, spread: float, offset: np.ndarray | None = None) -> np.ndarray:
-    """Per-unknown acceleration weights ``[dim]`` from a solved trajectory's own accelerations (empirical Bayes: each
+def adapted_weights(
+    x: np.ndarray,
+    weights: np.ndarray,
+    spread: float,
+    offset: np.ndarray | None = None,
+    window: int | None = None,
+) -> np.ndarray:
+    """Per-unknown acceleration weights from a solved trajectory's own accelerations (empirical Bayes: each
     unknown's prior scale follows how much it moves).
 
-    With ``a_d`` the RMS over frames of unknown ``d``'s weighted acceleration ``S_d (D x + offset)`` and ``m`` the
-    median of ``a`` over the unknowns, the weight becomes ``S_d * k_d`` with ``k_d^2 = (spread * m / a_d)^2``
-    clipped to `ADAPT_RANGE`: an unknown that barely moves (a standing leg, the trunk during arm raises: its
-    accelerations are the noise the first solve left) is smoothed up to 16 times harder, one that moves far more
-    than the rest (a walker's knees) up to 4 times lighter. ``x [frames, dim]``, ``offset [frames - 2, dim]``.
+    With ``a_d`` the RMS of unknown ``d``'s weighted acceleration ``S_d (D x + offset)`` and ``m`` the median of
+    ``a`` over the unknowns, the weight becomes ``S_d * k_d`` with ``k_d^2 = (spread * m / a_d)^2`` clipped to
+    `ADAPT_RANGE`: an unknown that barely moves (a standing leg, the trunk during arm raises: its accelerations are
+    the noise the first solve left) is smoothed up to 16 times harder, one that moves far more than the rest (a
+    walker's knees) up to 4 times lighter. The RMS is over the whole trajectory (weights ``[dim]``) or, with
+    ``window`` (frames), over a centred moving window (row weights ``[frames - 2, dim]``, for `solve_sequence`):
+    a clip that stands still, then walks, smooths each part by its own motion. ``x [frames, dim]``, ``offset
+    [frames - 2, dim]``, ``weights [dim]``.
     """
     acc = _accel(x) + (0.0 if offset is None else offset)
-    level = np.sqrt(np.mean((acc * weights) ** 2, axis=0))
-    ratio = spread * np.median(level) / np.maximum(level, 1e-300)
+    z2 = (acc * weights) ** 2
+    if window is None:
+        level = np.sqrt(np.mean(z2, axis=0))
+        median = np.median(level)
+    else:
+        level = np.sqrt(uniform_filter1d(z2, max(1, int(window)), axis=0, mode="nearest"))
+        median = np.median(level, axis=1, keepdims=True)
+    ratio = spread * median / np.maximum(level, 1e-300)
     return weights * np.sqrt(np.clip(ratio**2, *ADAPT_RANGE))
 
 
@@ -114,7 +132,8 @@ def solve_sequence(
             (indices into the sequence) at ``x``, the summed squared residuals and the normal equations' pieces of
             their linearisation (numpy arrays; `normal_equations` makes them from residuals and Jacobians).
         x0: the starting trajectory ``[frames, dim]``.
-        weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate).
+        weights: ``S`` of the acceleration term per unknown ``[dim]`` (already including the frame rate), or per
+            acceleration row and unknown ``[frames - 2, dim]`` (`adapted_weights` with a window).
         robust: the Cauchy scale ``c`` of the weighted acceleration (0: a quadratic penalty).
         offset: a known part of every acceleration ``[frames - 2, dim]``, added to ``D x`` before weighting (for
             unknowns that are increments on a moving anchor: the anchor's own acceleration); None: zero.
@@ -130,6 +149,14 @@ def solve_sequence(
     offset = np.zeros((n - 2, x0.shape[1])) if offset is None else np.asarray(offset, dtype=np.float64)
     if offset.shape != (n - 2, x0.shape[1]):
         raise ValueError(f"offset has shape {offset.shape}; expected {(n - 2, x0.shape[1])}")
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape not in ((x0.shape[1],), (n - 2, x0.shape[1])):
+        raise ValueError(f"weights have shape {weights.shape}; expected {(x0.shape[1],)} or {(n - 2, x0.shape[1])}")
+
+    def rows(w: np.ndarray, start: int, stop: int) -> np.ndarray:
+        """The weights of the window ``[start, stop)``: per unknown as they are, or its acceleration rows."""
+        return w if w.ndim == 1 else w[start : stop - 2]
+
     info = {"cost0": 0.0, "cost": 0.0, "iterations": 0, "evaluations": 0}
     kept = 0
     while kept < n:
@@ -137,7 +164,14 @@ def solve_sequence(
         e = min(kept + WINDOW, n)
         e_ctx = min(e + OVERLAP, n) if e < n else n
         xw, part = _solve_window(
-            linearize, out[s:e_ctx], np.arange(s, e_ctx), weights, iterations, tol, robust, offset[s : e_ctx - 2]
+            linearize,
+            out[s:e_ctx],
+            np.arange(s, e_ctx),
+            rows(weights, s, e_ctx),
+            iterations,
+            tol,
+            robust,
+            offset[s : e_ctx - 2],
         )
         out[kept:e] = xw[kept - s : e - s]
         for k in info:

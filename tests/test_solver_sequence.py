@@ -209,6 +209,64 @@ def test_adapted_weights_follow_each_unknowns_own_acceleration() -> None:
     np.testing.assert_allclose(shifted, adapted, rtol=1e-9)
 
 
+def test_row_weights_match_the_dense_least_squares_solution_and_windows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Weights per acceleration row and unknown ``[frames - 2, dim]``: the banded solve equals the dense one with
+    those weights on the second-difference rows, and long sequences solved in windows agree with it."""
+    rng = np.random.default_rng(8)
+    n, m, dim = 40, 5, 3
+    a = rng.normal(size=(n, m, dim))
+    b = rng.normal(size=(n, m))
+    rows = rng.uniform(0.3, 4.0, (n - 2, dim))
+
+    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return sequence.normal_equations(np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames])
+
+    x, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), rows, iterations=50, tol=1e-14)
+    big = np.zeros((n * m, n * dim))
+    for t in range(n):
+        big[t * m : (t + 1) * m, t * dim : (t + 1) * dim] = a[t]
+    d = np.zeros(((n - 2) * dim, n * dim))
+    for t in range(n - 2):
+        for k in range(dim):
+            for j, c in enumerate((1.0, -2.0, 1.0)):
+                d[t * dim + k, (t + j) * dim + k] = c * rows[t, k]
+    exact = np.linalg.lstsq(np.vstack([big, d]), np.concatenate([b.reshape(-1), np.zeros((n - 2) * dim)]), rcond=None)
+    np.testing.assert_allclose(x, exact[0].reshape(n, dim), atol=1e-6)
+    monkeypatch.setattr(sequence, "WINDOW", 14)
+    monkeypatch.setattr(sequence, "OVERLAP", 12)
+    windowed, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), rows, iterations=50, tol=1e-14)
+    assert np.max(np.abs(windowed - x)) < 1e-3 * np.max(np.abs(x))  # each window took its own rows
+    with pytest.raises(ValueError, match="weights have shape"):
+        sequence.solve_sequence(linearize, np.zeros((n, dim)), rows[1:])
+
+
+def test_windowed_adapted_weights_smooth_each_part_of_a_clip_by_its_own_motion() -> None:
+    """One unknown still for 60 frames, then swinging; another still throughout. Over the whole clip the first gets
+    one light weight; with a 15-frame window it is weighed as the still one where it is still and lighter where it
+    swings; each row's weights follow the definition (the moving RMS of the weighted acceleration, against the
+    median over the unknowns of that row)."""
+    from scipy.ndimage import uniform_filter1d
+
+    n = 120
+    t = np.arange(n)
+    swing = np.where(t >= 60, np.sin(2 * np.pi * (t - 60) / 12.0), 0.0)
+    noise = 0.01 * np.random.default_rng(9).normal(size=(n, 3))
+    x = np.stack([swing, np.zeros(n), 0.01 * t], axis=1) + noise
+    weights = np.array([2.0, 2.0, 3.0])
+    whole = sequence.adapted_weights(x, weights, 2.0)
+    rows = sequence.adapted_weights(x, weights, 2.0, window=15)
+    assert whole.shape == (3,) and rows.shape == (n - 2, 3)
+    acc = x[2:] - 2 * x[1:-1] + x[:-2]
+    level = np.sqrt(uniform_filter1d((acc * weights) ** 2, 15, axis=0, mode="nearest"))
+    lo, hi = sequence.ADAPT_RANGE
+    expected = weights * np.sqrt(np.clip((2.0 * np.median(level, axis=1, keepdims=True) / level) ** 2, lo, hi))
+    np.testing.assert_allclose(rows, expected, rtol=1e-12)
+    still, moving = slice(5, 45), slice(70, n - 7)
+    assert rows[still, 0].mean() > 4 * rows[moving, 0].mean()
+    assert rows[still, 0].mean() > 4 * whole[0]  # the whole clip's level is the swing's
+    np.testing.assert_allclose(rows[moving, 0], weights[0] * np.sqrt(lo))  # the swing: the lightest there is
+
+
 # --- reference pose ---------------------------------------------------------------------------------------------
 def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
     require(SHARED_BVH)
