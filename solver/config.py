@@ -48,7 +48,9 @@ class FitConfig:
         velocity_weight: tracking: pull toward the constant-velocity prediction, per radian (or per skeleton unit /
             ``bone_scale`` for the root translation).
         smooth_cutoff_hz: refinement: cutoff of the zero-phase Butterworth low-pass applied to the trajectory;
-            0 disables the refinement.
+            0 disables the refinement. The whole-sequence solve low-passes its root-rotation anchors with it too
+            (their residual acceleration is part of the penalty, so the cutoff only sets how small the increments
+            are).
         smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
         final_smoothing: low-pass the refined trajectory once more (same cutoff), so the output carries no jitter.
         accel_scale: the whole-sequence solve (`solver.sequence`): the joint acceleration, rad/s^2 (bone lengths/s^2
