@@ -446,22 +446,29 @@ def test_coarse_samples_fill_whole_batches_shared_in_proportion(monkeypatch) -> 
     assert [p.size for p in coarse_samples([0, 0], batch=128)] == [0, 0]
 
 
-def _flip_case(monkeypatch, flip_cost: float):
-    """A 16-frame case for `apply_flips` with a solve that returns each proposal unchanged and costs a left-arm
-    flip ``flip_cost`` in frames 3..10 (and more than the current solution, 100, elsewhere)."""
+def _flip_poses(n: int = 16):
+    """``(model, x [n, dim], r_root [n, 3, 3], camera position, flip starts)``: random poses of the default
+    skeleton near its neutral pose, seen from a camera 4 m away, and their limb flip starts."""
     from bvh.rotations import axis_angle_to_matrix
     from solver import flips
 
-    skeleton = bvh.default_skeleton()
-    model = solver.build_model(skeleton, COCO17)
+    model = solver.build_model(bvh.default_skeleton(), COCO17)
     rng = np.random.default_rng(11)
-    n = 16
     x = np.zeros((n, 6 + 3 * model.num_free))
     x[:, :3] = [0.0, 1.0, 0.0]
     x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.6, (n, 3 * model.num_free))
     r_root = axis_angle_to_matrix(rng.normal(0, 0.2, (n, 3)))
     camera = np.array([0.3, 1.4, 4.0])
-    starts = flips.limb_flip_starts(model, x, r_root, camera)
+    return model, x, r_root, camera, flips.limb_flip_starts(model, x, r_root, camera)
+
+
+def _flip_case(monkeypatch, flip_cost: float):
+    """A 16-frame case for `apply_flips` with a solve that returns each proposal unchanged and costs a left-arm
+    flip ``flip_cost`` in frames 3..10 (and more than the current solution, 100, elsewhere)."""
+    from solver import flips
+
+    n = 16
+    model, x, r_root, camera, starts = _flip_poses(n)
     threshold = float(np.median(starts[0].depth[3:11]))
     monkeypatch.setattr(flips, "MIN_DEPTH", threshold)
     monkeypatch.setattr(flips, "SWITCH", 1.0)  # two switches (100 each) cost less than the 4 x 100 saved
@@ -506,19 +513,10 @@ def test_a_frame_whose_own_proposal_solved_poorly_is_solved_again_from_its_neigh
     """Inside the left arm's flipped run, one frame's proposal (started from its own mirrored pose) costs more than
     the current side; it is solved once more, from the joint rotations of the nearest frame of the run, which costs
     0 here, and the whole run flips, that frame included (kept out, it would be a one-frame spike)."""
-    from bvh.rotations import axis_angle_to_matrix
     from solver import flips
 
-    skeleton = bvh.default_skeleton()
-    model = solver.build_model(skeleton, COCO17)
-    rng = np.random.default_rng(11)
     n = 16
-    x = np.zeros((n, 6 + 3 * model.num_free))
-    x[:, :3] = [0.0, 1.0, 0.0]
-    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.6, (n, 3 * model.num_free))
-    r_root = axis_angle_to_matrix(rng.normal(0, 0.2, (n, 3)))
-    camera = np.array([0.3, 1.4, 4.0])
-    starts = flips.limb_flip_starts(model, x, r_root, camera)
+    model, x, r_root, camera, starts = _flip_poses(n)
     monkeypatch.setattr(flips, "MIN_DEPTH", 0.0)  # every frame tried
     monkeypatch.setattr(flips, "STRIDE", 1)  # and solved in the first batch
     monkeypatch.setattr(flips, "SWITCH", 1.0)
