@@ -132,18 +132,23 @@ class _Proposals:
         self.cost = [np.full(n, np.inf) for _ in starts]
         self.solved = [np.zeros(n, dtype=bool) for _ in starts]
 
-    def solve(self, frames_per_limb: list[np.ndarray]) -> None:
-        """Solve the given frames of every limb in one batch (nothing when there are none)."""
+    def solve(self, frames_per_limb: list[np.ndarray], x0: list[np.ndarray] | None = None) -> None:
+        """Solve the given frames of every limb in one batch (nothing when there are none), from the limbs' flip
+        starts or, with ``x0`` (per limb ``[frames, dim]``), from those; then a frame keeps the better of its new
+        and its earlier solve."""
         frames = np.concatenate(frames_per_limb)
         if frames.size == 0:
             return
-        x0 = np.concatenate([st.x[f] for st, f in zip(self.starts, frames_per_limb, strict=True)])
-        xs, rs, cs = self._solve(x0, self.r_root[frames], frames)
+        if x0 is None:
+            x0 = [st.x[f] for st, f in zip(self.starts, frames_per_limb, strict=True)]
+        xs, rs, cs = self._solve(np.concatenate(x0), self.r_root[frames], frames)
         at = np.cumsum([0] + [f.size for f in frames_per_limb])
         for n, f in enumerate(frames_per_limb):
             part = slice(at[n], at[n + 1])
-            self.x[n][f], self.r[n][f] = xs[part], rs[part]
-            self.cost[n][f] = np.where(np.isfinite(cs[part]), cs[part], np.inf)
+            cost = np.where(np.isfinite(cs[part]), cs[part], np.inf)
+            better = cost < self.cost[n][f]  # unsolved frames cost inf: a first solve is always kept
+            self.x[n][f[better]], self.r[n][f[better]] = xs[part][better], rs[part][better]
+            self.cost[n][f[better]] = cost[better]
             self.solved[n][f] = True
 
 
@@ -182,14 +187,7 @@ def _flip_costs(props: _Proposals, n: int, tried: np.ndarray, best: np.ndarray) 
     return cost_flip
 
 
-def _resolve_poor_frames(
-    props: _Proposals,
-    tried: list[np.ndarray],
-    best: np.ndarray,
-    switch: float,
-    r_root: np.ndarray,
-    solve: Any,
-) -> None:
+def _resolve_poor_frames(props: _Proposals, tried: list[np.ndarray], best: np.ndarray, switch: float) -> None:
     """Solve again, in one batch for every bone, the frames inside a run of flipped frames (as `choose_sides` picks
     it) whose own proposal solved worse than the current side: from the pose of the nearest frame of the run that
     solved well (its joint rotations; the frame's own root), keeping the better of the two solves. A proposal
@@ -209,21 +207,7 @@ def _resolve_poor_frames(
             x0[:, 6:] = props.x[n][nearest, 6:]
         starts.append(x0)
         frames_per_bone.append(frames)
-    frames = np.concatenate(frames_per_bone)
-    if frames.size == 0:
-        return
-    xs, rs, cs = solve(np.concatenate(starts), r_root[frames], frames)
-    at = 0
-    for n, f in enumerate(frames_per_bone):
-        part = slice(at, at + f.size)
-        at += f.size
-        cost = np.where(np.isfinite(cs[part]), cs[part], np.inf)
-        better = cost < props.cost[n][f]
-        props.x[n][f[better]], props.r[n][f[better]], props.cost[n][f[better]] = (
-            xs[part][better],
-            rs[part][better],
-            cost[better],
-        )
+    props.solve(frames_per_bone, starts)
 
 
 def apply_flips(
@@ -281,7 +265,7 @@ def apply_flips(
             candidates = _near(f, flagged, int(np.ceil(span)) - 1)
             finer.append(candidates[~props.solved[n][candidates]])
         props.solve(finer)
-        _resolve_poor_frames(props, tried, best, switch, r_root, solve)
+        _resolve_poor_frames(props, tried, best, switch)
 
         changed = False
         for n, f in enumerate(tried):
