@@ -69,7 +69,7 @@ class FitConfig:
         accel_adapt: solve the whole sequence a second time with each unknown's acceleration weight scaled by how
             little it moved in the first solve, measured over a moving window of 2 s (`solver.sequence.
             adapted_weights` with this spread: unknowns at the median level get ``accel_adapt^2`` times the weight,
-            still ones up to 16 times, the most moving ones down to a quarter); 0 solves once with one weight for
+            still ones up to 16 times, the most moving ones down to a sixteenth); 0 solves once with one weight for
             all.
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic

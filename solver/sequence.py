@@ -77,7 +77,9 @@ def _accel(x: np.ndarray) -> np.ndarray:
     return x[2:] - 2.0 * x[1:-1] + x[:-2]
 
 
-ADAPT_RANGE = (0.25, 16.0)  # `adapted_weights`: how much lighter / heavier an unknown's weight may become
+# `adapted_weights`: how much lighter / heavier an unknown's weight may become (the round trip, against (1/4, 16):
+# realistic 40.0 -> 39.0 mm, hard 52.6 -> 52.4, clean the same; 1/64 traded hard for realistic)
+ADAPT_RANGE = (1.0 / 16.0, 16.0)
 # iterations of the second solve, with the adapted weights, from the first one's trajectory (the round trip gave
 # the same as 8 within 0.3 mm clean and realistic, 1.2 mm better hard; the first solve runs `ITERATIONS`)
 ADAPT_ITERATIONS = 3
@@ -99,7 +101,7 @@ def adapted_weights(
     ``a`` over the unknowns, the weight becomes ``S_d * k_d`` with ``k_d^2 = (spread * m / a_d)^2`` clipped to
     `ADAPT_RANGE`: an unknown that barely moves (a standing leg, the trunk during arm raises: its accelerations are
     the noise the first solve left) is smoothed up to 16 times harder, one that moves far more than the rest (a
-    walker's knees) up to 4 times lighter. The RMS is over the whole trajectory (weights ``[dim]``) or, with
+    walker's knees) up to 16 times lighter. The RMS is over the whole trajectory (weights ``[dim]``) or, with
     ``window`` (frames), over a centred moving window (row weights ``[frames - 2, dim]``, for `solve_sequence`):
     a clip that stands still, then walks, smooths each part by its own motion. ``x [frames, dim]``, ``offset
     [frames - 2, dim]``, ``weights [dim]``.

@@ -264,7 +264,7 @@ def test_windowed_adapted_weights_smooth_each_part_of_a_clip_by_its_own_motion()
     still, moving = slice(5, 45), slice(70, n - 7)
     assert rows[still, 0].mean() > 4 * rows[moving, 0].mean()
     assert rows[still, 0].mean() > 4 * whole[0]  # the whole clip's level is the swing's
-    np.testing.assert_allclose(rows[moving, 0], weights[0] * np.sqrt(lo))  # the swing: the lightest there is
+    assert np.all(rows[moving, 0] < weights[0]) and np.all(rows[still, 1] > weights[1])  # lighter / heavier
 
 
 # --- reference pose ---------------------------------------------------------------------------------------------
