@@ -19,32 +19,41 @@ from capture import COCO17
 from solver import sequence
 
 
-def _dense_second_difference(n: int, dim: int, weights: np.ndarray) -> np.ndarray:
-    d = np.zeros((n - 2, n))
-    for t in range(n - 2):
-        d[t, t : t + 3] = (1.0, -2.0, 1.0)
-    return np.kron(d, np.diag(weights))
-
-
-def test_linear_problem_matches_the_dense_least_squares_solution() -> None:
-    rng = np.random.default_rng(0)
-    n, m, dim = 23, 7, 4
+def _linear_problem(seed: int, n: int, m: int, dim: int):
+    """Per frame ``m`` linear residuals ``a_t x_t - b_t`` of ``dim`` unknowns: ``(a, b, linearize)``."""
+    rng = np.random.default_rng(seed)
     a = rng.normal(size=(n, m, dim))
     b = rng.normal(size=(n, m))
-    weights = rng.uniform(0.5, 3.0, dim)
 
     def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return sequence.normal_equations(np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames])
 
-    x, info = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
-    # the same problem stacked densely: block-diagonal data rows and the second-difference rows
+    return a, b, linearize
+
+
+def _dense_solution(a: np.ndarray, b: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The same problem stacked densely and solved by numpy: block-diagonal data rows and the second-difference rows,
+    weighted per unknown ``[dim]`` or per row and unknown ``[n - 2, dim]``."""
+    n, m, dim = a.shape
+    rows = np.broadcast_to(weights, (n - 2, dim))
     big = np.zeros((n * m, n * dim))
     for t in range(n):
         big[t * m : (t + 1) * m, t * dim : (t + 1) * dim] = a[t]
-    stacked = np.vstack([big, _dense_second_difference(n, dim, weights)])
+    d = np.zeros(((n - 2) * dim, n * dim))
+    for t in range(n - 2):
+        for k in range(dim):
+            for j, c in enumerate((1.0, -2.0, 1.0)):
+                d[t * dim + k, (t + j) * dim + k] = c * rows[t, k]
     rhs = np.concatenate([b.reshape(-1), np.zeros((n - 2) * dim)])
-    exact = np.linalg.lstsq(stacked, rhs, rcond=None)[0].reshape(n, dim)
-    np.testing.assert_allclose(x, exact, atol=1e-6)
+    return np.linalg.lstsq(np.vstack([big, d]), rhs, rcond=None)[0].reshape(n, dim)
+
+
+def test_linear_problem_matches_the_dense_least_squares_solution() -> None:
+    n, m, dim = 23, 7, 4
+    a, b, linearize = _linear_problem(0, n, m, dim)
+    weights = np.random.default_rng(0).uniform(0.5, 3.0, dim)
+    x, info = sequence.solve_sequence(linearize, np.zeros((n, dim)), weights, iterations=50, tol=1e-14)
+    np.testing.assert_allclose(x, _dense_solution(a, b, weights), atol=1e-6)
     assert info["cost"] < info["cost0"]
 
 
@@ -212,26 +221,11 @@ def test_adapted_weights_follow_each_unknowns_own_acceleration() -> None:
 def test_row_weights_match_the_dense_least_squares_solution_and_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     """Weights per acceleration row and unknown ``[frames - 2, dim]``: the banded solve equals the dense one with
     those weights on the second-difference rows, and long sequences solved in windows agree with it."""
-    rng = np.random.default_rng(8)
     n, m, dim = 40, 5, 3
-    a = rng.normal(size=(n, m, dim))
-    b = rng.normal(size=(n, m))
-    rows = rng.uniform(0.3, 4.0, (n - 2, dim))
-
-    def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return sequence.normal_equations(np.einsum("fmi,fi->fm", a[frames], x) - b[frames], a[frames])
-
+    a, b, linearize = _linear_problem(8, n, m, dim)
+    rows = np.random.default_rng(8).uniform(0.3, 4.0, (n - 2, dim))
     x, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), rows, iterations=50, tol=1e-14)
-    big = np.zeros((n * m, n * dim))
-    for t in range(n):
-        big[t * m : (t + 1) * m, t * dim : (t + 1) * dim] = a[t]
-    d = np.zeros(((n - 2) * dim, n * dim))
-    for t in range(n - 2):
-        for k in range(dim):
-            for j, c in enumerate((1.0, -2.0, 1.0)):
-                d[t * dim + k, (t + j) * dim + k] = c * rows[t, k]
-    exact = np.linalg.lstsq(np.vstack([big, d]), np.concatenate([b.reshape(-1), np.zeros((n - 2) * dim)]), rcond=None)
-    np.testing.assert_allclose(x, exact[0].reshape(n, dim), atol=1e-6)
+    np.testing.assert_allclose(x, _dense_solution(a, b, rows), atol=1e-6)
     monkeypatch.setattr(sequence, "WINDOW", 14)
     monkeypatch.setattr(sequence, "OVERLAP", 12)
     windowed, _ = sequence.solve_sequence(linearize, np.zeros((n, dim)), rows, iterations=50, tol=1e-14)
