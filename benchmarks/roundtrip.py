@@ -8,9 +8,10 @@ outliers, 1% single-limb swaps, torso occlusion). The camera is known (given to 
 Measured per case (on the keypoints' 3D points, i.e. the joints the keypoints observe, in mm):
 MPJPE (no alignment), PA-MPJPE (per-frame similarity alignment), reprojection RMSE (px, RMS 2D distance to the
 keypoints that hold their own position: no outliers, no swaps) beside the injected noise measured the same way,
-acceleration error against the truth (mm/frame^2), jitter ratio (fit's mean acceleration / truth's) and the share
-of frames the fit flagged. Goals (overall mean per setting): MPJPE <= 10 / 30 / 60 mm, no case above 2x its
-setting's goal, reprojection RMSE <= 1.2x the injected noise, jitter ratio <= 1.5.
+acceleration error against the truth (mm/frame^2), jitter ratio (fit's mean acceleration / truth's), foot slide
+(how far the fit's ankles move per frame where the truth's stand still, below 100 mm/s; the truth's own figure
+beside it) and the share of frames the fit flagged. Goals (overall mean per setting): MPJPE <= 10 / 30 / 60 mm,
+no case above 2x its setting's goal, reprojection RMSE <= 1.2x the injected noise, jitter ratio <= 1.5.
 
 Focal test: walk and turn with no camera given (focal length and world frame estimated; realistic noise, each
 azimuth): estimated vs true focal (goal within 10%), PA-MPJPE, MPJPE after one rigid alignment of the whole
@@ -108,6 +109,8 @@ def _summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "injected_rmse_px": nanmean([_num(c["injected_rmse_px"]) for c in sc]),
                 "accel_error_mm": nanmean([_num(c["accel_error_mm"]) for c in sc]),
                 "jitter_ratio": nanmean(jitter),
+                "slide_mm": _nanmedian([_num(c.get("slide_mm")) for c in sc]),
+                "truth_slide_mm": _nanmedian([_num(c.get("truth_slide_mm")) for c in sc]),
                 "flagged_share": nanmean([_num(c["flagged_share"]) for c in sc]),
                 "goal_mm": s.goal_mm,
                 "goal_met": bool(mean <= s.goal_mm),
@@ -127,15 +130,21 @@ def _num(v: Any) -> float:
     return float("nan") if v is None else float(v)
 
 
+def _nanmedian(values: list[float]) -> float:
+    v = np.asarray(values, dtype=np.float64)
+    return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+
+
 def _report(data: dict[str, Any], md: bool) -> None:
     """Print every table of a run (``data``: the JSON form of `_run`'s result)."""
     cases, summary, focal = data["cases"], data["summary"], data["focal"]
     headers = ["motion", "setting", "az", "frames", "MPJPE mm", "PA-MPJPE mm", "reproj px", "noise px",
-               "accel err mm/f2", "jitter ratio", "flagged %", "fit s"]  # fmt: skip
+               "accel err mm/f2", "jitter ratio", "foot slide mm/f (truth)", "flagged %", "fit s"]  # fmt: skip
     rows = [
         [c["motion"], c["setting"], f"{c['azimuth_deg']:.0f}", str(c["frames"]), _num(c["mpjpe_mm"]),
          _num(c["pa_mpjpe_mm"]), fmt(_num(c["reproj_rmse_px"]), 2), fmt(_num(c["injected_rmse_px"]), 2),
-         fmt(_num(c["accel_error_mm"]), 2), fmt(_num(c["jitter_ratio"]), 2), 100.0 * c["flagged_share"],
+         fmt(_num(c["accel_error_mm"]), 2), fmt(_num(c["jitter_ratio"]), 2),
+         f"{fmt(_num(c.get('slide_mm')), 2)} ({fmt(_num(c.get('truth_slide_mm')), 2)})", 100.0 * c["flagged_share"],
          c["fit_s"]]
         for c in cases
     ]  # fmt: skip
@@ -143,13 +152,15 @@ def _report(data: dict[str, Any], md: bool) -> None:
     _print(title, table(headers, rows, md), md)
     headers = ["setting", "cases", "MPJPE mm", "goal mm", "met", "worst case", "worst mm", "all <= 2x goal",
                "PA-MPJPE mm", "reproj px", "noise px", "reproj <= 1.2x noise", "accel err mm/f2", "jitter ratio",
-               "jitter <= 1.5", "flagged %"]  # fmt: skip
+               "jitter <= 1.5", "foot slide mm/f (truth), median case", "flagged %"]  # fmt: skip
     rows = [
         [r["setting"], str(r["cases"]), _num(r["mpjpe_mm"]), fmt(r["goal_mm"], 0), r["goal_met"], r["worst_case"],
          _num(r["worst_mpjpe_mm"]), r["no_case_above_2x"], _num(r["pa_mpjpe_mm"]), fmt(_num(r["reproj_rmse_px"]), 2),
          fmt(_num(r["injected_rmse_px"]), 2), f"{fmt(r['reproj_ok'])} ({r['reproj_cases_ok']}/{r['cases']})",
          fmt(_num(r["accel_error_mm"]), 2), fmt(_num(r["jitter_ratio"]), 2),
-         f"{fmt(r['jitter_ok'])} ({r['jitter_cases_ok']}/{r['cases']})", 100.0 * _num(r["flagged_share"])]
+         f"{fmt(r['jitter_ok'])} ({r['jitter_cases_ok']}/{r['cases']})",
+         f"{fmt(_num(r.get('slide_mm')), 2)} ({fmt(_num(r.get('truth_slide_mm')), 2)})",
+         100.0 * _num(r["flagged_share"])]
         for r in summary
     ]  # fmt: skip
     _print("Overall per setting (means over cases; goals)", table(headers, rows, md), md)

@@ -17,6 +17,7 @@ from .errors import SyntheticError as SyntheticError
 from .metrics import MotionComparison as MotionComparison
 from .metrics import acceleration_error as acceleration_error
 from .metrics import compare_motions as compare_motions
+from .metrics import contact_slide as contact_slide
 from .metrics import joint_errors as joint_errors
 from .metrics import mean_acceleration as mean_acceleration
 from .metrics import mpjpe as mpjpe

@@ -29,6 +29,8 @@ from capture import COCO17, HALPE26, Camera, CaptureError, JointMap, Layout, joi
 from .errors import SyntheticError
 from .projection import keypoint_positions
 
+STILL_M_S = 0.1  # a truth ankle slower than this (m/s) stands: `MotionComparison.foot_slide` is measured there
+
 
 # --- point metrics ----------------------------------------------------------------------------------------------
 def _pair(pred: Any, truth: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -136,6 +138,23 @@ def mean_acceleration(x: Any, fps: float | None = None) -> float:
     return _nanmean(np.linalg.norm(_second_difference(a), axis=-1)) * (1.0 if fps is None else float(fps) ** 2)
 
 
+def contact_slide(pred: Any, truth: Any, still: float) -> float:
+    """Mean distance per frame that ``pred``'s points travel where ``truth``'s stay still (foot sliding).
+
+    Over the consecutive frame pairs ``(t, t + 1)`` and points where the truth point moves less than ``still``
+    (units per frame), the mean of ``|pred[t + 1] - pred[t]|``; both ``[F, N, 3]``. A planted foot of the truth
+    that slides in the prediction scores its speed there (a perfect prediction scores the truth's own small motion).
+    NaN where no pair is still.
+    """
+    p, t = _pair(pred, truth)
+    if p.shape[0] < 2:
+        return float("nan")
+    truth_step = np.linalg.norm(np.diff(t, axis=0), axis=-1)  # [F - 1, N]
+    pred_step = np.linalg.norm(np.diff(p, axis=0), axis=-1)
+    with np.errstate(invalid="ignore"):
+        return _nanmean(np.where(truth_step < still, pred_step, np.nan))
+
+
 def reprojection_rmse(points_world: Any, camera: Camera, xy: Any, valid: Any = None) -> float:
     """RMSE in pixels between ``camera``'s projection of ``points_world [F, N, 3]`` and keypoints ``xy [F, N, 2]``.
 
@@ -177,6 +196,9 @@ class MotionComparison:
             names when the skeletons were compared through keypoints).
         accel_error: mean acceleration error, ``units`` per frame^2.
         result_accel, truth_accel: each motion's own mean acceleration, ``units`` per frame^2.
+        foot_slide: how far the result's ankles move per frame where the truth's stand still (below
+            `STILL_M_S`), ``units`` per frame (`contact_slide`; NaN when the ankles are not among the compared points
+            or the units are unknown); truth_foot_slide: the truth's own figure there.
         frames: number of frames compared.
         joints: the compared points, in order.
         units: ``"mm"`` when both files' units are known (guessed), else ``"file units"``.
@@ -195,6 +217,8 @@ class MotionComparison:
     units: str
     method: str
     notes: tuple[str, ...] = field(default=())
+    foot_slide: float = float("nan")
+    truth_foot_slide: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (NaN becomes None)."""
@@ -208,6 +232,8 @@ class MotionComparison:
             "accel_error": num(self.accel_error),
             "result_accel": num(self.result_accel),
             "truth_accel": num(self.truth_accel),
+            "foot_slide": num(self.foot_slide),
+            "truth_foot_slide": num(self.truth_foot_slide),
             "per_joint": {k: num(v) for k, v in self.per_joint.items()},
             "frames": self.frames,
             "joints": list(self.joints),
@@ -311,6 +337,12 @@ def compare_motions(
             notes.append(f"the {which} file's unit could not be guessed; errors are in file units, unconverted")
     p, t = p * scale_r, t * scale_t
     per = mpjpe_per_joint(p, t)
+    slide = truth_slide = float("nan")
+    feet = _ankle_points(result, names, method)
+    if feet and units == "mm":
+        still = 1000.0 * STILL_M_S * truth.frame_time
+        slide = contact_slide(p[:, feet], t[:, feet], still)
+        truth_slide = contact_slide(t[:, feet], t[:, feet], still)
     return MotionComparison(
         mpjpe=mpjpe(p, t),
         pa_mpjpe=pa_mpjpe(p, t),
@@ -323,4 +355,21 @@ def compare_motions(
         units=units,
         method=method,
         notes=tuple(notes),
+        foot_slide=slide,
+        truth_foot_slide=truth_slide,
     )
+
+
+def _ankle_points(result: bvh.Motion, names: Sequence[str], method: str) -> list[int]:
+    """Indices into the compared ``names`` of the two ankles: the keypoints themselves, or the result's joints that
+    the name rules map the ankle keypoints to (empty when they are not both compared)."""
+    if method.startswith("keypoints"):
+        keys = ["left_ankle", "right_ankle"]
+    else:
+        try:
+            mapping = rules_joint_map(result, COCO17).as_dict()
+        except CaptureError:
+            return []
+        keys = [mapping[k].joint for k in ("left_ankle", "right_ankle") if k in mapping]
+    idx = [list(names).index(k) for k in keys if k in names]
+    return idx if len(idx) == 2 else []

@@ -12,8 +12,10 @@ from recorded data. Angles below are degrees with these signs, in each joint's p
 
 Right-side rotations are the mirror images (through the x = 0 plane) of left-side ones. After the pose, the root is
 lifted frame by frame so that the lowest sole point (under the heel, the ball and the tip of each foot) touches the
-floor; jumping jacks add a flight height on top. The walk's root translation is integrated from the stance foot,
-so the planted foot does not slide. ``seed`` varies amplitudes, timing and left/right asymmetry by a few percent.
+floor; jumping jacks add a flight height on top. The root's horizontal translation of the walk, the squat and the
+golf swing is integrated from the stance feet (the walk's stance foot; both feet in the squat, whose hips move back
+as they go down, and in the golf swing, whose pelvis turns over legs that keep their heading), so that planted feet
+do not slide. ``seed`` varies amplitudes, timing and left/right asymmetry by a few percent.
 """
 
 from __future__ import annotations
@@ -152,21 +154,30 @@ def _golf_swing(t: np.ndarray, speed: float, p: _Params) -> tuple[Rotations, np.
     for side, sgn in (("Left", 1.0), ("Right", -1.0)):
         lead = np.maximum(sgn * s, 0.0) ** 2  # this arm's side of the swing
         trail = np.maximum(-sgn * s, 0.0) ** 2
-        knee = 20.0 + 8.0 * trail
-        hip = 30.0 + 4.0 * trail
-        ankle = hip - pelvis_pitch - knee + 25.0 * (lead if side == "Right" else 0.0)
-        _set_side(rot, side, _LEG, _leg(hip, 6.0 + _zeros(t), knee, ankle, 15.0 * lead * (side == "Right")))
+        # both knees flex alike at either end of the swing (one flexing alone lifted its foot off the floor)
+        knee = 20.0 + 4.0 * (lead + trail)
+        # the pelvis's turn carries the hip joint forward or back (about 0.09 m sin(yaw)); the thigh leans the
+        # other way over the leg's height (about 0.8 m), so that the foot stays where it is
+        hip = 30.0 + 2.0 * (lead + trail) + sgn * np.rad2deg(np.arcsin(0.09 * np.sin(np.deg2rad(0.35 * twist)) / 0.8))
+        ankle = hip - pelvis_pitch - knee  # feet flat (a heel lifted at the top of the backswing stood the whole
+        # figure on one toe tip, both other feet's sole points 86 mm off the floor)
+        _set_side(rot, side, _LEG, _leg(hip, 6.0 + _zeros(t), knee, ankle, _zeros(t)))
         flex = 40.0 + 70.0 * s**2
         cross = 32.0 + 30.0 * np.clip(-sgn * s, -0.3, 1.0)
         elbow = 8.0 + 85.0 * lead
         _set_side(rot, side, _ARM, _arm(5.0 + _zeros(t), flex, cross, elbow))
     # the chest turns with the arms; the left side of the world is +X, a right-handed backswing turns right (-)
     rot["Hips"] = _mm(_r(1, 0.35 * twist), _r(0, pelvis_pitch + _zeros(t)))
+    # the pelvis turns over the legs: each thigh turns back by the pelvis's yaw (the legs keep their own heading)
+    pitch = _r(0, pelvis_pitch + _zeros(t))
+    counter = np.swapaxes(pitch, -1, -2) @ _r(1, -0.35 * twist) @ pitch
+    for side in ("Left", "Right"):
+        rot[side + "UpLeg"] = counter @ rot[side + "UpLeg"]
     rot["Spine"] = _mm(_r(0, 12.0 + _zeros(t)), _r(1, 0.35 * twist))
     rot["Spine1"] = _mm(_r(0, 10.0 + _zeros(t)), _r(1, 0.3 * twist))
     rot["Neck"] = _mm(_r(1, -0.6 * twist), _r(0, 10.0 + _zeros(t)))
     rot["Head"] = _r(0, 15.0 + _zeros(t))
-    return rot, np.zeros_like(t), None
+    return rot, np.zeros_like(t), np.ones((t.size, 2))
 
 
 def _squat(t: np.ndarray, speed: float, p: _Params) -> tuple[Rotations, np.ndarray, np.ndarray | None]:
@@ -174,18 +185,20 @@ def _squat(t: np.ndarray, speed: float, p: _Params) -> tuple[Rotations, np.ndarr
     depth = (0.5 - 0.5 * np.cos(2 * np.pi * phase)) * p.v(0.08)
     rot: Rotations = {}
     pelvis_pitch = 25.0 * depth
+    leg_amp = p.v(0.03)  # both legs alike (legs that differ lift one foot off the floor); the arms differ
     for side, amp in (("Left", p.v(0.03)), ("Right", p.v(0.03))):
-        thigh = 90.0 * depth * amp  # thigh's forward angle from vertical
+        thigh = 90.0 * depth * leg_amp  # thigh's forward angle from vertical
         knee = thigh + 35.0 * depth
         hip = thigh + pelvis_pitch
         ankle = hip - pelvis_pitch - knee  # feet flat
-        _set_side(rot, side, _LEG, _leg(hip, 8.0 + _zeros(t), knee, ankle, _zeros(t)))
+        # no hip abduction: an abducted leg that folds brings its foot in (88 mm at the bottom), a sliding foot
+        _set_side(rot, side, _LEG, _leg(hip, _zeros(t), knee, ankle, _zeros(t)))
         _set_side(rot, side, _ARM, _arm(6.0 + _zeros(t), 10.0 + 80.0 * depth * amp, 8.0 * depth, 5.0 + 5.0 * depth))
     rot["Hips"] = _r(0, pelvis_pitch)
     rot["Spine"] = _r(0, 10.0 * depth)
     rot["Spine1"] = _r(0, 8.0 * depth)
     rot["Neck"] = _r(0, -20.0 * depth)
-    return rot, np.zeros_like(t), None
+    return rot, np.zeros_like(t), np.ones((t.size, 2))  # both feet planted: the hips move back as they go down
 
 
 def _arm_raises(t: np.ndarray, speed: float, p: _Params) -> tuple[Rotations, np.ndarray, np.ndarray | None]:

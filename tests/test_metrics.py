@@ -12,7 +12,9 @@ from capture import Camera
 from synthetic import (
     SyntheticError,
     acceleration_error,
+    builtin_motion,
     compare_motions,
+    contact_slide,
     mean_acceleration,
     mpjpe,
     mpjpe_per_frame,
@@ -163,6 +165,34 @@ def test_acceleration_of_a_parabola():
     assert mean_acceleration(0.5 * c * t**2 * np.ones((1, 4, 1))) == pytest.approx(5.0)
     linear = np.arange(frames)[:, None, None] * np.ones((1, 3, 3))
     assert mean_acceleration(linear) == pytest.approx(0.0)
+
+
+def test_contact_slide_is_the_predictions_speed_where_the_truth_stands():
+    truth = np.zeros((20, 2, 3))
+    truth[10:, 0, 0] = 5.0 * np.arange(1, 11)  # point 0 walks off at frame 10; point 1 stands throughout
+    drift = np.zeros((20, 2, 3))
+    drift[..., 2] = 2.0 * np.arange(20)[:, None]  # the prediction drifts 2 units a frame
+    assert contact_slide(truth + drift, truth, still=1.0) == pytest.approx(2.0)
+    assert contact_slide(truth, truth, still=1.0) == 0.0
+    walking = truth + drift
+    walking[10:, 0, 0] += 100.0  # what the prediction does where the truth moves does not count
+    assert contact_slide(walking, truth, still=1.0) == pytest.approx(2.0)
+    assert np.isnan(contact_slide(truth[:, :1] + 1.0, truth[:, :1] + 9.0 * np.arange(20)[:, None, None], still=1.0))
+
+
+def test_compare_reports_how_far_the_feet_slide_where_the_truths_stand():
+    """Arm raises (`builtin_motion`: the feet never move) against the same motion drifting 3 mm a frame sideways:
+    the feet slide exactly 3 mm a frame where the truth's stand, compared by joint names or, for renamed joints,
+    through keypoints; not at all against itself; NaN when the ankles are not compared."""
+    truth = builtin_motion("arm_raises", duration=1.0, fps=30.0)
+    frames = np.arange(truth.num_frames)[:, None]
+    drifting = translated(truth, np.array([0.003, 0.0, 0.0]) * frames)
+    for other, method in ((drifting, "names"), (renamed(drifting, ASF_NAMES), "keypoints:halpe26")):
+        c = compare_motions(other, truth)
+        assert c.method == method
+        assert c.foot_slide == pytest.approx(3.0) and c.truth_foot_slide == pytest.approx(0.0, abs=1e-9)
+    assert compare_motions(truth, truth).foot_slide == pytest.approx(0.0, abs=1e-9)
+    assert np.isnan(compare_motions(truth, truth, joints=["Head"]).foot_slide)
 
 
 def test_reprojection_rmse_of_a_known_pixel_offset():

@@ -9,6 +9,7 @@ import pytest
 
 import bvh
 import synthetic
+from synthetic.motions import sole_points
 
 FPS = 20.0
 
@@ -99,6 +100,19 @@ def test_walk_moves_forward_without_sliding_the_planted_foot(motions):
         speed = np.linalg.norm(np.diff(toe[:, [0, 2]], axis=0), axis=1) * FPS
         both = planted[1:] & planted[:-1]
         assert both.sum() > 5 and np.median(speed[both]) < 0.2
+
+
+@pytest.mark.parametrize("name", ["squat", "golf_swing", "arm_raises"])
+def test_motions_that_stand_keep_both_feet_planted(motions, name):
+    """Every sole point (heel, ball, tip) stays on the floor and within 15 mm of where it started: the hips move
+    over the feet, the feet do not slide (a folding abducted leg, the pelvis's turn and a heel lift once did)."""
+    m = motions[name]
+    joints, local = sole_points(m.skeleton)
+    pos, rot = m.world_transforms()
+    soles = bvh.transform_points(pos, rot, joints, local)  # [frames, 6, 3] metres
+    travel = np.linalg.norm(soles[:, :, [0, 2]] - soles[:1, :, [0, 2]], axis=-1)
+    assert travel.max() < 0.015, (name, travel.max())
+    assert soles[..., 1].max() < 0.015, (name, soles[..., 1].max())
 
 
 def test_turn_turns_360_degrees_in_place(motions):

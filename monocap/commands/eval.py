@@ -113,6 +113,11 @@ def format_report(report: dict[str, Any]) -> list[str]:
         f"  mean acceleration  {_num(report['result_accel'], 3):>10} {u}/frame^2 (truth "
         f"{_num(report['truth_accel'], 3)})",
     ]
+    if report.get("foot_slide") is not None:
+        lines.append(
+            f"  foot slide         {_num(report['foot_slide']):>10} {u}/frame where the truth's feet stand (truth "
+            f"{_num(report['truth_foot_slide'])})"
+        )
     if report.get("reprojection"):
         rep = report["reprojection"]
         lines.append(
