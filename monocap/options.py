@@ -160,3 +160,12 @@ def smooth_option() -> Any:
         help="Temporal smoothing, relative to the default 1: more (4-16) steadies slow motions (exercises, turning "
         "on the spot), less (0.25-0.5) follows quick limb swings (walking, running) more closely; 0 turns it off.",
     )
+
+
+def contacts_option() -> Any:
+    return typer.Option(
+        True,
+        "--contacts/--no-contacts",
+        help="Hold a foot still where its ankle stands still in the image (no foot skating); --no-contacts for "
+        "feet that slide on purpose (skating, dance spins).",
+    )

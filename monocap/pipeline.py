@@ -65,6 +65,8 @@ class FitSetup:
             focal length is estimated from the track.
         height_m: stature in metres to scale the skeleton to (None: its own).
         smooth: the temporal smoothing's weight relative to the default (`solver.FitConfig.smoothing`; 0: none).
+        contacts: hold a foot still where its ankle stands still in the image (`solver.contacts`); False for motion
+            whose feet slide on purpose (skating, a dance's spins and slides).
     """
 
     skeleton: Path | None = None
@@ -74,6 +76,7 @@ class FitSetup:
     focal_px: float | None = None
     height_m: float | None = None
     smooth: float = 1.0
+    contacts: bool = True
 
     def check(self) -> None:
         """MonocapError on contradictory or invalid options (before any work is done)."""
@@ -172,7 +175,8 @@ def fit_config(setup: FitSetup) -> Any:
     """The `solver.FitConfig` a fit of ``setup`` runs with."""
     import solver
 
-    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth)
+    contact = {} if setup.contacts else {"contact_speed": 0.0}
+    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth, **contact)
 
 
 def _halved(progress: Progress) -> Progress:

@@ -30,7 +30,15 @@ from dataclasses import dataclass, replace
 
 # fields read only by host code after the compiled solves (the whole-sequence solve's numpy code): they do not shape
 # the compiled programs, so changing them (``monocap fit --smooth``) compiles nothing (`FitConfig.traced`)
-HOST_SIDE = ("accel_scale", "accel_robust", "accel_noise_weighting", "accel_adapt", "smoothing")
+HOST_SIDE = (
+    "accel_scale",
+    "accel_robust",
+    "accel_noise_weighting",
+    "accel_adapt",
+    "smoothing",
+    "contact_speed",
+    "contact_robust",
+)
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,12 @@ class FitConfig:
             solves as tracked: every keypoint's noise shows). It weighs the small accelerations (noise) more; a
             large one (a sudden move, beyond the robust threshold, which moves down as the weight grows) pulls as
             before.
+        contact_speed: the whole-sequence solve holds a foot still where its ankle keypoint stands still in the
+            image (`solver.contacts`): the ankle's speed there, in bone lengths (`BodyModel.bone_scale`) per second,
+            that weighs as much as a 1-pixel reprojection error; 0 turns the contact term off.
+        contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
+            frame pair's weighted displacement: a foot that truly moves while its image stands still (swung
+            straight toward the camera) is pulled with bounded force; 0 makes it quadratic.
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
@@ -120,6 +134,8 @@ class FitConfig:
     accel_noise_weighting: float = 3.0
     accel_adapt: float = 2.0
     smoothing: float = 1.0
+    contact_speed: float = 0.0625
+    contact_robust: float = 3.0
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True

@@ -28,6 +28,8 @@ class FitDiagnostics:
             weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`).
         flipped_share: share of frames where the flip proposals (`solver.flips`) changed a limb's depth side (not a
             flag: the fit's choice there, not a doubt about the data).
+        contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
+            where the ankle keypoint stands still in the image).
     """
 
     keypoints: tuple[str, ...]
@@ -43,6 +45,7 @@ class FitDiagnostics:
     accel_gain: float = 1.0
     flipped_share: float = 0.0
     focal_typical: bool = False
+    contact_share: float = 0.0
 
     @property
     def flagged_share(self) -> float:
@@ -64,6 +67,7 @@ class FitDiagnostics:
             "data_gain": round(self.data_gain, 3),
             "accel_gain": round(self.accel_gain, 3),
             "flipped_share": round(self.flipped_share, 3),
+            "contact_share": round(self.contact_share, 3),
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
             "reprojection_px": clean(self.reprojection_px),

@@ -293,13 +293,17 @@ def _sequence_solve(
     cam: Any,
     fps: float,
     accel_gain: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`solver.sequence.solve_sequence` from the tracked trajectory; returns ``(trans, delta, R_world_root)``.
+    noise_px: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """`solver.sequence.solve_sequence` from the tracked trajectory, with the feet held where their keypoints stand
+    still (`solver.contacts`); returns ``(trans, delta, R_world_root, share of frame pairs and feet held)``.
 
-    ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`)."""
+    ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`); ``noise_px``:
+    the track's measured noise (px per axis; it widens the stillness test's radius)."""
     from bvh.rotations import matrix_to_axis_angle
 
-    from .sequence import ADAPT_ITERATIONS, ADAPT_WINDOW_S, adapted_weights, solve_sequence
+    from .contacts import detect_contacts
+    from .sequence import ADAPT_ITERATIONS, ADAPT_WINDOW_S, ContactTerm, adapted_weights, solve_sequence
     from .solve import REFINE_BATCH
 
     n = x_all.shape[0]
@@ -320,17 +324,46 @@ def _sequence_solve(
     offset = np.zeros((n - 2, x0.shape[1]))
     spin = matrix_to_axis_angle(np.einsum("fij,fkj->fik", anchors[1:], anchors[:-1]))
     offset[:, 3:6] = spin[1:] - spin[:-1]
+
     # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
     # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
+    def points(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p, jac = _in_batches(solves.contact_points, [x, anchors[frames]], REFINE_BATCH)
+        return p, jac
+
+    def contacts_at(x: np.ndarray) -> ContactTerm | None:
+        """The feet held still (`solver.contacts`), their 3D speed gated on the trajectory ``x``."""
+        if config.contact_speed <= 0 or not solves.contact_keypoints.size:
+            return None
+        speed = np.linalg.norm(np.diff(points(x, np.arange(n))[0], axis=0), axis=-1) * fps / model.bone_scale
+        found = detect_contacts(xy, w, list(model.joint_map.as_dict()), fps, noise_px, speed)
+        if found is None or not found.held.any():
+            return None
+        if not np.array_equal(found.points, solves.contact_keypoints):
+            raise SolverError("internal: the contact points differ from the compiled ones")  # pragma: no cover
+        weight = fps / (config.contact_speed * model.bone_scale)
+        return ContactTerm(points, found.held, weight, float(config.contact_robust))
+
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
-    if config.accel_adapt > 0:  # again, each unknown weighed by how much it moved (`solver.sequence.adapted_weights`)
-        window = max(3, round(ADAPT_WINDOW_S * fps))
-        weights = adapted_weights(x, weights, config.accel_adapt, offset, window)
+    # the second solve: each unknown weighed by how much it moved (`solver.sequence.adapted_weights`), and the feet
+    # held where they stand still in the image and (gated on the first solve's smooth trajectory) in 3D
+    contact = contacts_at(x)
+    if config.accel_adapt > 0 or contact is not None:
+        if config.accel_adapt > 0:
+            window = max(3, round(ADAPT_WINDOW_S * fps))
+            weights = adapted_weights(x, weights, config.accel_adapt, offset, window)
         x, _ = solve_sequence(
-            linearize, x, weights, iterations=ADAPT_ITERATIONS, robust=config.accel_robust, offset=offset
+            linearize,
+            x,
+            weights,
+            iterations=ADAPT_ITERATIONS,
+            robust=config.accel_robust,
+            offset=offset,
+            contact=contact,
         )
+    held_share = 0.0 if contact is None else float(contact.held.mean())
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
-    return x[:, :3], x[:, 6:], r_root
+    return x[:, :3], x[:, 6:], r_root, held_share
 
 
 def _refine_to_lowpass(
@@ -597,12 +630,15 @@ def _fit(
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
+    held_share = 0.0
     if config.smoothing <= 0:  # no temporal solve: the per-frame solves as tracked
         trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
         if progress:
             progress(n_frames)
     elif config.accel_scale > 0 and n_frames >= 3:
-        trans, delta, r_root = _sequence_solve(solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain)
+        trans, delta, r_root, held_share = _sequence_solve(
+            solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain, noise_px
+        )
         if progress:
             progress(n_frames)
     else:
@@ -657,5 +693,6 @@ def _fit(
         data_gain=gain,
         accel_gain=accel_gain,
         flipped_share=float(np.mean(flipped)),
+        contact_share=held_share,
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

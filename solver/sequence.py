@@ -23,6 +23,8 @@ keeping its interior.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -60,12 +62,17 @@ class _Banded:
         self.cols = t * dim + b
         self.a, self.b = a, b
 
-    def assemble(self, h_data: np.ndarray, gram: tuple) -> np.ndarray:
+    def assemble(self, h_data: np.ndarray, gram: tuple, h_next: np.ndarray | None = None) -> np.ndarray:
         """The undamped banded normal matrix: the frames' ``J^T J [n, dim, dim]`` plus the acceleration term's
-        ``D^T W D`` (`_second_difference_gram`)."""
+        ``D^T W D`` (`_second_difference_gram`), plus (optional) the blocks that couple frame t + 1 (rows) with
+        frame t (columns), ``h_next [n - 1, dim, dim]`` (the contact term's)."""
         n, dim = self.n, self.dim
         ab = np.zeros((self.bw + 1, n * dim))
         ab[self.rows, self.cols] = h_data[:, self.a, self.b]
+        if h_next is not None:  # entry (i, j) = ((t + 1) dim + a, t dim + b) sits at ab[i - j, j]: row dim + a - b
+            a, b = np.meshgrid(np.arange(dim), np.arange(dim), indexing="ij")
+            t = np.arange(n - 1)[:, None, None]
+            ab[dim + a - b + 0 * t, t * dim + b] += h_next  # one entry per (t, a, b): no index repeats
         d0, d1, d2 = gram
         ab[0] += d0.reshape(-1)
         ab[dim, : (n - 1) * dim] += d1.reshape(-1)
@@ -75,6 +82,53 @@ class _Banded:
 
 def _accel(x: np.ndarray) -> np.ndarray:
     return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+@dataclass(frozen=True)
+class ContactTerm:
+    """Points held still between frames (`solver.contacts`): the residual ``weight * (p_{t+1} - p_t)`` per held
+    pair, robust (Cauchy's loss of scale ``robust`` on its norm; 0: quadratic).
+
+    Attributes:
+        points: ``points(x [k, dim], frames [k]) -> (p [k, m, 3], J [k, m, 3, dim])``: the points' world
+            positions and their Jacobians at ``x`` (numpy arrays).
+        held: ``[frames - 1, m]``, True where point i is held from frame t to t + 1.
+        weight: the residual's weight per unit of displacement.
+        robust: the Cauchy scale of the weighted displacement's norm (0: quadratic).
+    """
+
+    points: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    held: np.ndarray
+    weight: float
+    robust: float = 0.0
+
+    def window(self, start: int, stop: int) -> ContactTerm:
+        """The term for frames ``[start, stop)`` (frame indices passed to ``points`` stay the sequence's)."""
+        return replace(self, held=self.held[start : stop - 1])
+
+    def terms(self, p: np.ndarray, jac: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """At positions ``p [n, m, 3]`` with Jacobians ``jac [n, m, 3, dim]``: the cost, and the halved gradient
+        ``[n, dim]``, the frames' Gauss-Newton blocks ``[n, dim, dim]`` and the blocks coupling frame t + 1 (rows)
+        with frame t ``[n - 1, dim, dim]`` (robust: reweighted at ``p``, as the acceleration term)."""
+        step = self.weight * (p[1:] - p[:-1])  # [n - 1, m, 3]
+        z2 = np.sum(step**2, axis=-1)
+        held = self.held.astype(np.float64)
+        if self.robust > 0:
+            c2 = self.robust**2
+            cost = float(np.sum(held * c2 * np.log1p(z2 / c2)))
+            w = held / (1.0 + z2 / c2)
+        else:
+            cost, w = float(np.sum(held * z2)), held
+        w2 = w * self.weight**2  # [n - 1, m]
+        e = w[..., None] * self.weight * step  # d(cost / 2) / d(p_{t+1}) per pair
+        grad = np.zeros((p.shape[0], jac.shape[-1]))
+        grad[1:] += np.einsum("tmcd,tmc->td", jac[1:], e)
+        grad[:-1] -= np.einsum("tmcd,tmc->td", jac[:-1], e)
+        blocks = np.zeros((p.shape[0], jac.shape[-1], jac.shape[-1]))
+        blocks[1:] += np.einsum("tm,tmcd,tmce->tde", w2, jac[1:], jac[1:])
+        blocks[:-1] += np.einsum("tm,tmcd,tmce->tde", w2, jac[:-1], jac[:-1])
+        coupling = -np.einsum("tm,tmcd,tmce->tde", w2, jac[1:], jac[:-1])
+        return cost, grad, blocks, coupling
 
 
 # `adapted_weights`: how much lighter / heavier an unknown's weight may become (the round trip, against (1/4, 16):
@@ -126,6 +180,7 @@ def solve_sequence(
     tol: float = 1e-5,
     robust: float = 0.0,
     offset: np.ndarray | None = None,
+    contact: ContactTerm | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt over a whole trajectory.
 
@@ -139,6 +194,8 @@ def solve_sequence(
         robust: the Cauchy scale ``c`` of the weighted acceleration (0: a quadratic penalty).
         offset: a known part of every acceleration ``[frames - 2, dim]``, added to ``D x`` before weighting (for
             unknowns that are increments on a moving anchor: the anchor's own acceleration); None: zero.
+        contact: points held still between frames (`ContactTerm`; its ``held`` is ``[frames - 1, m]``); None:
+            none.
         iterations: at most this many accepted steps per window.
         tol: stop when an accepted step lowers the cost by less than this share of it.
 
@@ -154,6 +211,8 @@ def solve_sequence(
     weights = np.asarray(weights, dtype=np.float64)
     if weights.shape not in ((x0.shape[1],), (n - 2, x0.shape[1])):
         raise ValueError(f"weights have shape {weights.shape}; expected {(x0.shape[1],)} or {(n - 2, x0.shape[1])}")
+    if contact is not None and (contact.held.ndim != 2 or contact.held.shape[0] != n - 1):
+        raise ValueError(f"contact.held has shape {contact.held.shape}; expected ({n - 1}, points)")
 
     def rows(w: np.ndarray, start: int, stop: int) -> np.ndarray:
         """The weights of the window ``[start, stop)``: per unknown as they are, or its acceleration rows."""
@@ -174,6 +233,7 @@ def solve_sequence(
             tol,
             robust,
             offset[s : e_ctx - 2],
+            None if contact is None else contact.window(s, e_ctx),
         )
         out[kept:e] = xw[kept - s : e - s]
         for k in info:
@@ -197,6 +257,7 @@ def _solve_window(
     tol: float,
     robust: float,
     offset: np.ndarray,
+    contact: ContactTerm | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Levenberg-Marquardt with Nielsen's damping update (H. B. Nielsen, "Damping parameter in Marquardt's
     method", IMM-REP-1999-05): after an accepted step of gain ratio ``rho`` (actual over predicted decrease) the
@@ -220,12 +281,21 @@ def _solve_window(
             return np.broadcast_to(smooth, (n - 2, dim))
         return smooth / (1.0 + (accel(x) * weights) ** 2 / robust**2)
 
+    def evaluate(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+        """The cost at ``x`` without the acceleration term, ``J^T J`` and ``J^T r`` of the frames (the contact
+        term's blocks added) and the contact term's coupling blocks (None without it)."""
+        data, h, g = linearize(x, frames)
+        if contact is None:
+            return float(np.sum(data)), h, g, None
+        c_cost, c_grad, c_blocks, coupling = contact.terms(*contact.points(x, frames))
+        return float(np.sum(data)) + c_cost, h + c_blocks, g + c_grad, coupling
+
     def total(x: np.ndarray, data: float) -> float:
         return float(data) + accel_cost(x)
 
     x = x0.copy()
-    data, h, g = linearize(x, frames)
-    cost = cost0 = total(x, float(np.sum(data)))
+    data, h, g, coupling = evaluate(x)
+    cost = cost0 = total(x, data)
     mu, nu = 1e-3, 2.0
     done = evaluations = 0
     for _ in range(iterations):
@@ -237,7 +307,7 @@ def _solve_window(
         g_s[2:] += acc
         grad = (g + g_s).reshape(-1)
         diag_h = np.einsum("fii->fi", h).reshape(-1) + 1e-6
-        ab = band.assemble(h, _second_difference_gram(rw))
+        ab = band.assemble(h, _second_difference_gram(rw), coupling)
         undamped = ab[0].copy()
         improved = False
         for _try in range(6):
@@ -249,12 +319,12 @@ def _solve_window(
                 continue
             x_new = x + step.reshape(n, dim)
             evaluations += 1
-            data_new, h_new, g_new = linearize(x_new, frames)
-            c_new = total(x_new, float(np.sum(data_new)))
+            data_new, h_new, g_new, coupling_new = evaluate(x_new)
+            c_new = total(x_new, data_new)
             # predicted decrease of the quadratic model |r + J dx|^2 + |S D (x + dx)|^2: -g.dx + mu dx.diag.dx
             predicted = float(-grad @ step + mu * np.sum(diag_h * step**2))
             if np.isfinite(c_new) and c_new < cost:
-                x, h, g = x_new, h_new, g_new
+                x, h, g, coupling = x_new, h_new, g_new, coupling_new
                 rel = (cost - c_new) / max(cost, 1e-12)
                 rho = (cost - c_new) / max(predicted, 1e-300)
                 cost = c_new

@@ -28,9 +28,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from .cache import StoredFunction
+from .contacts import FEET
 from .descent import LevenbergMarquardt, structured_normal
 from .objective import CameraArrays, FrameData, Objective
 
@@ -105,6 +107,9 @@ class Solves:
         )
         self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)), per_frame)
         self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)), per_frame)
+        names = list(obj.model.joint_map.as_dict())
+        self.contact_keypoints = np.asarray([names.index(k) for k in FEET if k in names], dtype=int)
+        self.contact_points = stored("contact_points", jax.vmap(self._contact_points), (frames, frames))
 
     def prepare(self, cancel: Any = None) -> int:
         """Load and compile ahead every program these functions ran with before (`StoredFunction.prepare`); stops
@@ -120,6 +125,16 @@ class Solves:
         dim, dense = self.obj.dim, self.obj.dense_rows
         r, jac = self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
         return jnp.sum(r * r), structured_normal(jac, dense), jac.T @ r
+
+    def _contact_points(self, x: Any, anchor: Any) -> tuple[Any, Any]:
+        """World positions ``[m, 3]`` of the keypoints the contact term holds (`solver.contacts`, the ankles:
+        `Solves.contact_keypoints`) and their Jacobian ``[m, 3, dim]`` with respect to ``x``."""
+        idx = self.contact_keypoints
+
+        def points(v: Any) -> Any:
+            return self.obj.keypoints_world(v, anchor)[idx]
+
+        return points(x), jax.jacfwd(points)(x)
 
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)

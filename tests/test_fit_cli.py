@@ -92,6 +92,7 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
     assert data["inputs"]["keypoints"] == str(capture_dir / "keypoints.csv")
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
     assert data["options"]["smooth"] == 1.0
+    assert data["options"]["contacts"] is True and 0.0 < data["contact_share"] <= 1.0  # the walk's planted feet
     truth_cam = json.loads((capture_dir / "camera.json").read_text())
     assert data["camera"]["fx"] == pytest.approx(truth_cam["fx"])
     assert data["focal_estimated"] is False and data["focal_typical"] is False
@@ -118,6 +119,15 @@ def test_clean_round_trip_accuracy(fitted, capture_dir):
     mpjpe = float(err_mm.mean())
     print(f"clean round trip, walk {FRAMES} frames 640x480: MPJPE {mpjpe:.1f} mm (goal {CLEAN_GOAL_MM} mm)")
     assert mpjpe <= REGRESSION_BOUND_MM
+
+
+def test_no_contacts_holds_no_foot(cli, capture_dir, tmp_path):
+    out = tmp_path / "free.bvh"
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", out, "--no-contacts")
+    assert code == 0, err
+    data = json.loads(out.with_name("free.fit.json").read_text())
+    assert data["options"]["contacts"] is False and data["contact_share"] == 0.0
+    assert bvh.load(out).num_frames == FRAMES
 
 
 def _no_outputs(folder: Path) -> None:

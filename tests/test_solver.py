@@ -160,20 +160,34 @@ def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
     assert d.accel_gain > 1.5 > 0.5 > clean.accel_gain
 
 
-def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints() -> None:
+@pytest.fixture(scope="module")
+def standing() -> tuple[synthetic.SyntheticCapture, object]:
+    """A slow motion standing on both feet (arm raises, 50 frames, azimuth 45) and its track with 2 px of noise."""
+    motion = synthetic.builtin_motion("arm_raises", duration=50 / 30.0, fps=30.0)
+    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    noisy, _ = synthetic.add_noise(cap.clean, synthetic.NoiseConfig(pixel_sigma=2.0, occlusion=False))
+    return cap, noisy
+
+
+@pytest.fixture(scope="module")
+def standing_fit(standing) -> solver.FitResult:
+    cap, noisy = standing
+    return solver.fit(noisy, cap.motion.skeleton, camera=cap.camera)
+
+
+def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints(standing, standing_fit) -> None:
     """`FitConfig.smoothing` (``--smooth``) on a slow motion (arm raises, 2 px of noise): 0 (no temporal solve)
     jitters most and reprojects closest to the noisy keypoints; 1 and 4 jitter less and less, and come closer to
     the truth's accelerations, which are far below the unsmoothed fit's. Changing it compiles nothing (the compiled
     solves are keyed by `FitConfig.traced`)."""
     from solver import solve
 
-    motion = synthetic.builtin_motion("arm_raises", duration=50 / 30.0, fps=30.0)
-    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
-    noisy, _ = synthetic.add_noise(cap.clean, synthetic.NoiseConfig(pixel_sigma=2.0, occlusion=False))
+    cap, noisy = standing
     jitter, accel_err, rmse = {}, {}, {}
-    compiled = []
+    compiled = [set(solve._CACHE)]
     for s in (0.0, 1.0, 4.0):
-        res = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(smoothing=s))
+        config = solver.FitConfig(smoothing=s)
+        res = standing_fit if s == 1.0 else solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=config)
         compiled.append(set(solve._CACHE))
         pred = synthetic.keypoint_positions(res.motion, cap.joint_map)
         jitter[s] = synthetic.mean_acceleration(pred)
@@ -183,9 +197,28 @@ def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints() -> No
     assert jitter[0.0] > 10.0 * synthetic.mean_acceleration(cap.points_world)
     assert accel_err[0.0] > accel_err[1.0] > accel_err[4.0]
     assert rmse[0.0] < rmse[1.0] < rmse[4.0]
-    assert compiled[0] == compiled[1] == compiled[2]  # the first fit's solves served the other smoothings
-    assert solver.FitConfig(smoothing=4.0, accel_scale=3.0).traced() == solver.FitConfig()
+    assert compiled[0] == compiled[1] == compiled[2] == compiled[3]  # one fit's solves served every smoothing
+    assert solver.FitConfig(smoothing=4.0, accel_scale=3.0, contact_speed=0.0).traced() == solver.FitConfig()
     assert solver.FitConfig(prior_weight=5.0).traced() != solver.FitConfig()
+
+
+def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, standing_fit) -> None:
+    """The contact term (`solver.contacts`) on a capture whose feet never move: almost every frame pair of both
+    ankles is held, and the fitted ankles move less than half as far per frame as without the term, with the
+    joints as close to the truth."""
+    cap, noisy = standing
+    free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(contact_speed=0.0))
+    assert standing_fit.diagnostics.contact_share > 0.9 and free.diagnostics.contact_share == 0.0
+    feet = [cap.layout.index(k) for k in ("left_ankle", "right_ankle")]
+    truth = cap.points_world[:, feet]
+    assert np.abs(np.diff(truth, axis=0)).max() < 1e-9  # the truth's feet stand still
+    slide, error = {}, {}
+    for name, res in (("held", standing_fit), ("free", free)):
+        pred = synthetic.keypoint_positions(res.motion, cap.joint_map)
+        slide[name] = synthetic.contact_slide(pred[:, feet], truth, still=1e-6)
+        error[name] = synthetic.mpjpe(pred, cap.points_world)
+    assert slide["held"] < 0.5 * slide["free"]
+    assert error["held"] < 1.05 * error["free"]
 
 
 # --- errors -----------------------------------------------------------------------------------------------------
@@ -215,7 +248,7 @@ def test_every_solve_of_a_fit_is_exported(fitted: solver.FitResult) -> None:
     process then loads them instead of tracing optimistix again."""
     from solver.solve import _CACHE
 
-    used = {"independent", "costs", "track", "linearize"}
+    used = {"independent", "costs", "track", "linearize", "contact_points"}
     called = set()
     for solves in _CACHE.values():
         for name in used:

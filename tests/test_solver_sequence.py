@@ -551,3 +551,76 @@ def test_apply_flips_solves_only_the_coarse_samples_where_no_flip_pays(monkeypat
     assert not flipped.any()
     np.testing.assert_allclose(x_out, x)
     np.testing.assert_allclose(r_out, r_root)
+
+
+def _contact_problem(seed: int, n: int, dim: int):
+    """Nonlinear points ``p(x_t) [2, 3]`` of every frame and a random set of held pairs: ``(points, held)``, with
+    ``points(x, frames) -> (p [k, 2, 3], J [k, 2, 3, dim])`` in closed form."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(2, 3, dim))
+
+    def points(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lin = np.einsum("mcd,kd->kmc", a, x)
+        p = lin + 0.3 * np.sin(lin)
+        jac = (1.0 + 0.3 * np.cos(lin))[..., None] * a[None]  # [k, 2, 3, dim]
+        return p, jac
+
+    held = rng.uniform(size=(n - 1, 2)) < 0.6
+    return points, held
+
+
+@pytest.mark.parametrize("robust", [0.0, 1.0])
+def test_held_points_reach_the_minimum_of_the_stacked_objective(robust: float) -> None:
+    """The contact term (`sequence.ContactTerm`: ``s (p_{t+1} - p_t)`` per held pair, its gradient, its frames'
+    blocks and the blocks coupling neighbouring frames in the banded matrix) on a nonlinear problem: the solve ends
+    at a minimum of the whole objective written out here (quadratic, or Cauchy's loss of the pair's norm): its
+    finite-difference gradient vanishes and scipy's BFGS, started there, finds nothing lower (the problem has
+    several local minima, so BFGS from the start may end in another one)."""
+    from scipy.optimize import approx_fprime, minimize
+
+    n, dim, s = 14, 3, 1.5
+    _, target = _step_with_noise(n, dim, seed=5)
+    weights = np.array([1.2, 0.8, 0.5])
+    points, held = _contact_problem(6, n, dim)
+    contact = sequence.ContactTerm(points, held, s, robust)
+
+    def cost(v: np.ndarray) -> float:
+        x = v.reshape(n, dim)
+        z = (x[2:] - 2 * x[1:-1] + x[:-2]) * weights
+        step2 = np.sum((s * np.diff(points(x, np.arange(n))[0], axis=0)) ** 2, axis=-1)
+        held_cost = step2 if robust <= 0 else robust**2 * np.log1p(step2 / robust**2)
+        return float(np.sum((x - target) ** 2) + np.sum(z**2) + np.sum(held_cost[held]))
+
+    x, info = sequence.solve_sequence(
+        _observed_directly(target), target, weights, iterations=300, tol=1e-15, contact=contact
+    )
+    assert info["cost"] == pytest.approx(cost(x.reshape(-1)), rel=1e-10)
+    assert info["cost"] < 0.5 * info["cost0"]
+    gradient = approx_fprime(x.reshape(-1), cost, 1e-7)
+    assert np.linalg.norm(gradient) < 1e-3
+    ref = minimize(cost, x.reshape(-1), method="BFGS", options={"gtol": 1e-10, "maxiter": 20_000})
+    assert cost(x.reshape(-1)) <= ref.fun * (1 + 1e-9)
+    # and the held points did move less than without the term
+    free, _ = sequence.solve_sequence(_observed_directly(target), target, weights, iterations=300, tol=1e-15)
+    moved = [np.linalg.norm(np.diff(points(v, np.arange(n))[0], axis=0), axis=-1)[held].sum() for v in (x, free)]
+    assert moved[0] < 0.8 * moved[1]
+
+
+def test_contact_term_of_windows_agrees_with_one_solve(monkeypatch: pytest.MonkeyPatch) -> None:
+    n, dim = 80, 3
+    rng = np.random.default_rng(7)
+    target = np.cumsum(rng.normal(scale=0.1, size=(n, dim)), axis=0)
+    points, held = _contact_problem(8, n, dim)
+    contact = sequence.ContactTerm(points, held, 2.0)
+    weights = np.full(dim, 1.5)
+    whole, _ = sequence.solve_sequence(
+        _observed_directly(target), target, weights, iterations=100, tol=1e-14, contact=contact
+    )
+    monkeypatch.setattr(sequence, "WINDOW", 30)
+    monkeypatch.setattr(sequence, "OVERLAP", 20)  # held pairs chain frames: the edge's influence decays slower
+    windowed, _ = sequence.solve_sequence(
+        _observed_directly(target), target, weights, iterations=100, tol=1e-14, contact=contact
+    )
+    assert np.max(np.abs(windowed - whole)) < 1e-3 * np.max(np.abs(whole))
+    with pytest.raises(ValueError, match=r"contact\.held has shape"):
+        sequence.solve_sequence(_observed_directly(target), target, weights, contact=contact.window(0, 40))

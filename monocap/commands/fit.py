@@ -27,11 +27,12 @@ def register(app: typer.Typer) -> None:
         layout: str | None = typer.Option(None, "--layout", help="Keypoint layout (coco17, halpe26, ...)."),
         height: float | None = opt.height_option(),
         smooth: float = opt.smooth_option(),
+        contacts: bool = opt.contacts_option(),
     ) -> None:
         """Fit the target skeleton's motion to 2D keypoints and write it as BVH with a .fit.json sidecar."""
         from capture import read_keypoints
 
-        setup = FitSetup(skeleton, map_file, camera, fov, focal, height, smooth)
+        setup = FitSetup(skeleton, map_file, camera, fov, focal, height, smooth, contacts)
         setup.check()
         if output.suffix.lower() != ".bvh":
             raise MonocapError(f"{output}: the output must be a .bvh file")

@@ -40,6 +40,7 @@ def register(app: typer.Typer) -> None:
         focal: float | None = opt.focal_option(),
         height: float | None = opt.height_option(),
         smooth: float = opt.smooth_option(),
+        contacts: bool = opt.contacts_option(),
         keypoints_out: Path | None = typer.Option(
             None, "--keypoints-out", help="Also save the detected keypoints (long CSV + .json sidecar)."
         ),
@@ -60,7 +61,7 @@ def register(app: typer.Typer) -> None:
             step=step,
             filter=filter,
             threads=threads,
-            setup=FitSetup(skeleton, map_file, camera, fov, focal, height, smooth),
+            setup=FitSetup(skeleton, map_file, camera, fov, focal, height, smooth, contacts),
             keypoints_out=keypoints_out,
             preview=preview,
         )
