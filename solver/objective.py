@@ -105,6 +105,13 @@ def _so3_jacobian(phi: Any, left: bool = False) -> Any:
     return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * k2
 
 
+def _turned(q: Any, under: Any, columns: Any) -> Any:
+    """``-[q]x M_m`` masked by ``under [k, movers]`` for vectors ``q [k, movers, 3]``, with ``columns [movers, 3
+    unknowns, 3]`` each mover's world increment per unknown: ``[k, 3, 3 movers]``."""
+    blocks = -jnp.cross(q[:, :, None, :], columns[None]) * under[:, :, None, None]  # [k, movers, unknown, 3]
+    return blocks.transpose(0, 3, 1, 2).reshape(q.shape[0], 3, -1)
+
+
 def _mul(a: Any, b: Any) -> Any:
     """``a @ b`` for stacks of small matrices ``[..., i, j] x [..., j, k]`` as a broadcast product and sum: XLA on
     CPU runs a batched ``dot`` of 3x3 blocks several times slower than the same arithmetic elementwise."""
@@ -330,6 +337,21 @@ class Objective:
         parts.append(data.pull * diff)
         return jnp.concatenate(parts)
 
+    def _kp_jacobian(self, kp: Any, p_movers: Any, columns: Any, under: Any) -> Any:
+        """The derivatives ``[k, 3, dim]`` of keypoints ``kp [k, 3]`` below the movers ``under [k, movers]`` marks
+        (``p_movers [movers, 3]``, ``columns [movers, 3, 3]``: see `jacobian`)."""
+        eye = jnp.broadcast_to(jnp.eye(3, dtype=kp.dtype), (kp.shape[0], 3, 3))
+        return jnp.concatenate([eye, _turned(kp[:, None, :] - p_movers[None], under, columns)], axis=-1)
+
+    def keypoints_world_jacobian(self, x: Any, anchor: Any, index: np.ndarray) -> tuple[Any, Any]:
+        """World positions ``[k, 3]`` of the mapped keypoints ``index [k]`` and their Jacobian ``[k, 3, dim]`` with
+        respect to ``x``, in closed form as in `jacobian` (the anchor held fixed)."""
+        m = self.model
+        pos, rot = self.pose(x, anchor)
+        kp = transform_points(pos, rot, m.kp_joint[index], self.kp_offset[index])
+        columns = jnp.swapaxes(self._mover_jacobians(x, rot), -1, -2)
+        return kp, self._kp_jacobian(kp, pos[self._movers], columns, self._kp_under[index])
+
     def jacobian(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
         """The Jacobian of `residuals` ``[rows, dim]``, assembled in closed form (no tangent is pushed through).
 
@@ -350,19 +372,7 @@ class Objective:
         p_movers = pos[self._movers]
         columns = jnp.swapaxes(movers, -1, -2)  # [movers, 3 unknowns, 3]: the world increment per unknown
 
-        def turned(q: Any, under: Any) -> Any:
-            """``-[q]x M_m`` masked by ``under [k, movers]`` for vectors ``q [k, movers, 3]``: ``[k, 3, 3 movers]``."""
-            blocks = -jnp.cross(q[:, :, None, :], columns[None]) * under[:, :, None, None]  # [k, movers, unknown, 3]
-            return blocks.transpose(0, 3, 1, 2).reshape(q.shape[0], 3, -1)
-
-        n = kp.shape[0]
-        j_kp = jnp.concatenate(
-            [
-                jnp.broadcast_to(jnp.eye(3, dtype=kp.dtype), (n, 3, 3)),
-                turned(kp[:, None, :] - p_movers[None], self._kp_under),
-            ],
-            axis=-1,
-        )  # [n, 3, dim]
+        j_kp = self._kp_jacobian(kp, p_movers, columns, self._kp_under)  # [n, 3, dim]
         xy, w = jax.lax.stop_gradient((data.xy, data.w))
         jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None))(kp, xy, w, cam)
         j_terms = _mul(jk, j_kp)  # [n, 3 terms, dim]
@@ -375,7 +385,7 @@ class Objective:
             forward = self._forward(rot)
             spun = jnp.broadcast_to(forward[:, None, :], (forward.shape[0], p_movers.shape[0], 3))
             j_fwd = jnp.concatenate(
-                [jnp.zeros((forward.shape[0], 3, 3), kp.dtype), turned(spun, self._reach_under)], axis=-1
+                [jnp.zeros((forward.shape[0], 3, 3), kp.dtype), _turned(spun, self._reach_under, columns)], axis=-1
             )
             i0, i1 = m.reach_kp[:, 0], m.reach_kp[:, 1]
             a0, a1, af = jax.vmap(jax.jacfwd(self._arm, argnums=(0, 1, 2)))(kp[i0], kp[i1], forward)

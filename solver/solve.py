@@ -129,12 +129,7 @@ class Solves:
     def _contact_points(self, x: Any, anchor: Any) -> tuple[Any, Any]:
         """World positions ``[m, 3]`` of the keypoints the contact term holds (`solver.contacts`, the ankles:
         `Solves.contact_keypoints`) and their Jacobian ``[m, 3, dim]`` with respect to ``x``."""
-        idx = self.contact_keypoints
-
-        def points(v: Any) -> Any:
-            return self.obj.keypoints_world(v, anchor)[idx]
-
-        return points(x), jax.jacfwd(points)(x)
+        return self.obj.keypoints_world_jacobian(x, anchor, self.contact_keypoints)
 
     def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
         return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)

@@ -77,6 +77,11 @@ def test_printed_accuracy_matches_a_recomputation(demo):
     assert _figure(text, "acceleration, truth") == pytest.approx(np.linalg.norm(_accel(t), axis=-1).mean(), abs=1e-3)
     err = np.linalg.norm(_accel(p) - _accel(t), axis=-1).mean()
     assert _figure(text, "acceleration error") == pytest.approx(err, abs=1e-3)
+    # foot slide: the ankles' (LeftFoot / RightFoot) steps where the truth's are under 0.1 m/s
+    feet = [result.skeleton.index(j) for j in ("LeftFoot", "RightFoot")]
+    step_p, step_t = (np.linalg.norm(np.diff(x[:, feet], axis=0), axis=-1) for x in (p, t))
+    still = step_t < 100.0 * truth.frame_time
+    assert _figure(text, "foot slide") == pytest.approx(step_p[still].mean(), abs=0.01)
 
 
 def test_printed_reprojection_error_matches_a_recomputation(demo):

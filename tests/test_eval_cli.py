@@ -161,3 +161,18 @@ def test_an_explicit_joint_map_file(cli, files, tmp_path):
     (tmp_path / "bad.toml").write_text("j1 = 3\n")
     code, _, err = cli("eval", tmp_path / "odd.bvh", folder / "truth.bvh", "--map", tmp_path / "bad.toml")
     assert code == 2 and "bad.toml" in err and err.count("\n") == 1
+
+
+def test_foot_slide_where_the_truths_feet_stand(cli, tmp_path):
+    """Arm raises (feet still) against a copy drifting 2 mm a frame sideways: the feet slide 2 mm a frame."""
+    import synthetic
+
+    truth = synthetic.builtin_motion("arm_raises", duration=1.0, fps=30.0)
+    values = np.array(truth.values)
+    values[:, truth.skeleton.position_columns[0][0]] += 0.002 * np.arange(truth.num_frames)
+    bvh.dump(truth, tmp_path / "truth.bvh")
+    bvh.dump(bvh.Motion(truth.skeleton, truth.frame_time, values), tmp_path / "drift.bvh")
+    r = report(cli, tmp_path / "drift.bvh", tmp_path / "truth.bvh")
+    assert r["foot_slide"] == pytest.approx(2.0, rel=1e-6) and r["truth_foot_slide"] == pytest.approx(0.0, abs=1e-9)
+    code, out, _ = cli("eval", tmp_path / "drift.bvh", tmp_path / "truth.bvh")
+    assert code == 0 and "foot slide" in out and "2.00 mm/frame" in out

@@ -97,6 +97,33 @@ def test_objective_gradient_matches_finite_differences(objective_parts, where: s
     np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-5 * scale)
 
 
+def test_closed_form_keypoint_jacobian_matches_central_differences(capture: synthetic.SyntheticCapture) -> None:
+    """`Objective.keypoints_world_jacobian` (what the foot contacts differentiate: the ankles' world positions) at a
+    random pose, against central differences of the keypoints' world positions."""
+    import jax
+    import jax.numpy as jnp
+
+    from solver.objective import Objective
+
+    with jax.enable_x64(True):
+        model = solver.build_model(capture.motion.skeleton, capture.layout)
+        obj = Objective(model, solver.FitConfig(), dtype=jnp.float64)
+        rng = np.random.default_rng(4)
+        x = np.r_[0.1, 0.9, 3.0, rng.normal(0.0, 0.4, obj.dim - 3)]
+        anchor = jnp.asarray(bvh.rotations.axis_angle_to_matrix(np.array([0.2, -1.1, 0.3])))
+        index = np.array([15, 16, 0, 9])  # the ankles, the nose, a wrist
+        p, jac = (np.asarray(a) for a in obj.keypoints_world_jacobian(jnp.asarray(x), anchor, index))
+        np.testing.assert_allclose(p, np.asarray(obj.keypoints_world(jnp.asarray(x), anchor))[index], atol=1e-12)
+        h = 1e-6
+        fd = np.zeros_like(jac)
+        for i in range(x.size):
+            e = np.zeros_like(x)
+            e[i] = h
+            plus, minus = (np.asarray(obj.keypoints_world(jnp.asarray(x + s * e), anchor))[index] for s in (1, -1))
+            fd[..., i] = (plus - minus) / (2 * h)
+    np.testing.assert_allclose(jac, fd, atol=1e-7)
+
+
 # --- the round trip ---------------------------------------------------------------------------------------------
 def test_clean_round_trip_meets_the_clean_goal(capture: synthetic.SyntheticCapture, fitted: solver.FitResult) -> None:
     pred = synthetic.keypoint_positions(fitted.motion, capture.joint_map)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import typer
 
 from ..errors import MonocapError
@@ -115,8 +116,10 @@ def format_demo(result: DemoResult) -> list[str]:
         f"  acceleration, result   {c.result_accel:9.3f} {u}/frame^2",
         f"  acceleration, truth    {c.truth_accel:9.3f} {u}/frame^2",
         f"  acceleration error     {c.accel_error:9.3f} {u}/frame^2",
-        "wrote:",
     ]
+    if np.isfinite(c.foot_slide):
+        lines.append(f"  foot slide             {c.foot_slide:9.2f} {u}/frame (truth {c.truth_foot_slide:.2f})")
+    lines.append("wrote:")
     width = max(len(k) for k in result.files)
     lines += [f"  {label:<{width}}  {path}" for label, path in result.files.items()]
     lines.append(f"done in {result.seconds:.1f} s; open the BVH in Blender, or run: monocap view {result.files['BVH']}")
