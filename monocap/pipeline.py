@@ -350,7 +350,19 @@ def _write_preview(job: VideoJob, result: Any, track: Track2D, tmp: str, progres
         parents=result.motion.skeleton.parents,
         fitted_world=world,
         progress=progress,
+        planted=planted_joints(result),
     )
+
+
+def planted_joints(result: Any) -> np.ndarray:
+    """``[frames, joints]``: the joints the fit held planted (`solver.FitDiagnostics.planted`, by keypoint, mapped
+    to the joints the keypoints sit on)."""
+    sk = result.motion.skeleton
+    out = np.zeros((result.motion.num_frames, sk.num_joints), dtype=bool)
+    entries = result.joint_map.as_dict()
+    for name, frames in result.diagnostics.planted.items():
+        out[:, sk.index(entries[name].joint)] |= frames
+    return out
 
 
 def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:

@@ -7,8 +7,9 @@ video's width is odd, so the mp4's sizes are even; an odd height gets one black 
 fitted world positions from the subject's side: an orthographic projection onto the world Z-Y plane (Z to the
 right, Y up), with the floor (y = 0) as a grey line. The panel's scale is fixed for the whole video (from the
 tallest frame, floor included) and it follows the figure horizontally (centred on each frame's mean z), so the
-skeleton neither drifts out nor changes size (`side_view_mapping`). Colours: keypoints ``KEYPOINT_BGR``, fitted
-skeleton ``SKELETON_BGR``, floor ``FLOOR_BGR``.
+skeleton neither drifts out nor changes size (`side_view_mapping`). A joint the fit held planted in a frame (a
+foot contact, `solver.FitDiagnostics.planted`) is ringed in both panels. Colours: keypoints ``KEYPOINT_BGR``,
+fitted skeleton ``SKELETON_BGR``, planted joints ``PLANTED_BGR``, floor ``FLOOR_BGR``.
 
 Output is an mp4 (``mp4v``) written through `monocap.outputs.atomic_output`; frames are streamed from an iterator.
 """
@@ -27,6 +28,7 @@ from .outputs import atomic_output
 
 KEYPOINT_BGR = (0, 220, 0)
 SKELETON_BGR = (0, 0, 255)
+PLANTED_BGR = (0, 220, 255)  # yellow
 FLOOR_BGR = (160, 160, 160)
 PANEL_BGR = (40, 40, 40)
 MARGIN = 0.1  # fraction of the panel left free around the figure
@@ -75,6 +77,13 @@ def _draw_skeleton(cv2, image: np.ndarray, pts: np.ndarray, parents: Sequence[in
         cv2.circle(image, a, thickness + 1, colour, -1, cv2.LINE_AA)
 
 
+def _draw_planted(cv2, image: np.ndarray, pts: np.ndarray, radius: int) -> None:
+    for q in pts:
+        p = _point(q)
+        if p is not None:
+            cv2.circle(image, p, radius, PLANTED_BGR, 2, cv2.LINE_AA)
+
+
 def _draw_keypoints(cv2, image: np.ndarray, track: Track2D, t: int, sx: float, sy: float) -> None:
     if t >= track.num_frames:
         return
@@ -99,6 +108,7 @@ def write_preview(
     parents: Sequence[int],
     fitted_world: np.ndarray,
     progress: Callable[[int], None] | None = None,
+    planted: np.ndarray | None = None,
 ) -> int:
     """Write the preview mp4 and return the number of frames written.
 
@@ -111,6 +121,7 @@ def write_preview(
         parents: parent index per joint ``[joints]`` (-1 for a root).
         fitted_world: the fitted joints' world positions ``[frames, joints, 3]`` (Y up, floor at y = 0).
         progress: called with 1 after each frame.
+        planted: joints held planted per frame ``[frames, joints]`` bool (ringed); None: none.
 
     Frames beyond ``fitted_xy``'s length are not written (the preview shows what was fitted).
     """
@@ -126,6 +137,9 @@ def write_preview(
         )
     if not (np.isfinite(fps) and fps > 0):
         raise MonocapError(f"preview: fps must be positive, got {fps!r}")
+    held = np.zeros(xy.shape[:2], dtype=bool) if planted is None else np.asarray(planted, dtype=bool)
+    if held.shape != xy.shape[:2]:
+        raise MonocapError(f"preview: planted {held.shape} must be [frames, {joints}] like fitted_xy")
     written = 0
     with atomic_output(out_path) as tmp:
         writer = None
@@ -150,18 +164,20 @@ def write_preview(
                     raise MonocapError(f"preview: frame {t} is {w}x{h}, earlier frames were {size[0]}x{size[1]}")
                 _draw_keypoints(cv2, image, track, t, w / track.width, h / track.height)
                 _draw_skeleton(cv2, image, xy[t], parents, SKELETON_BGR, 2)
+                _draw_planted(cv2, image, xy[t][held[t]], max(6, h // 80))
                 side = np.empty((h, panel, 3), dtype=np.uint8)
                 side[:] = PANEL_BGR
                 row = int(np.rint(floor_row))
                 cv2.line(side, (0, row), (panel - 1, row), FLOOR_BGR, 1)
                 font = max(0.4, h / 1000)
-                for n, text in enumerate(("side view (Z-Y)", "red: fit", "green: detected")):
+                for n, text in enumerate(("side view (Z-Y)", "red: fit", "green: detected", "yellow: planted")):
                     at = (6, int(40 * font * (n + 1)))
                     cv2.putText(side, text, at, cv2.FONT_HERSHEY_SIMPLEX, font, FLOOR_BGR, 1, cv2.LINE_AA)
                 side_xy = np.stack(
                     [panel / 2 + scale * (world[t, :, 2] - centre[t]), floor_row - scale * world[t, :, 1]], axis=-1
                 )
                 _draw_skeleton(cv2, side, side_xy, parents, SKELETON_BGR, 2)
+                _draw_planted(cv2, side, side_xy[held[t]], max(6, h // 80))
                 writer.write(np.concatenate([image, side], axis=1))
                 written += 1
                 if progress is not None:

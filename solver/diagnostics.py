@@ -30,6 +30,8 @@ class FitDiagnostics:
             flag: the fit's choice there, not a doubt about the data).
         contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
             where the ankle keypoint stands still in the image).
+        planted: per held keypoint (``left_ankle``, ``right_ankle``), the frames where it was held planted
+            ``[frames]`` bool (in a held pair with the frame before or after): the stance phases; empty when none.
     """
 
     keypoints: tuple[str, ...]
@@ -46,6 +48,7 @@ class FitDiagnostics:
     flipped_share: float = 0.0
     focal_typical: bool = False
     contact_share: float = 0.0
+    planted: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def flagged_share(self) -> float:
@@ -68,8 +71,16 @@ class FitDiagnostics:
             "accel_gain": round(self.accel_gain, 3),
             "flipped_share": round(self.flipped_share, 3),
             "contact_share": round(self.contact_share, 3),
+            "planted": {k: frame_runs(v) for k, v in self.planted.items()},
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
             "reprojection_px": clean(self.reprojection_px),
             "weight": clean(self.weight),
         }
+
+
+def frame_runs(mask: np.ndarray) -> list[list[int]]:
+    """The runs of True in ``mask [frames]`` as ``[first, last]`` frame indices (inclusive), in order."""
+    m = np.r_[False, np.asarray(mask, dtype=bool), False].astype(np.int8)
+    starts, stops = np.nonzero(np.diff(m) == 1)[0], np.nonzero(np.diff(m) == -1)[0]
+    return [[int(a), int(b) - 1] for a, b in zip(starts, stops, strict=True)]

@@ -294,9 +294,11 @@ def _sequence_solve(
     fps: float,
     accel_gain: float,
     noise_px: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], float]:
     """`solver.sequence.solve_sequence` from the tracked trajectory, with the feet held where their keypoints stand
-    still (`solver.contacts`); returns ``(trans, delta, R_world_root, share of frame pairs and feet held)``.
+    still (`solver.contacts`); returns ``(trans, delta, R_world_root, planted, held share)``: per held keypoint
+    name, the frames it was held in ``[frames]`` bool (`FitDiagnostics.planted`), and the share of frame pairs and
+    feet held (`FitDiagnostics.contact_share`).
 
     ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`); ``noise_px``:
     the track's measured noise (px per axis; it widens the stillness test's radius)."""
@@ -361,9 +363,15 @@ def _sequence_solve(
             offset=offset,
             contact=contact,
         )
-    held_share = 0.0 if contact is None else float(contact.held.mean())
+    planted: dict[str, np.ndarray] = {}
+    if contact is not None:
+        names = list(model.joint_map.as_dict())
+        for i, k in enumerate(solves.contact_keypoints):
+            pairs = contact.held[:, i]
+            planted[names[k]] = np.r_[pairs, False] | np.r_[False, pairs]
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
-    return x[:, :3], x[:, 6:], r_root, held_share
+    held_share = 0.0 if contact is None else float(contact.held.mean())
+    return x[:, :3], x[:, 6:], r_root, planted, held_share
 
 
 def _refine_to_lowpass(
@@ -630,13 +638,14 @@ def _fit(
     # --- temporal solve: the whole sequence with an acceleration penalty (or the refinement toward a low-pass) ------
     t1 = time.perf_counter()
     fps = track.fps
+    planted: dict[str, np.ndarray] = {}
     held_share = 0.0
     if config.smoothing <= 0:  # no temporal solve: the per-frame solves as tracked
         trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
         if progress:
             progress(n_frames)
     elif config.accel_scale > 0 and n_frames >= 3:
-        trans, delta, r_root, held_share = _sequence_solve(
+        trans, delta, r_root, planted, held_share = _sequence_solve(
             solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain, noise_px
         )
         if progress:
@@ -694,5 +703,6 @@ def _fit(
         accel_gain=accel_gain,
         flipped_share=float(np.mean(flipped)),
         contact_share=held_share,
+        planted=planted,
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

@@ -93,6 +93,11 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
     assert data["options"]["smooth"] == 1.0
     assert data["options"]["contacts"] is True and 0.0 < data["contact_share"] <= 1.0  # the walk's planted feet
+    runs = data["planted"]  # the stance phases: [first, last] frame runs per ankle, in order, inside the clip
+    assert set(runs) == {"left_ankle", "right_ankle"} and all(runs.values())
+    for spans in runs.values():
+        flat = [f for span in spans for f in span]
+        assert flat == sorted(flat) and flat[0] >= 0 and flat[-1] < FRAMES
     truth_cam = json.loads((capture_dir / "camera.json").read_text())
     assert data["camera"]["fx"] == pytest.approx(truth_cam["fx"])
     assert data["focal_estimated"] is False and data["focal_typical"] is False
@@ -126,7 +131,7 @@ def test_no_contacts_holds_no_foot(cli, capture_dir, tmp_path):
     code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", out, "--no-contacts")
     assert code == 0, err
     data = json.loads(out.with_name("free.fit.json").read_text())
-    assert data["options"]["contacts"] is False and data["contact_share"] == 0.0
+    assert data["options"]["contacts"] is False and data["contact_share"] == 0.0 and data["planted"] == {}
     assert bvh.load(out).num_frames == FRAMES
 
 

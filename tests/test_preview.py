@@ -107,6 +107,38 @@ def test_the_side_view_is_an_orthographic_z_y_projection(preview):
     assert colour_near(panel, 10, floor - 20, r=0).max() < 70  # panel background
 
 
+def test_planted_joints_are_ringed_in_both_panels(tmp_path):
+    """The last joint held planted (a foot contact) in frames 5-9: a yellow ring (radius 6 px) around it in the
+    image and in the side view there, and none before."""
+    planted = np.zeros((FRAMES, 3), dtype=bool)
+    planted[5:, 2] = True
+    out = tmp_path / "p.mp4"
+    write_preview(
+        frames(), out, fps=30, track=track(), fitted_xy=XY, parents=PARENTS, fitted_world=WORLD, planted=planted
+    )
+    video = read_back(out)
+    scale, floor = 0.8 * H, 0.9 * H
+    side_x, side_y = W + H / 2 + scale * (0.4 - WORLD[0, :, 2].mean()), floor - scale * 0.5
+
+    def yellow(c) -> bool:
+        return c[1] > 150 and c[2] > 150 and c[0] < 110
+
+    for x, y in [(180, 134), (180 + 6, 140), (side_x, side_y + 6)]:  # on the rings, off the bones
+        assert yellow(colour_near(video[7], x, y)), (x, y, colour_near(video[7], x, y))
+        assert not yellow(colour_near(video[2], x, y)), (x, y)
+    with pytest.raises(MonocapError, match="planted"):
+        write_preview(
+            frames(),
+            tmp_path / "q.mp4",
+            fps=30,
+            track=track(),
+            fitted_xy=XY,
+            parents=PARENTS,
+            fitted_world=WORLD,
+            planted=planted[:, :2],
+        )
+
+
 def test_odd_sizes_become_even(tmp_path):
     out = tmp_path / "odd.mp4"
     n = write_preview(

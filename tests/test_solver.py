@@ -236,6 +236,8 @@ def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, sta
     cap, noisy = standing
     free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(contact_speed=0.0))
     assert standing_fit.diagnostics.contact_share > 0.9 and free.diagnostics.contact_share == 0.0
+    planted = standing_fit.diagnostics.planted
+    assert set(planted) == {"left_ankle", "right_ankle"} and all(v.mean() > 0.9 for v in planted.values())
     feet = [cap.layout.index(k) for k in ("left_ankle", "right_ankle")]
     truth = cap.points_world[:, feet]
     assert np.abs(np.diff(truth, axis=0)).max() < 1e-9  # the truth's feet stand still

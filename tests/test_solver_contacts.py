@@ -15,6 +15,7 @@ import synthetic
 from capture import COCO17
 from capture.filtering import butterworth
 from solver.contacts import MAX_SPEED, NOISE_RADIUS, RADIUS, WINDOW_S, detect_contacts, still_frames
+from solver.diagnostics import frame_runs
 
 FPS = 30.0
 
@@ -111,3 +112,8 @@ def test_held_ankles_of_a_synthetic_capture_stand_still_in_the_truth(motion: str
     assert found.held[speed < 0.05].mean() > 0.95
     assert np.median(speed[found.held]) < 0.2
     assert not found.held[speed > 1.0].any()
+
+
+def test_frame_runs_are_inclusive_first_last_pairs() -> None:
+    assert frame_runs(np.array([False, True, True, False, True])) == [[1, 2], [4, 4]]
+    assert frame_runs(np.ones(3, bool)) == [[0, 2]] and frame_runs(np.zeros(4, bool)) == []
