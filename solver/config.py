@@ -85,8 +85,9 @@ class FitConfig:
             solves as tracked: every keypoint's noise shows). It weighs the small accelerations (noise) more; a
             large one (a sudden move, beyond the robust threshold, which moves down as the weight grows) pulls as
             before.
-        contact_speed: the whole-sequence solve holds a foot still where its ankle keypoint stands still in the
-            image (`solver.contacts`): the ankle's speed there, in bone lengths (`BodyModel.bone_scale`) per second,
+        contact_speed: the whole-sequence solve holds a foot still where its keypoints (the ankle, or the heel and
+            toes) stand still in the image (`solver.contacts`): their speed there, in bone lengths
+            (`BodyModel.bone_scale`) per second,
             that weighs as much as a 1-pixel reprojection error; 0 turns the contact term off.
         contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
             frame pair's weighted displacement: a foot that truly moves while its image stands still (swung

@@ -1,19 +1,22 @@
-"""Foot contacts: where an ankle stands still in the image, the fitted foot is held still in 3D.
+"""Foot contacts: where a foot point stands still in the image, the fitted foot is held still there in 3D.
 
-A static camera sees a planted foot as a keypoint that does not move. One camera cannot tell that foot's depth, and
+A static camera sees a planted foot as keypoints that do not move. One camera cannot tell that foot's depth, and
 the fit's per-frame solves let it wander along the viewing ray (or slide with the root's depth noise): the foot
 skates, and in the worst case (a flipped thigh that carries the shank along) floats toward the camera while the
-image stays right. The whole-sequence solve (`solver.sequence`, ``contact``) therefore adds, for each frame pair
-``(t, t + 1)`` where an ankle keypoint is still in the image, the residual ``s (p_{t+1} - p_t)`` of that ankle's
-world position ``p``: a planted foot's 3D speed is penalised like a reprojection error.
+image stays right. The second whole-sequence solve (`solver.sequence`, ``ContactTerm``) therefore adds, for each
+frame pair ``(t, t + 1)`` where a foot point is still in the image, the robust residual ``s (p_{t+1} - p_t)`` of
+that point's world position ``p``: a planted foot's 3D speed is penalised like a reprojection error. The points
+(`contact_points`): the heel and the big toe (or BlazePose's foot index) where the layout has them, held each on
+its own (the heel rises first as the foot rolls off; on Halpe-26 round trips, realistic noise, against the ankle:
+MPJPE 36.6 -> 36.4 mm, the ankles' slide 1.31 -> 0.99 mm/frame), else the ankle (COCO-17).
 
-Stillness is read off the (low-passed) track: an ankle is still over a centred window of `WINDOW_S` seconds when
+Stillness is read off the (low-passed) track: a point is still over a centred window of `WINDOW_S` seconds when
 every point of the window lies within a radius of the window's mean; the radius is `RADIUS` torso lengths in the
 image (the distance between the shoulders' and the hips' midpoints, per frame), and at least `NOISE_RADIUS` times
-the track's measured noise. Every frame of a still window is still; a frame pair is held where both are. An ankle
-moving along the viewing ray stands still in the image too (a foot swung straight toward the camera); the penalty's
-weight keeps such a brief swing from being held hard (the pair's residual is robust, Cauchy's loss of scale
-`FitConfig.contact_robust`).
+the track's measured noise. Every frame of a still window is still; a frame pair is held where both are. A point
+moving along the viewing ray stands still in the image too (a foot swung straight toward the camera): a pair is
+also required to move slower than `MAX_SPEED` in the first whole-sequence solve (median over the window), and its
+residual is robust (Cauchy's loss of scale `FitConfig.contact_robust`).
 
 Conventions: pixels for the image, skeleton units and seconds for the weight (`FitConfig.contact_speed`).
 """
@@ -28,7 +31,9 @@ from scipy.ndimage import median_filter, uniform_filter1d
 WINDOW_S = 0.2  # seconds an ankle must stay within the radius to count as planted
 RADIUS = 0.03  # the radius, in torso lengths in the image
 NOISE_RADIUS = 1.5  # ... and at least this many times the track's measured noise (px per axis)
-FEET = ("left_ankle", "right_ankle")
+# the points held, per side: the heel and the toes where the layout has them (Halpe-26, BlazePose-33: the heel
+# rises first and the toes stay down as the foot rolls off), else the ankle (COCO-17)
+FOOT_POINTS = (("heel", "big_toe"), ("heel", "foot_index"), ("ankle",))
 MAX_SPEED = 4.0  # bone lengths per second (0.84 m/s for a 1.75 m figure): a faster foot in the solves is not held
 
 
@@ -37,7 +42,7 @@ class Contacts:
     """Which keypoints are held still between consecutive frames.
 
     Attributes:
-        points: indices of the held keypoints among the model's mapped keypoints ``[m]``.
+        points: indices of the held keypoints among the model's mapped keypoints ``[m]`` (`contact_points`).
         held: ``[frames - 1, m]``: True where keypoint ``points[i]`` is held still from frame t to t + 1.
     """
 
@@ -73,6 +78,19 @@ def still_frames(xy: np.ndarray, valid: np.ndarray, radius: np.ndarray, window: 
     return covered[half : half + n] > 0.5
 
 
+def contact_points(names: list[str]) -> list[int]:
+    """Indices into ``names`` (the model's mapped keypoints) of the points held, left side first: per side the
+    first of `FOOT_POINTS` whose keypoints are all mapped."""
+    out: list[int] = []
+    for side in ("left", "right"):
+        for group in FOOT_POINTS:
+            keys = [f"{side}_{k}" for k in group]
+            if all(k in names for k in keys):
+                out += [names.index(k) for k in keys]
+                break
+    return out
+
+
 def detect_contacts(
     xy: np.ndarray,
     weight: np.ndarray,
@@ -81,14 +99,14 @@ def detect_contacts(
     noise_px: float,
     speed: np.ndarray | None = None,
 ) -> Contacts | None:
-    """The held ankles of a track in the model's keypoint order: ``xy [frames, n, 2]`` (px, the low-passed track),
-    ``weight [frames, n]`` (0 where missing), ``names [n]`` the keypoint names. ``speed [frames - 1, feet]``
-    (optional): the ankles' 3D speed in the per-frame solves (bone lengths per second); a pair is held only where
-    its median over the window is below `MAX_SPEED` (a foot swung along the viewing ray stands still in the image
-    but not in the solves; a one-frame jump, a flipped leg, does not move the median). None when the map has no
-    ankles or the hips and shoulders that set the scale."""
+    """The held foot points (`contact_points`) of a track in the model's keypoint order: ``xy [frames, n, 2]``
+    (px, the low-passed track), ``weight [frames, n]`` (0 where missing), ``names [n]`` the keypoint names.
+    ``speed [frames - 1, points]`` (optional): the points' 3D speed in a solved trajectory (bone lengths per
+    second); a pair is held only where its median over the window is below `MAX_SPEED` (a foot swung along the
+    viewing ray stands still in the image but not in the solves; a one-frame jump does not move the median). None
+    when the map has no foot points or not the hips and shoulders that set the scale."""
     need = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
-    feet = [names.index(k) for k in FEET if k in names]
+    feet = contact_points(names)
     if not feet or any(k not in names for k in need):
         return None
     ls, rs, lh, rh = (xy[:, names.index(k)] for k in need)

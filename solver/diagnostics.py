@@ -30,7 +30,8 @@ class FitDiagnostics:
             flag: the fit's choice there, not a doubt about the data).
         contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
             where the ankle keypoint stands still in the image).
-        planted: per held keypoint (``left_ankle``, ``right_ankle``), the frames where it was held planted
+        planted: per held keypoint (``left_ankle``, or ``left_heel`` and ``left_big_toe`` where the layout has
+            them; `solver.contacts.contact_points`), the frames where it was held planted
             ``[frames]`` bool (in a held pair with the frame before or after): the stance phases; empty when none.
     """
 

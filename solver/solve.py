@@ -32,7 +32,7 @@ import numpy as np
 import optimistix as optx
 
 from .cache import StoredFunction
-from .contacts import FEET
+from .contacts import contact_points
 from .descent import LevenbergMarquardt, structured_normal
 from .objective import CameraArrays, FrameData, Objective
 
@@ -108,7 +108,7 @@ class Solves:
         self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)), per_frame)
         self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)), per_frame)
         names = list(obj.model.joint_map.as_dict())
-        self.contact_keypoints = np.asarray([names.index(k) for k in FEET if k in names], dtype=int)
+        self.contact_keypoints = np.asarray(contact_points(names), dtype=int)
         self.contact_points = stored("contact_points", jax.vmap(self._contact_points), (frames, frames))
 
     def prepare(self, cancel: Any = None) -> int:
@@ -127,7 +127,7 @@ class Solves:
         return jnp.sum(r * r), structured_normal(jac, dense), jac.T @ r
 
     def _contact_points(self, x: Any, anchor: Any) -> tuple[Any, Any]:
-        """World positions ``[m, 3]`` of the keypoints the contact term holds (`solver.contacts`, the ankles:
+        """World positions ``[m, 3]`` of the keypoints the contact term holds (`solver.contacts.contact_points`:
         `Solves.contact_keypoints`) and their Jacobian ``[m, 3, dim]`` with respect to ``x``."""
         return self.obj.keypoints_world_jacobian(x, anchor, self.contact_keypoints)
 

@@ -14,7 +14,7 @@ import pytest
 import synthetic
 from capture import COCO17
 from capture.filtering import butterworth
-from solver.contacts import MAX_SPEED, NOISE_RADIUS, RADIUS, WINDOW_S, detect_contacts, still_frames
+from solver.contacts import MAX_SPEED, NOISE_RADIUS, RADIUS, WINDOW_S, contact_points, detect_contacts, still_frames
 from solver.diagnostics import frame_runs
 
 FPS = 30.0
@@ -117,3 +117,16 @@ def test_held_ankles_of_a_synthetic_capture_stand_still_in_the_truth(motion: str
 def test_frame_runs_are_inclusive_first_last_pairs() -> None:
     assert frame_runs(np.array([False, True, True, False, True])) == [[1, 2], [4, 4]]
     assert frame_runs(np.ones(3, bool)) == [[0, 2]] and frame_runs(np.zeros(4, bool)) == []
+
+
+def test_the_heel_and_toes_are_held_where_the_layout_has_them() -> None:
+    from capture import BLAZEPOSE33, HALPE26
+
+    def held(layout, drop=()) -> list[str]:
+        names = [k for k in layout.keypoints if k not in drop]
+        return [names[i] for i in contact_points(names)]
+
+    assert held(COCO17) == ["left_ankle", "right_ankle"]
+    assert held(HALPE26) == ["left_heel", "left_big_toe", "right_heel", "right_big_toe"]
+    assert held(BLAZEPOSE33) == ["left_heel", "left_foot_index", "right_heel", "right_foot_index"]
+    assert held(HALPE26, drop=("right_heel",)) == ["left_heel", "left_big_toe", "right_ankle"]  # per side
