@@ -225,14 +225,16 @@ def fit_report(result: Any, track: Track2D, setup: FitSetup, **extra: Any) -> di
 
 
 def summary(result: Any, outputs: list[Path]) -> str:
-    """One line: frames, reprojection RMSE, focal length, flagged share, outputs."""
+    """One line: frames, reprojection RMSE, focal length, flagged share, planted share, outputs."""
     d = result.diagnostics
     how = "estimated" if d.focal_estimated else "given"
     if d.focal_typical:
         how = "a typical camera's: the keypoints did not fix it; pass --fov or --focal"
+    planted = np.any(list(d.planted.values()), axis=0) if d.planted else np.zeros(1, dtype=bool)
     return (
         f"{result.motion.num_frames} frames fitted: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.1f} px "
-        f"({how}), {100 * d.flagged_share:.1f}% of frames flagged; wrote {', '.join(str(p) for p in outputs)}"
+        f"({how}), {100 * d.flagged_share:.1f}% of frames flagged, a foot planted in {100 * planted.mean():.0f}%; "
+        f"wrote {', '.join(str(p) for p in outputs)}"
     )
 
 

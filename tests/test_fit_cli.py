@@ -108,6 +108,8 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
     assert data["rmse_px"] == pytest.approx(float(np.sqrt(np.nanmean(errors**2))), rel=1e-2, abs=1e-3)
     # the printed summary states the same figures and both paths
     assert f"{data['rmse_px']:.2f} px" in out_text and str(out) in out_text and str(side) in out_text
+    covered = {f for spans in data["planted"].values() for a, b in spans for f in range(a, b + 1)}
+    assert f"a foot planted in {100 * len(covered) / FRAMES:.0f}%" in out_text
 
 
 def test_clean_round_trip_accuracy(fitted, capture_dir):
