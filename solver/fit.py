@@ -9,9 +9,10 @@ keyframes; track frame to frame from the first keyframe and, backward, from the 
 constant-velocity prediction: the momentum carries each limb through the moments where its forward/backward depth
 ambiguity is undecided, and the limits forbid the mirrored knee or elbow; the two passes side by side, one per CPU
 device, `solver.devices`), keeping per frame the best of the three; solve the whole sequence at once with an
-acceleration penalty (`solver.sequence`); put the result in a Y-up world with the floor at y = 0 (from the camera's
-extrinsics when given, else from the body's mean up direction and the lowest foot points); write channels in each
-joint's own Euler order.
+acceleration penalty (`solver.sequence`), then again with each unknown's weight adapted to its motion and the feet
+held where they stand still in the image (`solver.contacts`); put the result in a Y-up world with the floor at
+y = 0 (from the camera's extrinsics when given, else from the body's mean up direction and the lowest foot points);
+write channels in each joint's own Euler order.
 
 World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
 """
@@ -327,9 +328,8 @@ def _sequence_solve(
     spin = matrix_to_axis_angle(np.einsum("fij,fkj->fik", anchors[1:], anchors[:-1]))
     offset[:, 3:6] = spin[1:] - spin[:-1]
 
-    # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
-    # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     def points(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The held keypoints' world positions ``[k, m, 3]`` and Jacobians ``[k, m, 3, dim]`` (`ContactTerm`)."""
         p, jac = _in_batches(solves.contact_points, [x, anchors[frames]], REFINE_BATCH)
         return p, jac
 
@@ -341,11 +341,12 @@ def _sequence_solve(
         found = detect_contacts(xy, w, list(model.joint_map.as_dict()), fps, noise_px, speed)
         if found is None or not found.held.any():
             return None
-        if not np.array_equal(found.points, solves.contact_keypoints):
-            raise SolverError("internal: the contact points differ from the compiled ones")  # pragma: no cover
+        # found.points are solves.contact_keypoints: both are `contact_points` of the model's keypoint names
         weight = fps / (config.contact_speed * model.bone_scale)
         return ContactTerm(points, found.held, weight, float(config.contact_robust))
 
+    # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
+    # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
     # the second solve: each unknown weighed by how much it moved (`solver.sequence.adapted_weights`), and the feet
     # held where they stand still in the image and (gated on the first solve's smooth trajectory) in 3D

@@ -13,6 +13,10 @@ with low-passed anchors, so ``omega`` is a small increment; the anchors' own acc
 the increment (a smooth increment on anchors that keep noise below the low-pass's cutoff kept that noise: heavier
 smoothing then made the output jitter more).
 
+Optionally, held points (`ContactTerm`, the feet of `solver.contacts`) add ``sum rho_c(s |p(x_{t+1}) - p(x_t)|)``
+over the held frame pairs (Cauchy's loss on the norm): their Gauss-Newton blocks couple neighbouring frames only,
+within the band.
+
 Levenberg-Marquardt on the whole trajectory: each iteration linearises every frame (per frame, ``J^T J`` and ``J^T
 r`` of the residuals, formed in the jitted, vmapped solve code), adds the acceleration term (robust: reweighted at
 the current trajectory, IRLS), and solves the
