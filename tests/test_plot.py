@@ -143,3 +143,48 @@ def test_cli_errors_are_one_line_and_write_nothing(cli, two_files, tmp_path):
     code, _, err = cli("plot", folder / "take1.bvh", "--joints", "LeftKnee", "-o", tmp_path / "x.jpg")
     assert code == 2 and ".png" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def _stance_file(folder, planted) -> object:
+    import json
+
+    path = folder / "take1.fit.json"
+    path.write_text(json.dumps({"rmse_px": 1.0, "planted": planted}))
+    return path
+
+
+def test_stance_phases_are_shaded_at_the_planted_frames(two_files, tmp_path):
+    """`--stance`: each side's planted runs (heel and toe merged) shaded in every panel, the left foot in the upper
+    half and the right in the lower, from the first frame of a run to the end of its last (frames of 1/30 s)."""
+    from monocap.commands.plot import read_stance
+
+    _, a, _ = two_files
+    path = _stance_file(tmp_path, {"left_heel": [[2, 5]], "left_big_toe": [[4, 9]], "right_ankle": [[12, 20]]})
+    stance = read_stance(path)
+    assert stance == {"left": [(2, 5), (4, 9)], "right": [(12, 20)]}
+    fig = make_figure([a], ["take1.bvh"], ["LeftKnee", "RightKnee"], "angles", (800, 600), stance)
+    for ax in fig.axes[:2]:
+        spans = sorted(
+            (round(p.get_x() * 30, 6), round((p.get_x() + p.get_width()) * 30, 6), round(p.get_y(), 6))
+            for p in ax.patches
+        )
+        # axvspan's y is in axes coordinates: 0.5 for the upper half (left foot), 0 for the lower (right foot)
+        assert spans == [(2, 6, 0.5), (4, 10, 0.5), (12, 21, 0.0)]
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "left foot planted" in labels and "right foot planted" in labels
+
+
+def test_stance_file_errors_are_one_line(cli, two_files, tmp_path):
+    folder, _, _ = two_files
+    bad_json = tmp_path / "bad.fit.json"
+    bad_json.write_text("{not json")
+    foreign = _stance_file(tmp_path, {"tail": [[1, 2]]})
+    for stance, needle in [
+        (tmp_path / "none.fit.json", "no such file"),
+        (bad_json, "not a readable JSON file"),
+        (foreign, "planted entry 'tail'"),
+    ]:
+        out = tmp_path / "x.png"
+        code, _, err = cli("plot", folder / "take1.bvh", "--joints", "LeftKnee", "--stance", stance, "-o", out)
+        assert code == 2 and needle in err and err.count("\n") == 1, err
+        assert not out.exists()

@@ -1,9 +1,12 @@
-"""`monocap plot FILE.bvh [MORE.bvh ...] --joints LeftKnee,RightKnee [--angles | --positions] -o PLOT.png`.
+"""`monocap plot FILE.bvh [MORE.bvh ...] --joints LeftKnee,RightKnee [--angles | --positions] [--stance FIT.json]
+-o PLOT.png`.
 
 Joint angle curves (flexion angles, degrees, 0 = straight: see `monocap.angles`) or world position curves (x, y,
 z in the files' guessed unit) over time in seconds, one panel per joint (per joint and axis for positions), every
-file overlaid in its own colour with a legend by file name. The PNG is exactly ``--size`` pixels. Drawn with
-matplotlib's Agg canvas directly (no pyplot, so no global backend state).
+file overlaid in its own colour with a legend by file name. With ``--stance``, the frames a fit held each foot
+planted (the sidecar's ``planted`` runs, `solver.FitDiagnostics.planted`) are shaded behind the curves, the left
+foot in the upper half of each panel and the right in the lower half: the stance phases of a gait. The PNG is
+exactly ``--size`` pixels. Drawn with matplotlib's Agg canvas directly (no pyplot, so no global backend state).
 """
 
 from __future__ import annotations
@@ -49,6 +52,56 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+STANCE_COLOURS = {"left": "0.25", "right": "0.65"}  # greys: the files take the colour cycle
+
+
+def read_stance(path: str | Path) -> dict[str, list[tuple[int, int]]]:
+    """The planted frame runs of a fit sidecar (``OUT.fit.json``), by side: ``{"left": [(first, last), ...],
+    "right": [...]}`` (frames, inclusive; the heel's and toes' runs of one side merged). MonocapError, one line,
+    for a missing, unreadable or foreign file."""
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MonocapError(
+            f"{path}: no such file (--stance takes the .fit.json that monocap fit or video wrote)"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise MonocapError(f"{path}: not a readable JSON file ({err}); --stance takes a .fit.json sidecar") from None
+    planted = data.get("planted") if isinstance(data, dict) else None
+    if not isinstance(planted, dict):
+        raise MonocapError(f"{path}: no 'planted' entry; --stance takes the .fit.json that monocap fit or video wrote")
+    out: dict[str, list[tuple[int, int]]] = {"left": [], "right": []}
+    for name, runs in planted.items():
+        side = str(name).split("_")[0]
+        ok = side in out and isinstance(runs, list)
+        ok = ok and all(isinstance(r, list) and len(r) == 2 and all(isinstance(v, int) for v in r) for r in runs)
+        if not ok:
+            raise MonocapError(
+                f"{path}: planted entry {name!r} is not a list of [first, last] frame runs of a left_ or right_ point"
+            )
+        out[side] += [(int(a), int(b)) for a, b in runs]
+    return out
+
+
+def _shade_stance(axes: np.ndarray, stance: dict[str, list[tuple[int, int]]], frame_time: float) -> None:
+    """Shade each side's planted runs in every panel (left: the upper half, right: the lower half)."""
+    for side, (y0, y1) in (("left", (0.5, 1.0)), ("right", (0.0, 0.5))):
+        for n, (a, b) in enumerate(sorted(set(stance.get(side, [])))):
+            for ax in axes.flat:
+                ax.axvspan(
+                    a * frame_time,
+                    (b + 1) * frame_time,
+                    ymin=y0,
+                    ymax=y1,
+                    color=STANCE_COLOURS[side],
+                    alpha=0.15,
+                    linewidth=0,
+                    label=f"{side} foot planted" if n == 0 and ax is axes.flat[0] else None,
+                )
+
+
 def _labels(paths: Sequence[str]) -> list[str]:
     stems = [Path(p).name for p in paths]
     return [str(p) if stems.count(s) > 1 else s for p, s in zip(paths, stems, strict=True)]
@@ -60,8 +113,10 @@ def make_figure(
     joints: Sequence[str],
     kind: str = "angles",
     size: tuple[int, int] = (1200, 800),
+    stance: dict[str, list[tuple[int, int]]] | None = None,
 ):  # -> matplotlib.figure.Figure (imported lazily)
-    """The plot as a matplotlib Figure of ``size`` pixels; each Line2D's data is (time s, value), label = file."""
+    """The plot as a matplotlib Figure of ``size`` pixels; each Line2D's data is (time s, value), label = file.
+    ``stance`` (`read_stance`): planted frame runs by side, shaded on the first file's time axis."""
     from matplotlib.figure import Figure
 
     if not joints:
@@ -80,6 +135,8 @@ def make_figure(
             for col in range(cols):
                 y = curves[joint] if kind == "angles" else curves[joint][:, col]
                 axes[row, col].plot(time, y, color=colour, label=label, linewidth=1.2)
+    if stance:
+        _shade_stance(axes, stance, motions[0].frame_time)
     units = {bvh.guess_units(m).unit for m in motions}
     unit = units.pop() if len(units) == 1 else "unknown"
     unit = "file units" if unit == "unknown" else unit
@@ -107,15 +164,17 @@ def write_plot(
     joints: Sequence[str],
     kind: str = "angles",
     size: tuple[int, int] = (1200, 800),
+    stance: str | Path | None = None,
 ) -> None:
-    """Read the BVH files and write the PNG plot ``out`` (atomically)."""
+    """Read the BVH files (and the ``stance`` sidecar) and write the PNG plot ``out`` (atomically)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     if Path(out).suffix.lower() != ".png":
         raise MonocapError(f"{out}: the plot is written as PNG; give the output a .png name")
-    check_not_input(out, paths)
+    check_not_input(out, [*paths, *([stance] if stance is not None else [])])
+    runs = read_stance(stance) if stance is not None else None
     motions = [bvh.load(p) for p in paths]
-    fig = make_figure(motions, _labels([str(p) for p in paths]), joints, kind, size)
+    fig = make_figure(motions, _labels([str(p) for p in paths]), joints, kind, size, runs)
     FigureCanvasAgg(fig)
     with atomic_output(out) as tmp:
         fig.savefig(tmp, dpi=DPI, format="png")
@@ -130,10 +189,13 @@ def register(app: typer.Typer) -> None:
         positions: bool = typer.Option(False, "--positions", help="World position curves (x, y, z)."),
         output: Path = typer.Option(..., "-o", "--output", help="The PNG to write."),
         size: str = typer.Option("1200x800", "--size", help="Image size in pixels, WIDTHxHEIGHT."),
+        stance: Path | None = typer.Option(
+            None, "--stance", help="A fit's .fit.json: shade the frames each foot was planted (stance phases)."
+        ),
     ) -> None:
         """Plot joint flexion angles (or positions) over time from BVH files, overlaid, to a PNG."""
         if angles and positions:
             raise MonocapError("choose one of --angles and --positions")
         names = [j.strip() for j in joints.split(",") if j.strip()]
-        write_plot(files, output, names, "positions" if positions else "angles", parse_size(size))
+        write_plot(files, output, names, "positions" if positions else "angles", parse_size(size), stance)
         typer.echo(f"wrote {output}")
