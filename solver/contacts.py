@@ -98,15 +98,17 @@ def detect_contacts(
     fps: float,
     noise_px: float,
     speed: np.ndarray | None = None,
+    points: list[int] | None = None,
 ) -> Contacts | None:
     """The held foot points (`contact_points`) of a track in the model's keypoint order: ``xy [frames, n, 2]``
     (px, the low-passed track), ``weight [frames, n]`` (0 where missing), ``names [n]`` the keypoint names.
     ``speed [frames - 1, points]`` (optional): the points' 3D speed in a solved trajectory (bone lengths per
     second); a pair is held only where its median over the window is below `MAX_SPEED` (a foot swung along the
-    viewing ray stands still in the image but not in the solves; a one-frame jump does not move the median). None
-    when the map has no foot points or not the hips and shoulders that set the scale."""
+    viewing ray stands still in the image but not in the solves; a one-frame jump does not move the median).
+    ``points``: other keypoints to test instead (indices into ``names``). None when the map has no foot points or
+    not the hips and shoulders that set the scale."""
     need = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
-    feet = contact_points(names)
+    feet = contact_points(names) if points is None else list(points)
     if not feet or any(k not in names for k in need):
         return None
     ls, rs, lh, rh = (xy[:, names.index(k)] for k in need)

@@ -13,6 +13,13 @@ as much as the first: an elbow or knee bent toward the camera instead of away is
 trip, adding them took the means 31.4 / 49.5 / 71.7 -> 28.2 / 49.0 / 70.8 mm, clean / realistic / hard;
 mirroring whole limbs as well, or a second round, gained nothing more).
 
+Reach starts (`reach_starts`) are proposals of another kind, chosen over time the same way: where an ankle stands
+still in the image (`solver.contacts`) but the solution has moved that foot far from where it stands in the rest of
+its run (the densest place of the run's positions), the thigh and shank are turned by two-bone IK to put the ankle
+back there, the knee tried at four places around the circle of knees that reach it. A leg that drifted into another
+minimum as the knees bent (the frontal squat's left leg, its foot 600 mm toward the camera for 44 frames: the
+solve started from the truth there costs a third of the drifted one) is brought back.
+
 Conventions: as `solver.objective` (unknowns ``x [frames, dim]`` with a zero root increment, root rotations
 ``[frames, 3, 3]``, world frame of the camera's extrinsics).
 """
@@ -100,6 +107,72 @@ def limb_flip_starts(
         xs[:, 6 + 3 * slot[j] : 9 + 3 * slot[j]] = delta
         out.append(FlipStart(a, xs, np.abs(along[:, 0])))
     return out
+
+
+LEGS = (("left_hip", "left_knee", "left_ankle"), ("right_hip", "right_knee", "right_ankle"))
+KNEE_TURNS = 4  # `reach_starts`: knee positions tried around the circle of knees that reach the target
+
+
+def reach_starts(
+    model: BodyModel, x: np.ndarray, r_root: np.ndarray, targets: np.ndarray, wanted: np.ndarray
+) -> list[FlipStart]:
+    """One start per leg the model maps and moves: the thigh and shank turned (two-bone IK) so that the ankle
+    reaches ``targets [frames, 2, 3]`` (left, right; world), the knee on the circle of reachable knees nearest to
+    where it was, the rest of the leg carried along. A leg's start is tried (``depth`` 1) in the frames of
+    ``wanted [frames, 2]``, else not (0). For the feet that stand still in the image but whose leg drifted into
+    another solution (the frontal squat's left leg: the knee right, the foot 600 mm toward the camera), the target
+    being where the foot stands in the rest of its run."""
+    _, pos, rot = world_pose(model, x, r_root)
+    kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+    names = list(model.joint_map.as_dict())
+    slot = {int(j): i for i, j in enumerate(model.free)}
+    out = []
+    for side, (hip, knee, ankle) in enumerate(LEGS):
+        if any(k not in names for k in (hip, knee, ankle)):
+            continue
+        jt, js = int(model.kp_joint[names.index(hip)]), int(model.kp_joint[names.index(knee)])
+        if jt not in slot or js not in slot or jt == js:
+            continue
+        h, k, a = pos[:, jt], pos[:, js], kp[:, names.index(ankle)]
+        target = np.where(wanted[:, side, None], targets[:, side], a)
+        l1 = np.linalg.norm(k - h, axis=-1)
+        l2 = np.linalg.norm(a - k, axis=-1)
+        to_t = target - h
+        d = np.clip(np.linalg.norm(to_t, axis=-1), np.abs(l1 - l2) + 1e-6, l1 + l2 - 1e-6)
+        u = to_t / np.maximum(np.linalg.norm(to_t, axis=-1, keepdims=True), 1e-12)
+        along = (l1**2 - l2**2 + d**2) / (2 * d)
+        radius = np.sqrt(np.maximum(l1**2 - along**2, 0.0))
+        centre = h + along[:, None] * u
+        # the circle of knees that reach the target: the point of it nearest the current knee
+        off = (k - centre) - np.sum((k - centre) * u, axis=-1, keepdims=True) * u
+        norm = np.linalg.norm(off, axis=-1, keepdims=True)
+        fallback = np.cross(u, np.array([1.0, 0.0, 0.0]))
+        off = np.where(
+            norm > 1e-9, off / np.maximum(norm, 1e-12), fallback / np.linalg.norm(fallback, axis=-1, keepdims=True)
+        )
+        t_new = h + d[:, None] * u  # the reachable point toward the target
+        parent = rot[:, model.parents[jt]]
+        for turn in range(KNEE_TURNS):  # the knee at the point of the circle nearest the current knee, then on
+            spun = axis_angle_to_matrix(u * (2.0 * np.pi * turn / KNEE_TURNS))
+            k_new = centre + radius[:, None] * np.einsum("fij,fj->fi", spun, off)
+            q1 = _rotation_between(_unit_rows(k - h), _unit_rows(k_new - h))
+            a1 = h + np.einsum("fij,fj->fi", q1, a - h)
+            q2 = _rotation_between(_unit_rows(a1 - k_new), _unit_rows(t_new - k_new))
+            thigh_world = np.einsum("fij,fjk->fik", q1, rot[:, jt])
+            shank_world = np.einsum("fij,fjk,fkl->fil", q2, q1, rot[:, js])
+            thigh_local = np.einsum("fji,fjk->fik", parent, thigh_world)
+            shank_local = np.einsum("fji,fjk->fik", thigh_world, shank_world)
+            xs = x.copy()
+            for j, new_local in ((jt, thigh_local), (js, shank_local)):
+                delta = matrix_to_axis_angle(np.einsum("ji,fjk->fik", model.reference[j], new_local))
+                xs[:, 6 + 3 * slot[j] : 9 + 3 * slot[j]] = delta
+            xs[~wanted[:, side]] = x[~wanted[:, side]]
+            out.append(FlipStart(f"{ankle}_reach{turn}", xs, wanted[:, side].astype(np.float64)))
+    return out
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
 def choose_sides(cost_keep: np.ndarray, cost_flip: np.ndarray, switch: float) -> np.ndarray:
@@ -219,6 +292,7 @@ def apply_flips(
     solve: Any,
     rounds: int = 1,
     batch: int | None = None,
+    extra: Any = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame, replace ``x`` by a solved limb-flip proposal where that lowers the cost ``best [frames]``.
 
@@ -244,6 +318,8 @@ def apply_flips(
     switch = SWITCH * float(np.median(best))
     for _ in range(rounds):
         starts = limb_flip_starts(model, x, r_root, camera_position)
+        if extra is not None:  # more starts from the same solution (`reach_starts`), chosen over time alike
+            starts += extra(x, r_root)
         tried = [np.nonzero(start.depth >= MIN_DEPTH)[0] for start in starts]
         if not any(f.size for f in tried):
             break

@@ -624,3 +624,61 @@ def test_contact_term_of_windows_agrees_with_one_solve(monkeypatch: pytest.Monke
     assert np.max(np.abs(windowed - whole)) < 1e-3 * np.max(np.abs(whole))
     with pytest.raises(ValueError, match=r"contact\.held has shape"):
         sequence.solve_sequence(_observed_directly(target), target, weights, contact=contact.window(0, 40))
+
+
+def test_reach_starts_put_the_ankle_on_its_target_with_the_knee_around_the_circle() -> None:
+    """`solver.flips.reach_starts`: each start turns the thigh and shank so that the ankle keypoint lands on the
+    target (a point within reach), the hip joint unmoved, the knee at `KNEE_TURNS` evenly spaced points of the
+    circle of knees that reach it (the first the nearest to the current knee); frames not wanted keep their pose."""
+    from bvh.rotations import axis_angle_to_matrix
+    from solver.flips import KNEE_TURNS, reach_starts
+    from solver.model import world_pose
+
+    skeleton = bvh.default_skeleton()
+    model = solver.build_model(skeleton, COCO17)
+    rng = np.random.default_rng(7)
+    n = 4
+    x = np.zeros((n, 6 + 3 * model.num_free))
+    x[:, :3] = [0.0, 1.0, 0.0]
+    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.2, (n, 3 * model.num_free))
+    r_root = axis_angle_to_matrix(rng.normal(0, 0.3, (n, 3)))
+    names = list(model.joint_map.as_dict())
+    kp_of = {k: names.index(k) for k in ("left_hip", "left_knee", "left_ankle", "right_ankle")}
+    _, pos, rot = world_pose(model, x, r_root)
+    kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+    hip_joint, knee_joint = (int(model.kp_joint[kp_of[k]]) for k in ("left_hip", "left_knee"))
+    hip = pos[:, hip_joint]
+    ankle = kp[:, kp_of["left_ankle"]]
+    targets = np.stack([hip + 0.7 * (ankle - hip) + [0.05, 0.0, 0.1], ankle], axis=1)  # within reach: knee bends
+    wanted = np.array([[True, False], [True, False], [False, False], [True, False]])
+    starts = reach_starts(model, x, r_root, targets, wanted)
+    left = [st for st in starts if st.limb.startswith("left_ankle")]
+    assert len(left) == KNEE_TURNS and len(starts) == 2 * KNEE_TURNS
+    knees = []
+    for st in left:
+        np.testing.assert_array_equal(st.depth, wanted[:, 0].astype(float))
+        _, p2, r2 = world_pose(model, st.x, r_root)
+        k2 = bvh.transform_points(p2, r2, model.kp_joint, model.kp_offset)
+        np.testing.assert_allclose(k2[wanted[:, 0], kp_of["left_ankle"]], targets[wanted[:, 0], 0], atol=1e-6)
+        np.testing.assert_allclose(p2[:, hip_joint], pos[:, hip_joint], atol=1e-9)
+        np.testing.assert_allclose(st.x[~wanted[:, 0]], x[~wanted[:, 0]], atol=1e-9)
+        knees.append(p2[:, knee_joint])
+    knees = np.stack(knees)  # [turns, frames, 3]
+    current = pos[:, knee_joint]
+    for f in np.nonzero(wanted[:, 0])[0]:
+        gaps = np.linalg.norm(knees[:, f] - current[f], axis=-1)
+        assert np.argmin(gaps) == 0  # the first is the nearest to the current knee
+        opposite = np.linalg.norm(knees[0, f] - knees[KNEE_TURNS // 2, f])
+        quarter = np.linalg.norm(knees[0, f] - knees[1, f])
+        assert opposite == pytest.approx(np.sqrt(2.0) * quarter, rel=1e-6)  # evenly spaced on one circle
+
+
+def test_the_densest_point_of_a_run_is_its_largest_cluster() -> None:
+    from solver.fit import _densest
+
+    rng = np.random.default_rng(8)
+    right = np.array([0.1, 0.0, 2.0]) + rng.normal(0, 0.005, (40, 3))
+    wrong = np.array([0.1, 0.1, 1.4]) + np.linspace(0, 0.3, 60)[:, None] * [0.0, 0.0, 1.0]  # spread out
+    found = _densest(np.concatenate([right, wrong]), radius=0.03)
+    np.testing.assert_allclose(found, np.median(right, axis=0), atol=0.005)
+    assert np.linalg.norm(np.median(np.concatenate([right, wrong]), axis=0) - found) > 0.1  # the median is not
