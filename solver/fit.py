@@ -376,25 +376,16 @@ def _sequence_solve(
 
 
 REACH_MIN = 1.5  # bone lengths: a held ankle this far from where its run stands gets a reach start
-REACH_RADIUS = 0.25  # bone lengths: the neighbourhood in which `_densest` counts a run's ankle positions
-
-
-def _densest(points: np.ndarray, radius: float, candidates: int = 200) -> np.ndarray:
-    """Where most of ``points [k, 3]`` lie: the median of those within ``radius`` of the point (among about
-    ``candidates`` of them, evenly spread) that has the most neighbours within it (a mode, where a median would
-    fall between two clusters: the frontal squat's foot, right in 39 frames and wrong in 66 spread ones)."""
-    picks = points[:: max(1, points.shape[0] // candidates)]
-    near = np.linalg.norm(picks[:, None] - points[None], axis=-1) <= radius  # [picks, k]
-    best = int(np.argmax(near.sum(axis=1)))
-    return np.median(points[near[best]], axis=0)
+REACH_RADIUS = 0.25  # bone lengths: the neighbourhood in which `solver.contacts.densest` counts positions
 
 
 def _reach_starts(
     model: BodyModel, x: np.ndarray, r_root: np.ndarray, xy: np.ndarray, w: np.ndarray, fps: float, noise_px: float
 ) -> list[Any]:
-    """`solver.flips.reach_starts` toward where each ankle stands over its run of image-still frames (the median
-    of the solution's ankle there), in the frames it is more than `REACH_MIN` from it; none without such frames."""
-    from .contacts import detect_contacts
+    """`solver.flips.reach_starts` toward where each ankle stands over its run of image-still frames
+    (`solver.contacts.stance_targets`), in the frames it is more than `REACH_MIN` from it; none without such
+    frames."""
+    from .contacts import detect_contacts, stance_targets
     from .flips import LEGS, reach_starts
 
     names = list(model.joint_map.as_dict())
@@ -407,14 +398,8 @@ def _reach_starts(
         return []
     _, pos, rot = world_pose(model, x, r_root)
     p = bvh.transform_points(pos, rot, model.kp_joint[idx], model.kp_offset[idx])
-    targets = np.zeros_like(p)
-    wanted = np.zeros(p.shape[:2], dtype=bool)
-    for i in range(2):
-        pairs = np.r_[False, found.held[:, i], False].astype(np.int8)
-        for a, b in zip(np.nonzero(np.diff(pairs) == 1)[0], np.nonzero(np.diff(pairs) == -1)[0], strict=True):
-            run = p[a : b + 1, i]
-            targets[a : b + 1, i] = _densest(run, REACH_RADIUS * model.bone_scale)
-            wanted[a : b + 1, i] = np.linalg.norm(run - targets[a : b + 1, i], axis=-1) > REACH_MIN * model.bone_scale
+    targets, in_run = stance_targets(found.held, p, REACH_RADIUS * model.bone_scale)
+    wanted = in_run & (np.linalg.norm(p - targets, axis=-1) > REACH_MIN * model.bone_scale)
     if not wanted.any():
         return []
     return reach_starts(model, x, r_root, targets, wanted)

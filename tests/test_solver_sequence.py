@@ -674,11 +674,11 @@ def test_reach_starts_put_the_ankle_on_its_target_with_the_knee_around_the_circl
 
 
 def test_the_densest_point_of_a_run_is_its_largest_cluster() -> None:
-    from solver.fit import _densest
+    from solver.contacts import densest
 
     rng = np.random.default_rng(8)
     right = np.array([0.1, 0.0, 2.0]) + rng.normal(0, 0.005, (40, 3))
     wrong = np.array([0.1, 0.1, 1.4]) + np.linspace(0, 0.3, 60)[:, None] * [0.0, 0.0, 1.0]  # spread out
-    found = _densest(np.concatenate([right, wrong]), radius=0.03)
+    found = densest(np.concatenate([right, wrong]), radius=0.03)
     np.testing.assert_allclose(found, np.median(right, axis=0), atol=0.005)
     assert np.linalg.norm(np.median(np.concatenate([right, wrong]), axis=0) - found) > 0.1  # the median is not
