@@ -375,7 +375,12 @@ def _sequence_solve(
     return x[:, :3], x[:, 6:], r_root, planted, held_share
 
 
-REACH_MIN = 1.5  # bone lengths: a held ankle this far from where its run stands gets a reach start
+# a held ankle farther than REACH_MIN + REACH_PER_PX * (the track's noise, px) bone lengths from where its run stands
+# gets a reach start: 0.5 (10 cm) on a clean track, 1.0 at 2 px, 1.5 at 4 px (noisy stances fool the target; the
+# round trip, clean / realistic / hard: 1.5 for all 27.3 / 39.2 / 51.1 mm, 0.5 for all 27.2 / 39.5 / 52.7, this
+# 26.9 / 39.0 / 51.1)
+REACH_MIN = 0.5
+REACH_PER_PX = 0.25
 REACH_RADIUS = 0.25  # bone lengths: the neighbourhood in which `solver.contacts.densest` counts positions
 
 
@@ -383,8 +388,8 @@ def _reach_starts(
     model: BodyModel, x: np.ndarray, r_root: np.ndarray, xy: np.ndarray, w: np.ndarray, fps: float, noise_px: float
 ) -> list[Any]:
     """`solver.flips.reach_starts` toward where each ankle stands over its run of image-still frames
-    (`solver.contacts.stance_targets`), in the frames it is more than `REACH_MIN` from it; none without such
-    frames."""
+    (`solver.contacts.stance_targets`), in the frames it is farther from it than `REACH_MIN` plus `REACH_PER_PX`
+    per px of the track's noise ``noise_px``; none without such frames."""
     from .contacts import detect_contacts, stance_targets
     from .flips import LEGS, reach_starts
 
@@ -399,7 +404,8 @@ def _reach_starts(
     _, pos, rot = world_pose(model, x, r_root)
     p = bvh.transform_points(pos, rot, model.kp_joint[idx], model.kp_offset[idx])
     targets, in_run = stance_targets(found.held, p, REACH_RADIUS * model.bone_scale)
-    wanted = in_run & (np.linalg.norm(p - targets, axis=-1) > REACH_MIN * model.bone_scale)
+    far = (REACH_MIN + REACH_PER_PX * noise_px) * model.bone_scale
+    wanted = in_run & (np.linalg.norm(p - targets, axis=-1) > far)
     if not wanted.any():
         return []
     return reach_starts(model, x, r_root, targets, wanted)
