@@ -19,7 +19,7 @@ import numpy as np
 import typer
 
 from ..errors import MonocapError
-from ..pipeline import Bars, FitSetup, VideoJob, quiet_bars, run_video
+from ..pipeline import Bars, FitSetup, VideoJob, fit_sidecar_path, quiet_bars, run_video
 
 MOTION = "walk"
 DURATION_S = 3.5
@@ -82,7 +82,8 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
         )
         outcome = run_video(job, bars)
         plot = out / "knee_angles.png"
-        write_plot([job.output, capture_dir / "truth.bvh"], plot, list(KNEES), "angles")
+        stance = fit_sidecar_path(job.output)  # the planted feet shaded: stance and swing beside the knee angles
+        write_plot([job.output, capture_dir / "truth.bvh"], plot, list(KNEES), "angles", stance=stance)
         import bvh
 
         comparison = synthetic.compare_motions(bvh.load(job.output), bvh.load(capture_dir / "truth.bvh"))
