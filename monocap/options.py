@@ -166,6 +166,6 @@ def contacts_option() -> Any:
     return typer.Option(
         True,
         "--contacts/--no-contacts",
-        help="Hold a foot still where its ankle stands still in the image (no foot skating); --no-contacts for "
-        "feet that slide on purpose (skating, dance spins).",
+        help="Hold a foot still where its ankle stands still in the image (no foot skating, and a leg that drifted "
+        "off a planted foot is brought back); --no-contacts for feet that slide on purpose (skating, dance spins).",
     )

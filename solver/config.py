@@ -88,7 +88,8 @@ class FitConfig:
         contact_speed: the whole-sequence solve holds a foot still where its keypoints (the ankle, or the heel and
             toes) stand still in the image (`solver.contacts`): their speed there, in bone lengths
             (`BodyModel.bone_scale`) per second,
-            that weighs as much as a 1-pixel reprojection error; 0 turns the contact term off.
+            that weighs as much as a 1-pixel reprojection error; 0 turns the contact term off, and the flip pass's
+            reach starts with it (`solver.flips.reach_starts`: legs brought back to a foot that stands still).
         contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
             frame pair's weighted displacement: a foot that truly moves while its image stands still (swung
             straight toward the camera) is pulled with bounded force; 0 makes it quadratic.

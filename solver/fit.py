@@ -673,7 +673,14 @@ def _fit(
             return _reach_starts(model, x, r, xy, w_track, track.fps, noise_px)
 
         x_all, r_all, flipped = apply_flips(
-            model, x_all, r_all, best, camera.position, solve_from, batch=REFINE_BATCH, extra=reach
+            model,
+            x_all,
+            r_all,
+            best,
+            camera.position,
+            solve_from,
+            batch=REFINE_BATCH,
+            extra=reach if config.contact_speed > 0 else None,  # no contacts: no foot is taken to stand
         )
         timings["flips"] = time.perf_counter() - t1
 

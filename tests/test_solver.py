@@ -229,12 +229,21 @@ def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints(standin
     assert solver.FitConfig(prior_weight=5.0).traced() != solver.FitConfig()
 
 
-def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, standing_fit) -> None:
+def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, standing_fit, monkeypatch) -> None:
     """The contact term (`solver.contacts`) on a capture whose feet never move: almost every frame pair of both
     ankles is held, and the fitted ankles move less than half as far per frame as without the term, with the
     joints as close to the truth."""
+    import importlib
+
+    fit_module = importlib.import_module("solver.fit")
+    calls = []
+    real = fit_module._reach_starts
+    monkeypatch.setattr(fit_module, "_reach_starts", lambda *a: calls.append(1) or real(*a))
     cap, noisy = standing
     free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(contact_speed=0.0))
+    assert calls == []  # without contacts no foot is taken to stand: no reach starts either
+    solver.fit(noisy, cap.motion.skeleton, camera=cap.camera)
+    assert calls  # the flip pass asks for them with the contacts on
     assert standing_fit.diagnostics.contact_share > 0.9 and free.diagnostics.contact_share == 0.0
     planted = standing_fit.diagnostics.planted
     assert set(planted) == {"left_ankle", "right_ankle"} and all(v.mean() > 0.9 for v in planted.values())
