@@ -42,7 +42,6 @@ SETTINGS: tuple[Setting, ...] = (
 REPROJ_RATIO_GOAL = 1.2
 JITTER_GOAL = 1.5
 CASE_FACTOR = 2.0
-STILL_MM_S = 100.0  # a truth ankle slower than this (mm/s) stands: the fit's ankle speed there is its sliding
 CLEAN_REPROJ_FLOOR_PX = 1.0  # no noise is injected in "clean": the RMSE goal is this floor instead
 
 
@@ -148,9 +147,9 @@ def run_case(
     out["lateral_error_mm"] = float(np.nanmean(np.linalg.norm(diff[..., :2], axis=-1)))
     names = cap.layout.keypoints
     per_kp = synthetic.mpjpe_per_joint(pred, truth)
-    # foot sliding: how far the fit's ankles move per frame where the truth's stand still (below STILL_MM_S)
+    # foot sliding: how far the fit's ankles move per frame where the truth's stand still (as `monocap eval` does)
     feet = [cap.layout.index(k) for k in ("left_ankle", "right_ankle")]
-    still = STILL_MM_S / cap.noisy.fps
+    still = 1000.0 * synthetic.metrics.STILL_M_S / cap.noisy.fps
     out["slide_mm"] = synthetic.contact_slide(pred[:, feet], truth[:, feet], still)
     out["truth_slide_mm"] = synthetic.contact_slide(truth[:, feet], truth[:, feet], still)
     out["per_keypoint_mm"] = {n: float(v) for n, v in zip(names, per_kp, strict=True) if np.isfinite(v)}

@@ -51,11 +51,6 @@ class Contacts:
     points: np.ndarray
     held: np.ndarray
 
-    @property
-    def share(self) -> float:
-        """The share of frame pairs and points held (0 when there are none)."""
-        return float(self.held.mean()) if self.held.size else 0.0
-
 
 def still_frames(xy: np.ndarray, valid: np.ndarray, radius: np.ndarray, window: int) -> np.ndarray:
     """Frames ``[frames]`` inside a still window: a centred run of ``window`` frames, all ``valid``, whose points
