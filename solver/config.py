@@ -38,6 +38,7 @@ HOST_SIDE = (
     "smoothing",
     "contact_speed",
     "contact_robust",
+    "spike_repair",
 )
 
 
@@ -93,6 +94,9 @@ class FitConfig:
         contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
             frame pair's weighted displacement: a foot that truly moves while its image stands still (swung
             straight toward the camera) is pulled with bounded force; 0 makes it quadratic.
+        spike_repair: after the first whole-sequence solve, put back the runs of up to 3 frames where a limb (or
+            the body) jumped to another solution and back (`solver.spikes`: kept where the sequence objective
+            drops).
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
@@ -138,6 +142,7 @@ class FitConfig:
     smoothing: float = 1.0
     contact_speed: float = 0.0625
     contact_robust: float = 3.0
+    spike_repair: bool = True
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True

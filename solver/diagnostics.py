@@ -28,6 +28,8 @@ class FitDiagnostics:
             weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`).
         flipped_share: share of frames where the flip proposals (`solver.flips`) changed a limb's depth side (not a
             flag: the fit's choice there, not a doubt about the data).
+        repaired_share: share of frames where a limb's (or the body's) jump to another solution and back was put
+            back between its neighbours (`solver.spikes`).
         contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
             where the ankle keypoint stands still in the image).
         planted: per held keypoint (``left_ankle``, or ``left_heel`` and ``left_big_toe`` where the layout has
@@ -49,6 +51,7 @@ class FitDiagnostics:
     flipped_share: float = 0.0
     focal_typical: bool = False
     contact_share: float = 0.0
+    repaired_share: float = 0.0
     planted: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
@@ -72,6 +75,7 @@ class FitDiagnostics:
             "accel_gain": round(self.accel_gain, 3),
             "flipped_share": round(self.flipped_share, 3),
             "contact_share": round(self.contact_share, 3),
+            "repaired_share": round(self.repaired_share, 3),
             "planted": {k: frame_runs(v) for k, v in self.planted.items()},
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
             "timings_s": {k: round(v, 3) for k, v in self.timings.items()},

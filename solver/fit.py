@@ -256,15 +256,22 @@ def _solve_frames(
 
 
 def _independent_frames(
-    solves: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any
+    solves: Any,
+    x0: np.ndarray,
+    anchors: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+    cam: Any,
+    pull: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`Solves.independent` for every frame (no pull, the same camera): ``(x, R_world_root, cost [frames])``."""
+    """`Solves.independent` for every frame (the same camera; no pull, or ``pull [dim]`` toward ``x0``):
+    ``(x, R_world_root, cost [frames])``."""
     import jax.numpy as jnp
 
     from .objective import tile_camera
     from .solve import REFINE_BATCH
 
-    pull = jnp.zeros(x0.shape[1], jnp.float32)
+    pull = jnp.asarray(np.zeros(x0.shape[1]) if pull is None else pull, jnp.float32)
     cams = tile_camera(cam, REFINE_BATCH)
     free = jnp.asarray(1.0, jnp.float32)  # undamped first step
     x, r, (cost,) = _solve_frames(
@@ -295,11 +302,12 @@ def _sequence_solve(
     fps: float,
     accel_gain: float,
     noise_px: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], float]:
-    """`solver.sequence.solve_sequence` from the tracked trajectory, with the feet held where their keypoints stand
-    still (`solver.contacts`); returns ``(trans, delta, R_world_root, planted, held share)``: per held keypoint
-    name, the frames it was held in ``[frames]`` bool (`FitDiagnostics.planted`), and the share of frame pairs and
-    feet held (`FitDiagnostics.contact_share`).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], float, float]:
+    """`solver.sequence.solve_sequence` from the tracked trajectory, its spikes repaired after the first solve
+    (`solver.spikes`), with the feet held where their keypoints stand still (`solver.contacts`); returns
+    ``(trans, delta, R_world_root, planted, held share, repaired share)``: per held keypoint name, the frames it was
+    held in ``[frames]`` bool (`FitDiagnostics.planted`), the share of frame pairs and feet held
+    (`FitDiagnostics.contact_share`) and of frames repaired (`FitDiagnostics.repaired_share`).
 
     ``accel_gain`` multiplies the acceleration term's weight (`FitConfig.accel_noise_weighting`); ``noise_px``:
     the track's measured noise (px per axis; it widens the stillness test's radius)."""
@@ -348,8 +356,13 @@ def _sequence_solve(
     # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
     # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
+    repaired = np.zeros(n, dtype=bool)
+    if config.spike_repair:
+        x, runs = _repair_spikes(solves, model, x, anchors, xy, w, cam, weights, config.accel_robust, offset)
+        for run in runs:
+            repaired[run.start : run.stop] = True
     # the second solve: each unknown weighed by how much it moved (`solver.sequence.adapted_weights`), and the feet
-    # held where they stand still in the image and (gated on the first solve's smooth trajectory) in 3D
+    # held where they stand still in the image and (gated on the first solve's trajectory, repaired) in 3D
     contact = contacts_at(x)
     if config.accel_adapt > 0 or contact is not None:
         if config.accel_adapt > 0:
@@ -372,7 +385,54 @@ def _sequence_solve(
             planted[names[k]] = np.r_[pairs, False] | np.r_[False, pairs]
     r_root = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     held_share = 0.0 if contact is None else float(contact.held.mean())
-    return x[:, :3], x[:, 6:], r_root, planted, held_share
+    return x[:, :3], x[:, 6:], r_root, planted, held_share, float(repaired.mean())
+
+
+def _repair_spikes(
+    solves: Any,
+    model: BodyModel,
+    x: np.ndarray,
+    anchors: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+    cam: Any,
+    weights: np.ndarray,
+    robust: float,
+    offset: np.ndarray,
+) -> tuple[np.ndarray, list[Any]]:
+    """`solver.spikes.repair_spikes` on the whole-sequence trajectory ``x`` (root increments on ``anchors``),
+    runs kept where they lower the sequence objective of acceleration weights ``weights``, Cauchy scale
+    ``robust`` and known part ``offset`` (as `solver.sequence.solve_sequence`'s); returns ``(x, the runs kept)``."""
+    from bvh.rotations import matrix_to_axis_angle
+
+    from .sequence import local_acceleration_cost
+    from .solve import REFINE_BATCH
+    from .spikes import repair_spikes, spike_groups
+
+    def positions(xs: np.ndarray) -> np.ndarray:
+        r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(xs[:, 3:6]), anchors)
+        _, pos, rot = world_pose(model, np.concatenate([xs[:, :3], np.zeros_like(xs[:, 3:6]), xs[:, 6:]], 1), r)
+        return bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
+
+    # a frame solved again between fixed neighbours: the acceleration rows it enters (weights 1, 4 and 1) hold it
+    # as a pull of sqrt(6) S toward its restart would, while they are quadratic (translation: per bone length)
+    per_unknown = weights if weights.ndim == 1 else np.median(weights, axis=0)
+    pull = np.sqrt(6.0) * per_unknown * np.r_[np.full(3, model.bone_scale), np.ones(per_unknown.size - 3)]
+
+    def solve(x0: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xs, r, cost = _independent_frames(solves, x0, anchors[frames], xy[frames], w[frames], cam, pull)
+        xs[:, 3:6] = matrix_to_axis_angle(np.einsum("fij,fkj->fik", r, anchors[frames]))  # back onto the anchors
+        return xs, cost
+
+    def data_cost(xs: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        return _in_batches(
+            lambda a, b, c, d: solves.costs(a, b, c, d, cam), [xs, anchors[frames], xy[frames], w[frames]], REFINE_BATCH
+        )[0]
+
+    def temporal_cost(xs: np.ndarray, start: int, stop: int) -> float:
+        return local_acceleration_cost(xs, start, stop, weights, robust, offset)
+
+    return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost)
 
 
 # a held ankle farther than REACH_MIN + REACH_PER_PX * (the track's noise, px) bone lengths from where its run stands
@@ -688,13 +748,13 @@ def _fit(
     t1 = time.perf_counter()
     fps = track.fps
     planted: dict[str, np.ndarray] = {}
-    held_share = 0.0
+    held_share = repaired_share = 0.0
     if config.smoothing <= 0:  # no temporal solve: the per-frame solves as tracked
         trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
         if progress:
             progress(n_frames)
     elif config.accel_scale > 0 and n_frames >= 3:
-        trans, delta, r_root, planted, held_share = _sequence_solve(
+        trans, delta, r_root, planted, held_share, repaired_share = _sequence_solve(
             solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain, noise_px
         )
         if progress:
@@ -752,6 +812,7 @@ def _fit(
         accel_gain=accel_gain,
         flipped_share=float(np.mean(flipped)),
         contact_share=held_share,
+        repaired_share=repaired_share,
         planted=planted,
     )
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

@@ -88,6 +88,30 @@ def _accel(x: np.ndarray) -> np.ndarray:
     return x[2:] - 2.0 * x[1:-1] + x[:-2]
 
 
+def _robust_sum(z2: np.ndarray, robust: float) -> float:
+    """The acceleration term of squared weighted accelerations ``z2``: their sum, or Cauchy's ``c^2 log(1 + z^2 /
+    c^2)`` summed with ``c = robust`` (> 0)."""
+    return float(np.sum(z2 if robust <= 0 else robust**2 * np.log1p(z2 / robust**2)))
+
+
+def local_acceleration_cost(
+    x: np.ndarray,
+    start: int,
+    stop: int,
+    weights: np.ndarray,
+    robust: float = 0.0,
+    offset: np.ndarray | None = None,
+) -> float:
+    """The acceleration rows of `solve_sequence`'s objective that frames ``[start, stop)`` of ``x [frames, dim]``
+    enter (rows ``start - 2`` to ``stop - 1``): two trajectories that differ only in those frames differ in the
+    objective by as much as in this plus those frames' data costs. ``weights``, ``robust`` and ``offset`` as
+    `solve_sequence`'s."""
+    lo, hi = max(start - 2, 0), min(stop, x.shape[0] - 2)
+    acc = _accel(x[lo : hi + 2]) + (0.0 if offset is None else offset[lo:hi])
+    w = weights if weights.ndim == 1 else weights[lo:hi]
+    return _robust_sum((acc * w) ** 2, robust)
+
+
 @dataclass(frozen=True)
 class ContactTerm:
     """Points held still between frames (`solver.contacts`): the residual ``weight * (p_{t+1} - p_t)`` per held
@@ -274,8 +298,7 @@ def _solve_window(
         return _accel(x) + offset
 
     def accel_cost(x: np.ndarray) -> float:
-        z2 = (accel(x) * weights) ** 2
-        return float(np.sum(z2 if robust <= 0 else robust**2 * np.log1p(z2 / robust**2)))
+        return _robust_sum((accel(x) * weights) ** 2, robust)
 
     def row_weights(x: np.ndarray) -> np.ndarray:
         """``[n - 2, dim]``: ``S^2``, times the Cauchy loss's weight ``1 / (1 + z^2 / c^2)`` at the current
