@@ -303,8 +303,8 @@ def _sequence_solve(
     accel_gain: float,
     noise_px: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], float, float]:
-    """`solver.sequence.solve_sequence` from the tracked trajectory, its spikes repaired after the first solve
-    (`solver.spikes`), with the feet held where their keypoints stand still (`solver.contacts`); returns
+    """`solver.sequence.solve_sequence` from the tracked trajectory, with the feet held where their keypoints stand
+    still (`solver.contacts`), its spikes repaired at the end (`solver.spikes`); returns
     ``(trans, delta, R_world_root, planted, held share, repaired share)``: per held keypoint name, the frames it was
     held in ``[frames]`` bool (`FitDiagnostics.planted`), the share of frame pairs and feet held
     (`FitDiagnostics.contact_share`) and of frames repaired (`FitDiagnostics.repaired_share`).
@@ -356,13 +356,8 @@ def _sequence_solve(
     # the Cauchy scale stays in weighted units: smoothing weighs the small accelerations (noise) more, while the
     # pull on a large one (a sudden move) is the same, c^2 / z, whatever the weight
     x, _ = solve_sequence(linearize, x0, weights, robust=config.accel_robust, offset=offset)
-    repaired = np.zeros(n, dtype=bool)
-    if config.spike_repair:
-        x, runs = _repair_spikes(solves, model, x, anchors, xy, w, cam, weights, config.accel_robust, offset)
-        for run in runs:
-            repaired[run.start : run.stop] = True
     # the second solve: each unknown weighed by how much it moved (`solver.sequence.adapted_weights`), and the feet
-    # held where they stand still in the image and (gated on the first solve's trajectory, repaired) in 3D
+    # held where they stand still in the image and (gated on the first solve's smooth trajectory) in 3D
     contact = contacts_at(x)
     if config.accel_adapt > 0 or contact is not None:
         if config.accel_adapt > 0:
@@ -377,6 +372,11 @@ def _sequence_solve(
             offset=offset,
             contact=contact,
         )
+    repaired = np.zeros(n, dtype=bool)
+    if config.spike_repair:  # last: what the solves' objective keeps, the repair judges by (contacts included)
+        x, runs = _repair_spikes(solves, model, x, anchors, xy, w, cam, weights, config.accel_robust, offset, contact)
+        for run in runs:
+            repaired[run.start : run.stop] = True
     planted: dict[str, np.ndarray] = {}
     if contact is not None:
         names = list(model.joint_map.as_dict())
@@ -399,18 +399,21 @@ def _repair_spikes(
     weights: np.ndarray,
     robust: float,
     offset: np.ndarray,
+    contact: Any = None,
 ) -> tuple[np.ndarray, list[Any]]:
     """`solver.spikes.repair_spikes` on the whole-sequence trajectory ``x`` (root increments on ``anchors``),
     runs kept where they lower the sequence objective of acceleration weights ``weights``, Cauchy scale
-    ``robust`` and known part ``offset`` (as `solver.sequence.solve_sequence`'s); returns ``(x, the runs kept)``."""
+    ``robust``, known part ``offset`` and held feet ``contact`` (a `solver.sequence.ContactTerm` or None; as
+    `solver.sequence.solve_sequence`'s); returns ``(x, the runs kept)``."""
     from bvh.rotations import matrix_to_axis_angle
 
     from .sequence import local_acceleration_cost
     from .solve import REFINE_BATCH
     from .spikes import repair_spikes, spike_groups
 
-    def positions(xs: np.ndarray) -> np.ndarray:
-        r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(xs[:, 3:6]), anchors)
+    def positions(xs: np.ndarray, first: int = 0) -> np.ndarray:
+        """The keypoints' world positions ``[k, keypoints, 3]`` of frames ``first .. first + k - 1`` at ``xs``."""
+        r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(xs[:, 3:6]), anchors[first : first + xs.shape[0]])
         _, pos, rot = world_pose(model, np.concatenate([xs[:, :3], np.zeros_like(xs[:, 3:6]), xs[:, 6:]], 1), r)
         return bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
 
@@ -430,7 +433,11 @@ def _repair_spikes(
         )[0]
 
     def temporal_cost(xs: np.ndarray, start: int, stop: int) -> float:
-        return local_acceleration_cost(xs, start, stop, weights, robust, offset)
+        cost = local_acceleration_cost(xs, start, stop, weights, robust, offset)
+        if contact is not None:  # the held pairs (start - 1, start) .. (stop - 1, stop); runs never touch the ends
+            feet = positions(xs[start - 1 : stop + 1], start - 1)[:, solves.contact_keypoints]
+            cost += contact.cost(feet, start - 1)
+        return cost
 
     return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost)
 

@@ -134,6 +134,15 @@ class ContactTerm:
         """The term for frames ``[start, stop)`` (frame indices passed to ``points`` stay the sequence's)."""
         return replace(self, held=self.held[start : stop - 1])
 
+    def cost(self, p: np.ndarray, first: int = 0) -> float:
+        """The term's cost over the held pairs among frames ``first`` to ``first + k - 1``, at the points' positions
+        ``p [k, m, 3]`` there."""
+        z2 = np.sum((self.weight * (p[1:] - p[:-1])) ** 2, axis=-1)
+        held = self.held[first : first + p.shape[0] - 1].astype(np.float64)
+        if self.robust > 0:
+            return float(np.sum(held * self.robust**2 * np.log1p(z2 / self.robust**2)))
+        return float(np.sum(held * z2))
+
     def terms(self, p: np.ndarray, jac: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """At positions ``p [n, m, 3]`` with Jacobians ``jac [n, m, 3, dim]``: the cost, and the halved gradient
         ``[n, dim]``, the frames' Gauss-Newton blocks ``[n, dim, dim]`` and the blocks coupling frame t + 1 (rows)
@@ -141,12 +150,8 @@ class ContactTerm:
         step = self.weight * (p[1:] - p[:-1])  # [n - 1, m, 3]
         z2 = np.sum(step**2, axis=-1)
         held = self.held.astype(np.float64)
-        if self.robust > 0:
-            c2 = self.robust**2
-            cost = float(np.sum(held * c2 * np.log1p(z2 / c2)))
-            w = held / (1.0 + z2 / c2)
-        else:
-            cost, w = float(np.sum(held * z2)), held
+        cost = self.cost(p)
+        w = held / (1.0 + z2 / self.robust**2) if self.robust > 0 else held
         w2 = w * self.weight**2  # [n - 1, m]
         e = w[..., None] * self.weight * step  # d(cost / 2) / d(p_{t+1}) per pair
         grad = np.zeros((p.shape[0], jac.shape[-1]))

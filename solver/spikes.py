@@ -7,13 +7,15 @@ that sudden true moves stay sharp; on a clean track it weighs little besides). I
 foot that teleports and returns (the round trip's frontal clean walk: five such frames, a foot slide of 161 mm per
 frame where the truth's feet stand).
 
-After the first whole-sequence solve, each group of unknowns (the whole body, seen on the torso's keypoints; each
+After the whole-sequence solves, each group of unknowns (the whole body, seen on the torso's keypoints; each
 arm and leg: the joints of its root and middle keypoints, seen on its middle and tip keypoints) is checked for
 short regions where its keypoints stray from their running median over ``width`` frames by more than a share of
 the group's length (`spike_regions`; a limb in true motion follows its median closely). In each, every run of up
 to ``width // 2`` frames through the farthest frame (`candidate_runs`) restarts the group's unknowns from the
 linear interpolation between the frames around it and is solved again; the run whose new solution lowers the
-whole-sequence objective most over the terms the region touches is kept, if any does (`repair_spikes`).
+whole-sequence objective most over the terms the region touches (the second solve's: adapted weights and held
+feet) is kept, if any does (`repair_spikes`). Run before the second solve instead, it changed what that solve held
+and smoothed, and the frontal walks drifted in depth (the round trip's frontal walk01 hard 107 -> 123 mm).
 
 Conventions: as `solver.sequence` (unknowns ``x [frames, dim]``: root translation, root rotation increment, the
 free joints' axis-angle rotations; world frame of the camera's extrinsics); lengths in skeleton units.
