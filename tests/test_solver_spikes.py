@@ -138,6 +138,32 @@ def test_a_spike_into_the_other_minimum_is_put_back_and_a_true_one_is_kept() -> 
     assert kept == [] and np.array_equal(out, x)
 
 
+def test_the_groups_are_the_body_and_the_limbs_with_their_lengths(frontal: synthetic.SyntheticCapture) -> None:
+    """On the default skeleton: the whole body and four limbs; a leg's length is its thigh and shank in the rest
+    pose (the skeleton's own forward kinematics), its unknowns those of the hip and knee joints."""
+    from solver.spikes import spike_groups
+
+    model = solver.build_model(frontal.motion.skeleton, frontal.layout)
+    groups = {g.name: g for g in spike_groups(model)}
+    assert set(groups) == {"body", "left_arm", "right_arm", "left_leg", "right_leg"}
+    skeleton = frontal.motion.skeleton
+    rest = bvh.Motion(skeleton, 1.0, np.zeros((1, skeleton.num_channels))).world_positions()[0]
+    entries = model.joint_map.as_dict()
+    # a keypoint is its joint's position plus its offset (world rotations are the identity at rest)
+    hip, knee, ankle = (
+        rest[skeleton.names.index(entries[f"left_{k}"].joint)] + entries[f"left_{k}"].offset
+        for k in ("hip", "knee", "ankle")
+    )
+    assert groups["left_leg"].length == pytest.approx(
+        np.linalg.norm(knee - hip) + np.linalg.norm(ankle - knee), rel=1e-9
+    )
+    hip, knee = (skeleton.names.index(entries[f"left_{k}"].joint) for k in ("hip", "knee"))
+    slot = {int(j): i for i, j in enumerate(model.free)}
+    expected = sorted(6 + 3 * slot[j] + a for j in (hip, knee) for a in range(3))
+    assert sorted(groups["left_leg"].columns.tolist()) == expected
+    assert groups["body"].columns.size == 6 + 3 * model.num_free
+
+
 # --- on a fit ---------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def frontal() -> synthetic.SyntheticCapture:
