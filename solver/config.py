@@ -94,8 +94,9 @@ class FitConfig:
         contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
             frame pair's weighted displacement: a foot that truly moves while its image stands still (swung
             straight toward the camera) is pulled with bounded force; 0 makes it quadratic.
-        spike_repair: after the whole-sequence solves, put back the runs of up to 3 frames where a limb (or the
-            body) jumped to another solution and back (`solver.spikes`: kept where the sequence objective drops).
+        spike_repair: after the whole-sequence solves, put back the short runs of frames (up to 5 at 30 fps) where
+            a limb (or the body) jumped to another solution and back (`solver.spikes`: kept where the sequence
+            objective drops).
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing

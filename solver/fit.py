@@ -374,7 +374,9 @@ def _sequence_solve(
         )
     repaired = np.zeros(n, dtype=bool)
     if config.spike_repair:  # last: what the solves' objective keeps, the repair judges by (contacts included)
-        x, runs = _repair_spikes(solves, model, x, anchors, xy, w, cam, weights, config.accel_robust, offset, contact)
+        x, runs = _repair_spikes(
+            solves, model, x, anchors, xy, w, cam, fps, weights, config.accel_robust, offset, contact
+        )
         for run in runs:
             repaired[run.start : run.stop] = True
     planted: dict[str, np.ndarray] = {}
@@ -396,20 +398,22 @@ def _repair_spikes(
     xy: np.ndarray,
     w: np.ndarray,
     cam: Any,
+    fps: float,
     weights: np.ndarray,
     robust: float,
     offset: np.ndarray,
     contact: Any = None,
 ) -> tuple[np.ndarray, list[Any]]:
-    """`solver.spikes.repair_spikes` on the whole-sequence trajectory ``x`` (root increments on ``anchors``),
-    runs kept where they lower the sequence objective of acceleration weights ``weights``, Cauchy scale
-    ``robust``, known part ``offset`` and held feet ``contact`` (a `solver.sequence.ContactTerm` or None; as
-    `solver.sequence.solve_sequence`'s); returns ``(x, the runs kept)``."""
+    """`solver.spikes.repair_spikes` on the whole-sequence trajectory ``x`` (root increments on ``anchors``; its
+    running median `solver.spikes.spike_width` at ``fps``), runs kept where they lower the sequence objective of
+    acceleration weights ``weights``, Cauchy scale ``robust``, known part ``offset`` and held feet ``contact`` (a
+    `solver.sequence.ContactTerm` or None; as `solver.sequence.solve_sequence`'s); returns ``(x, the runs
+    kept)``."""
     from bvh.rotations import matrix_to_axis_angle
 
     from .sequence import local_acceleration_cost
     from .solve import REFINE_BATCH
-    from .spikes import repair_spikes, spike_groups
+    from .spikes import repair_spikes, spike_groups, spike_width
 
     def positions(xs: np.ndarray, first: int = 0) -> np.ndarray:
         """The keypoints' world positions ``[k, keypoints, 3]`` of frames ``first .. first + k - 1`` at ``xs``."""
@@ -439,7 +443,7 @@ def _repair_spikes(
             cost += contact.cost(feet, start - 1)
         return cost
 
-    return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost)
+    return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost, width=spike_width(fps))
 
 
 # a held ankle farther than REACH_MIN + REACH_PER_PX * (the track's noise, px) bone lengths from where its run stands

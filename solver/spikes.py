@@ -1,4 +1,4 @@
-"""Spike repair: a limb (or the whole body) that jumps to another solution for a frame or three and back.
+"""Spike repair: a limb (or the whole body) that jumps to another solution for a few frames and back.
 
 Seen from the front, a leg as it plants or lifts projects almost alike with the foot half a metre toward the camera:
 the per-frame solves and the flip pass can leave single frames in that other minimum, and the whole-sequence solve
@@ -33,10 +33,13 @@ import bvh
 
 from .model import BodyModel, world_pose
 
-SPIKE_WIDTH = 7  # frames of the running median: runs of up to 3 frames are spikes
+# seconds of the running median (`spike_width`): at 30 fps 11 frames, runs of up to 5 frames are spikes (the
+# round trip, clean / realistic / hard: 7 frames 26.5 / 38.7 / 50.8 mm, jitter 1.58 / 1.53 / 2.05; 11 frames
+# 26.4 / 38.6 / 50.6, jitter 1.54 / 1.41 / 1.98; 15 frames 26.3 / 38.6 / 50.5, a clean case 2 mm worse)
+SPIKE_WINDOW_S = 0.35
+SPIKE_WIDTH = 11  # frames: `spike_width` at 30 fps, the library functions' default
 SPIKE_SHARE = 0.25  # of its group's length, how far a keypoint must stray from its running median
 MERGE_GAP = 3  # runs closer than this share acceleration rows: they are tried as one
-MAX_RUN = SPIKE_WIDTH // 2  # the longest spike tried
 
 TORSO = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
 LIMB_CHAINS = (  # (root, middle, tip) keypoints of each limb
@@ -98,6 +101,11 @@ def spike_groups(model: BodyModel) -> list[SpikeGroup]:
     return groups
 
 
+def spike_width(fps: float) -> int:
+    """The running median's width in frames at ``fps``: `SPIKE_WINDOW_S`, odd, at least 3."""
+    return max(3, 2 * round(SPIKE_WINDOW_S * fps / 2.0) + 1)
+
+
 def spike_regions(points: np.ndarray, threshold: float, width: int = SPIKE_WIDTH) -> list[tuple[int, int, int]]:
     """Regions ``(start, stop, peak)`` of frames ``[start, stop)`` where some point of ``points [frames, k, 3]``
     lies farther than ``threshold`` from its running median over ``width`` frames, and the frame ``peak`` where one
@@ -119,7 +127,7 @@ def spike_regions(points: np.ndarray, threshold: float, width: int = SPIKE_WIDTH
     return [(a, b, a + int(np.argmax(deviation[a:b]))) for a, b in runs if a > 0 and b < n and b - a <= width]
 
 
-def candidate_runs(start: int, stop: int, peak: int, longest: int = MAX_RUN) -> list[tuple[int, int]]:
+def candidate_runs(start: int, stop: int, peak: int, longest: int = SPIKE_WIDTH // 2) -> list[tuple[int, int]]:
     """The runs ``[a, b)`` inside the region ``[start, stop)`` that hold its ``peak`` and are at most ``longest``
     frames long (the spike the region holds, one of them)."""
     return [

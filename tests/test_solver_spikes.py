@@ -29,16 +29,22 @@ def test_spike_regions_are_the_short_jumps_away_and_back() -> None:
     p[20:23, 1] -= [0.5, 0.0, 0.0]  # three frames (a 7-frame median still follows the path), farthest at 21
     p[21, 1] -= [0.2, 0.0, 0.0]
     p[30:38, 0] += [0.7, 0.0, 0.0]  # eight frames: a move of its own, not a spike
-    assert spike_regions(p, 0.3) == [(10, 11, 10), (20, 23, 21)]
-    assert spike_regions(_track(), 0.3) == []  # true motion follows its median
+    assert spike_regions(p, 0.3, 7) == [(10, 11, 10), (20, 23, 21)]
+    assert spike_regions(_track(), 0.3, 7) == []  # true motion follows its median
     q = _track()
     q[0, 0] += 1.0  # at the ends there is no frame on both sides to restart from
     q[39, 1] += 1.0
-    assert spike_regions(q, 0.3) == []
+    assert spike_regions(q, 0.3, 7) == []
     q = _track()
     q[[12, 14], 0] += 1.0  # two spikes a frame apart share acceleration rows: one region
     q[14, 0] += 0.5
-    assert spike_regions(q, 0.3) == [(12, 15, 14)]
+    assert spike_regions(q, 0.3, 7) == [(12, 15, 14)]
+
+
+def test_the_median_spans_a_third_of_a_second_in_odd_frames() -> None:
+    from solver.spikes import spike_width
+
+    assert [spike_width(f) for f in (30.0, 60.0, 24.0, 5.0)] == [11, 21, 9, 3]
 
 
 def test_candidate_runs_hold_the_peak_and_stay_inside() -> None:
@@ -227,4 +233,4 @@ def test_a_leg_left_in_its_depth_flip_for_two_frames_comes_back(frontal: synthet
     error, share = out[True]
     assert error[f : f + 2].max() < 0.03
     assert np.delete(error, [f, f + 1]).max() < 0.03  # (the acceleration penalty smooths the truth by as much)
-    assert 2.0 / n - 1e-9 <= share <= 3.0 / n + 1e-9  # the two frames (a run through them of up to three)
+    assert 2.0 / n - 1e-9 <= share <= 5.0 / n + 1e-9  # the two frames (a run through them of up to five)
