@@ -373,12 +373,17 @@ def _sequence_solve(
             contact=contact,
         )
     repaired = np.zeros(n, dtype=bool)
-    if config.spike_repair:  # last: what the solves' objective keeps, the repair judges by (contacts included)
+    # last: what the solves' objective keeps, the repair judges by (contacts included); again while it puts back
+    # something (a spike next to one put back may stand out only then: the round trip 26.3 / 38.6 / 50.6 mm, jitter
+    # 1.53 / 1.41 / 1.98 with one pass, 26.2 / 38.5 / 50.5 and 1.50 / 1.33 / 1.96 with two)
+    for _ in range(REPAIR_PASSES if config.spike_repair else 0):
         x, runs = _repair_spikes(
             solves, model, x, anchors, xy, w, cam, fps, weights, config.accel_robust, offset, contact
         )
         for run in runs:
             repaired[run.start : run.stop] = True
+        if not runs:
+            break
     planted: dict[str, np.ndarray] = {}
     if contact is not None:
         names = list(model.joint_map.as_dict())
@@ -445,6 +450,8 @@ def _repair_spikes(
 
     return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost, width=spike_width(fps))
 
+
+REPAIR_PASSES = 3  # `solver.spikes` passes at most, each on the last one's result
 
 # a held ankle farther than REACH_MIN + REACH_PER_PX * (the track's noise, px) bone lengths from where its run stands
 # gets a reach start: 0.5 (10 cm) on a clean track, 1.0 at 2 px, 1.5 at 4 px (noisy stances fool the target; the
