@@ -290,6 +290,9 @@ def _noise_level(residual: np.ndarray, weight: np.ndarray, cutoff_ratio: float) 
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(kept))
 
 
+REPAIR_PASSES = 3  # `solver.spikes` passes at most, each on the last one's result
+
+
 def _sequence_solve(
     solves: Any,
     model: BodyModel,
@@ -450,8 +453,6 @@ def _repair_spikes(
 
     return repair_spikes(x, spike_groups(model), positions, solve, data_cost, temporal_cost, width=spike_width(fps))
 
-
-REPAIR_PASSES = 3  # `solver.spikes` passes at most, each on the last one's result
 
 # a held ankle farther than REACH_MIN + REACH_PER_PX * (the track's noise, px) bone lengths from where its run stands
 # gets a reach start: 0.5 (10 cm) on a clean track, 1.0 at 2 px, 1.5 at 4 px (noisy stances fool the target; the

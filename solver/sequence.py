@@ -89,8 +89,8 @@ def _accel(x: np.ndarray) -> np.ndarray:
 
 
 def _robust_sum(z2: np.ndarray, robust: float) -> float:
-    """The acceleration term of squared weighted accelerations ``z2``: their sum, or Cauchy's ``c^2 log(1 + z^2 /
-    c^2)`` summed with ``c = robust`` (> 0)."""
+    """A robust term of squared weighted residuals ``z2`` (accelerations, held feet's steps): their sum, or
+    Cauchy's ``c^2 log(1 + z^2 / c^2)`` summed with ``c = robust`` (> 0)."""
     return float(np.sum(z2 if robust <= 0 else robust**2 * np.log1p(z2 / robust**2)))
 
 
@@ -138,10 +138,7 @@ class ContactTerm:
         """The term's cost over the held pairs among frames ``first`` to ``first + k - 1``, at the points' positions
         ``p [k, m, 3]`` there."""
         z2 = np.sum((self.weight * (p[1:] - p[:-1])) ** 2, axis=-1)
-        held = self.held[first : first + p.shape[0] - 1].astype(np.float64)
-        if self.robust > 0:
-            return float(np.sum(held * self.robust**2 * np.log1p(z2 / self.robust**2)))
-        return float(np.sum(held * z2))
+        return _robust_sum(z2[self.held[first : first + p.shape[0] - 1]], self.robust)
 
     def terms(self, p: np.ndarray, jac: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """At positions ``p [n, m, 3]`` with Jacobians ``jac [n, m, 3, dim]``: the cost, and the halved gradient
