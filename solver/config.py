@@ -83,9 +83,9 @@ class FitConfig:
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic
             limb swings such as walking (`benchmarks/smoothing.py`); 0 skips the temporal solve (the per-frame
-            solves as tracked: every keypoint's noise shows; no foot contacts either). It weighs the small
-            accelerations (noise) more; a large one (a sudden move, beyond the robust threshold, which moves down as
-            the weight grows) pulls as before.
+            solves as tracked: every keypoint's noise shows; no foot contacts or spike repair either). It weighs the
+            small accelerations (noise) more; a large one (a sudden move, beyond the robust threshold, which moves
+            down as the weight grows) pulls as before.
         contact_speed: the whole-sequence solve holds a foot still where its keypoints (the ankle, or the heel and
             toes) stand still in the image (`solver.contacts`): their speed there, in bone lengths
             (`BodyModel.bone_scale`) per second,
