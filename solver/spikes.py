@@ -31,6 +31,7 @@ from scipy.ndimage import median_filter
 
 import bvh
 
+from .diagnostics import frame_runs
 from .model import BodyModel, world_pose
 
 # seconds of the running median (`spike_width`): at 30 fps 11 frames, runs of up to 5 frames are spikes (the
@@ -117,9 +118,9 @@ def spike_regions(points: np.ndarray, threshold: float, width: int = SPIKE_WIDTH
         return []
     median = median_filter(points, size=(width, 1, 1), mode="nearest")
     deviation = np.max(np.linalg.norm(points - median, axis=-1), axis=1)
-    edges = np.flatnonzero(np.diff(np.r_[0, (deviation > threshold).astype(np.int8), 0]))
     runs: list[tuple[int, int]] = []
-    for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
+    for a, last in frame_runs(deviation > threshold):
+        b = last + 1
         if runs and a - runs[-1][1] < MERGE_GAP:
             runs[-1] = (runs[-1][0], b)
         else:
