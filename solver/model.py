@@ -8,7 +8,9 @@ tracked frame to frame as ``R_world_root``).
 
 Knees and elbows are found through the joint map (the joints the ``*_knee`` and ``*_elbow`` keypoints sit on) and
 modelled as hinges: the hinge axis, in the joint's local frame, is perpendicular to the distal bone and to the
-direction the limb flexes (knees: shank backward; elbows: forearm forward), read off the rest pose.
+direction the limb flexes (knees: shank backward; elbows: forearm forward), read off the reference pose; where the
+reference has the limb bent by more than `BENT_REFERENCE_DEG` (a file's first frame), perpendicular to the plane
+of that bend instead.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from .errors import SolverError
 # extension reaches about 50-60 degrees behind the hanging arm; an arm held straight backward is not a pose people
 # hold): it tells an arm raised toward the camera from the same arm flipped behind the body.
 REACH_BACK_DEG = 35.0
+# a knee or elbow bent more than this in the reference pose gets its hinge axis from the bend itself
+BENT_REFERENCE_DEG = 20.0
 HIP_FLEX_LIGHT = 0.7  # share of the pose prior taken off the hips' flexion axis
 _STIFF = ("spine", "chest", "neck", "ab", "back", "collar", "clavicle", "shoulder")
 
@@ -204,16 +208,22 @@ def build_model(
             axis = np.cross(bone, bend)
             if np.linalg.norm(axis) < 1e-3:
                 axis = left if key == "knee" else np.cross(bone, up)
-            hinge_joints[j] = rot[j].T @ _unit(axis)
-            # the reference pose's own flexion (0 for a straight limb: rest poses), so that limits and the neutral
-            # pose are anatomical angles whatever the reference
             prox_kp, dist_kp = (
                 (f"{side}_hip", f"{side}_ankle") if key == "knee" else (f"{side}_shoulder", f"{side}_wrist")
             )
             a, b, c = kp_pos(prox_kp), kp_pos(name), kp_pos(dist_kp)
             if a is not None and b is not None and c is not None:
                 prox, dist = _unit(b - a), _unit(c - b)
-                flex0[j] = float(np.arctan2(_unit(axis) @ np.cross(prox, dist), prox @ dist))
+                bent = np.cross(prox, dist)
+                if np.arctan2(np.linalg.norm(bent), prox @ dist) > np.radians(BENT_REFERENCE_DEG):
+                    # a reference pose with the limb clearly bent (a file's first frame): the bend's own plane is
+                    # the hinge's (a knee or elbow bent that far bends anatomically), whatever the body's facing
+                    # says (on the Rokoko dance, the facing's axis left 8-27 degrees of the knees' turns off it)
+                    axis = bent - bone * float(bent @ bone)
+                # the reference pose's own flexion (0 for a straight limb: rest poses), so that limits and the
+                # neutral pose are anatomical angles whatever the reference
+                flex0[j] = float(np.arctan2(_unit(axis) @ bent, prox @ dist))
+            hinge_joints[j] = rot[j].T @ _unit(axis)
     for n, j in enumerate(free):
         name = skeleton.names[j].lower()
         if j in hinge_joints:
