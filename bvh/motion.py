@@ -72,6 +72,8 @@ def _xp_of(x: Any) -> Any:
 
 
 REST_SPREAD_MIN = 0.2  # the root must lie at least this share of the figure's extent from either end
+# a branch of the pelvis other than the largest (the upper body) must point away from it by more than 60 degrees
+BRANCH_COS_MAX = 0.5
 
 
 def rest_pose_spreads(skeleton: Skeleton) -> bool:
@@ -81,7 +83,10 @@ def rest_pose_spreads(skeleton: Skeleton) -> bool:
     head above); a skeleton whose OFFSETs all point one way (some exporters, e.g. Rokoko, keep the whole pose in
     the rotations) has its pelvis at one end. True when, along the axis of largest extent of the positions of the
     pelvis (the first joint with three or more children) and its descendants, the pelvis lies at least
-    `REST_SPREAD_MIN` of that extent from both ends.
+    `REST_SPREAD_MIN` of that extent from both ends, and every branch of the pelvis of two joints or more points
+    away from the largest one (the upper body; the angle between their mean directions from the pelvis above 60
+    degrees, `BRANCH_COS_MAX`): a Bandai Namco skeleton's OFFSETs run along each bone's own x axis, which spreads
+    its joints about the pelvis but lays the left leg along the spine.
     """
     pos = skeleton.rest_positions()
     children = skeleton.children
@@ -98,7 +103,16 @@ def rest_pose_spreads(skeleton: Skeleton) -> bool:
     if hi - lo < 1e-9:
         return True
     r = (float(pos[centre] @ axis) - lo) / (hi - lo)
-    return REST_SPREAD_MIN <= r <= 1.0 - REST_SPREAD_MIN
+    if not REST_SPREAD_MIN <= r <= 1.0 - REST_SPREAD_MIN:
+        return False
+    branches = [[j for j in body if _descends(skeleton.parents, j, c)] for c in children[centre]]
+    branches = sorted((b for b in branches if len(b) >= 2), key=len, reverse=True)
+    heads = [pos[b].mean(axis=0) - pos[centre] for b in branches]
+    norms = [float(np.linalg.norm(h)) for h in heads]
+    if len(branches) < 2 or norms[0] < 1e-9:
+        return True
+    upper = heads[0] / norms[0]
+    return all(float(h @ upper) < BRANCH_COS_MAX * n for h, n in zip(heads[1:], norms[1:], strict=True))
 
 
 def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:

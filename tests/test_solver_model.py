@@ -1,9 +1,10 @@
-"""`solver.build_model`: the hinges of knees and elbows read off the reference pose.
+"""`solver.build_model` and the reference pose it reads: the hinges of knees and elbows, real skeletons' fits.
 
 Known answers: a reference pose built here with a knee bent by a known angle about a known axis, in a plane turned
-away from the body's facing; and a real file (the Rokoko dance, whose reference pose is its first frame, with knees
+away from the body's facing; a real file (the Rokoko dance, whose reference pose is its first frame, with knees
 and elbows bent), whose knees must turn about the model's hinge axes in every frame, by the flexion that the angle
-between thigh and shank (from the file's own forward kinematics) says.
+between thigh and shank (from the file's own forward kinematics) says; and a synthetic capture of a Bandai Namco
+walk on its own skeleton (whose rest pose is no figure), fitted back to its ground truth.
 """
 
 from __future__ import annotations
@@ -84,3 +85,20 @@ def test_the_rokoko_dance_knees_turn_about_the_hinges_read_off_its_bent_first_fr
         delta = matrix_to_axis_angle(np.einsum("ki,fkl->fil", model.reference[elbow], local[:, elbow]))
         off = np.degrees(np.linalg.norm(delta - (delta @ axis)[:, None] * axis, axis=-1))
         assert np.median(off) < 1.0, (side, np.median(off))
+
+
+def test_a_bandai_namco_walk_comes_back_on_its_own_skeleton() -> None:
+    """The Bandai Namco walk (its rest pose lays the left leg along the spine, so its first frame is the reference
+    pose: `bvh.rest_pose_spreads`), 40 frames at 30 fps seen at 45 degrees with no noise, fitted on its own
+    skeleton: the observed joints come back within 30 mm on average (7 mm measured; 111 mm when its rest pose was
+    taken for the reference)."""
+    import synthetic
+
+    motion = bvh.load(require(SHARED_BVH / "bandai_namco" / "dataset-2_walk-turn-right_normal_014.bvh"))
+    step = max(1, round(motion.fps / 30.0))
+    motion = motion.slice(30, 30 + 40 * step, step)
+    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    result = solver.fit(cap.clean, cap.motion, camera=cap.camera)
+    mm = 1000.0 * bvh.guess_units(cap.motion).metres_per_unit
+    pred = synthetic.keypoint_positions(result.motion, cap.joint_map) * mm
+    assert synthetic.mpjpe(pred, cap.points_world * mm) < 30.0

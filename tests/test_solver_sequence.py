@@ -262,11 +262,23 @@ def test_windowed_adapted_weights_smooth_each_part_of_a_clip_by_its_own_motion()
 
 
 # --- reference pose ---------------------------------------------------------------------------------------------
-def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko() -> None:
+def test_rest_poses_of_real_files_spread_about_the_pelvis_except_rokoko_and_bandai() -> None:
     require(SHARED_BVH)
     assert bvh.rest_pose_spreads(bvh.default_skeleton())
-    for rel in ("cmu_cgspeed/01_01.bvh", "mixamo/test_freebvh.bvh", "bandai_namco/dataset-1_bow_old_001.bvh"):
+    for rel in ("cmu_cgspeed/01_01.bvh", "mixamo/test_freebvh.bvh", "truebones_via_blender/Elephant_idle1.bvh"):
         assert bvh.rest_pose_spreads(bvh.load(SHARED_BVH / rel).skeleton), rel
+    # Bandai Namco's OFFSETs run along each bone's own x axis: the joints spread about the pelvis, but the left leg
+    # lies along the spine (its foot beside the head); its first frame stands: head above the hips, feet below
+    for rel in ("bandai_namco/dataset-1_bow_old_001.bvh", "bandai_namco/dataset-2_walk-turn-right_normal_014.bvh"):
+        bandai = bvh.load(SHARED_BVH / rel)
+        sk = bandai.skeleton
+        rest = sk.rest_positions()
+        hips, head, foot = (sk.names.index(k) for k in ("Hips", "Head", "Foot_L"))
+        assert np.linalg.norm(rest[foot] - rest[head]) < 0.5 * np.linalg.norm(rest[foot] - rest[hips])
+        assert not bvh.rest_pose_spreads(sk), rel
+        pos, _ = bvh.forward_kinematics(sk.parents, bvh.reference_rotations(bandai), sk.offsets)
+        y = pos[:, 1]  # y up in the file, centimetres
+        assert y[head] > y[hips] + 30 and max(y[foot], y[sk.names.index("Foot_R")]) < y[hips] - 50, rel
     rokoko = bvh.load(SHARED_BVH / "rokoko" / "jesse_dance.bvh")
     # Rokoko's OFFSETs all point along +x from the hips: the figure is in the rotations
     assert not bvh.rest_pose_spreads(rokoko.skeleton)
