@@ -33,6 +33,7 @@ REACH_BACK_DEG = 35.0
 BENT_REFERENCE_DEG = 20.0
 HIP_FLEX_LIGHT = 0.7  # share of the pose prior taken off the hips' flexion axis
 _STIFF = ("spine", "chest", "neck", "ab", "back", "collar", "clavicle", "shoulder")
+_LIMB_ROOT_KEYPOINTS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,6 +225,10 @@ def build_model(
                 # neutral pose are anatomical angles whatever the reference
                 flex0[j] = float(np.arctan2(_unit(axis) @ bent, prox @ dist))
             hinge_joints[j] = rot[j].T @ _unit(axis)
+    # the joints that turn the upper arms and thighs (those the shoulder and hip keypoints sit on) are limbs, whatever
+    # their names say: a 3ds Max-style CMU skeleton calls its upper arm joint "LeftShoulder" (its clavicle
+    # "LeftCollar"), where CMU's own files and Mixamo's call the clavicle so
+    limb_roots = {skeleton.index(d[k].joint) for k in _LIMB_ROOT_KEYPOINTS if k in d}
     for n, j in enumerate(free):
         name = skeleton.names[j].lower()
         if j in hinge_joints:
@@ -231,7 +236,7 @@ def build_model(
             hinge_axes.append(hinge_joints[j])
             # flexion is what keypoints see best (the hinge term holds the rest): a light prior along the axis
             prior[n] = 1.0 - 0.8 * hinge_joints[j] ** 2
-        elif any(s in name for s in _STIFF) and not name.endswith(("arm", "uparm")):
+        elif any(s in name for s in _STIFF) and not name.endswith(("arm", "uparm")) and j not in limb_roots:
             prior[n] = 3.0
         # twist about the joint's own distal bone is not observed by keypoints: hold it
         distal = [c for c in children[j] if np.linalg.norm(skeleton.offsets[c]) > 1e-9]

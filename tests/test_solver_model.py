@@ -102,3 +102,23 @@ def test_a_bandai_namco_walk_comes_back_on_its_own_skeleton() -> None:
     mm = 1000.0 * bvh.guess_units(cap.motion).metres_per_unit
     pred = synthetic.keypoint_positions(result.motion, cap.joint_map) * mm
     assert synthetic.mpjpe(pred, cap.points_world * mm) < 30.0
+
+
+def test_limb_joints_are_limbs_whatever_their_names() -> None:
+    """A 3ds Max-style CMU skeleton names its upper arm joints "LeftShoulder" / "RightShoulder" (its clavicles
+    "LeftCollar" / "RightCollar"; CMU's own files and Mixamo's call the clavicle "LeftShoulder"): the joints the
+    shoulder keypoints sit on get a limb's pose prior (1 across, 3 for the twist about the bone, as the default
+    skeleton's upper arms), the clavicles the stiff one (3 and more on every axis). The name rule alone made those
+    upper arms stiff: the round trip of its jumping jacks 156 / 187 / 185 -> 88 / 93 / 80 mm (clean / realistic /
+    hard)."""
+    motion = bvh.load(require(SHARED_BVH / "cmu_3dsmax_friendly" / "jumping_jacks.bvh"))
+    model = solver.build_model(motion.skeleton, capture.COCO17, reference=bvh.reference_rotations(motion))
+    default = solver.build_model(bvh.default_skeleton(), capture.COCO17)
+
+    def prior(m: solver.BodyModel, name: str) -> np.ndarray:
+        return np.sort(m.prior_scale[list(m.free).index(m.skeleton.index(name))])
+
+    for side in ("Left", "Right"):
+        assert model.joint_map.as_dict()[f"{side.lower()}_shoulder"].joint == f"{side}Shoulder"
+        np.testing.assert_allclose(prior(model, f"{side}Shoulder"), prior(default, f"{side}Arm"), atol=0.05)
+        assert prior(model, f"{side}Collar").min() >= 3.0
