@@ -112,7 +112,7 @@ def rest_pose_spreads(skeleton: Skeleton) -> bool:
     if len(branches) < 2 or norms[0] < 1e-9:
         return True
     upper = heads[0] / norms[0]
-    return all(float(h @ upper) < BRANCH_COS_MAX * n for h, n in zip(heads[1:], norms[1:], strict=True))
+    return all(n < 1e-9 or float(h @ upper) < BRANCH_COS_MAX * n for h, n in zip(heads[1:], norms[1:], strict=True))
 
 
 def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:
