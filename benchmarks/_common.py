@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,14 @@ def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:
     skip = min(int(0.25 * motion.fps), max(motion.num_frames - int(seconds * motion.fps), 0))
     stop = skip + round(seconds * motion.fps)
     return motion.slice(skip, stop, step)
+
+
+def film(motion: bvh.Motion, name: str, azimuth: float, noise: synthetic.NoiseConfig) -> synthetic.SyntheticCapture:
+    """``motion`` filmed at 1280x720 from ``azimuth`` degrees with ``noise`` (`synthetic.make_capture`, its
+    placement warnings silenced): the capture every solver benchmark fits."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", synthetic.SyntheticWarning)
+        return synthetic.make_capture(motion, azimuth_deg=azimuth, noise=noise, width=1280, height=720, name=name)
 
 
 def mm_per_unit(motion: bvh.Motion) -> float:

@@ -22,13 +22,12 @@ import json
 import os
 import sys
 import time
-import warnings
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import SHARED_BVH, file_motion, fmt, jsonable, run_case, setting, table
+from _common import SHARED_BVH, file_motion, film, fmt, jsonable, run_case, setting, table
 
 import bvh
 import solver
@@ -43,12 +42,7 @@ def _files() -> list[str]:
 
 
 def _case(motion: bvh.Motion, rel: str, azimuth: float, noise_name: str) -> dict[str, Any]:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", synthetic.SyntheticWarning)
-        cap = synthetic.make_capture(
-            motion, azimuth_deg=azimuth, noise=setting(noise_name).noise, width=1280, height=720, name=rel
-        )
-    out = run_case(cap)
+    out = run_case(film(motion, rel, azimuth, setting(noise_name).noise))
     keep = ("mpjpe_mm", "jitter_ratio", "reproj_rmse_px", "fit_s")
     return {"setting": noise_name, "azimuth_deg": azimuth, **{k: out[k] for k in keep}}
 

@@ -28,7 +28,6 @@ import json
 import os
 import sys
 import time
-import warnings
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -42,6 +41,7 @@ from _common import (
     SETTINGS,
     Setting,
     file_motion,
+    film,
     fmt,
     jsonable,
     nanmean,
@@ -69,12 +69,6 @@ def _motion(name: str, seconds: float) -> bvh.Motion:
     if name in synthetic.BUILTIN_MOTIONS:
         return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
     return file_motion(name, seconds)
-
-
-def _capture(motion: bvh.Motion, name: str, azimuth: float, noise: synthetic.NoiseConfig) -> Any:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", synthetic.SyntheticWarning)
-        return synthetic.make_capture(motion, azimuth_deg=azimuth, noise=noise, width=1280, height=720, name=name)
 
 
 def _reproj_ok(case: dict[str, Any]) -> bool:
@@ -233,7 +227,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
         motion = _motion(name, seconds)
         for s in settings:
             for az in azimuths:
-                cap = _capture(motion, name, az, s.noise)
+                cap = film(motion, name, az, s.noise)
                 case = {"motion": name, "setting": s.name, "azimuth_deg": az, **run_case(cap, same_map=same_map)}
                 cases.append(case)
                 print(
@@ -247,7 +241,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
     for name in focal_motions:
         motion = _motion(name, seconds)
         for az in azimuths:
-            cap = _capture(motion, name, az, s.noise)
+            cap = film(motion, name, az, s.noise)
             same = [c for c in cases if c["motion"] == name and c["setting"] == s.name and c["azimuth_deg"] == az]
             known_mpjpe = same[0]["mpjpe_mm"] if same else run_case(cap, same_map=same_map)["mpjpe_mm"]
             case = {

@@ -18,8 +18,8 @@ import sys
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-from _common import fmt, run_case, setting, table
-from roundtrip import _capture, _motion
+from _common import film, fmt, run_case, setting, table
+from roundtrip import _motion
 
 MOTIONS = ("walk", "arm_raises", "turn", "golf_swing", "rokoko/jesse_dance.bvh")
 AZIMUTH = 45.0
@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     noise = setting("realistic").noise
     rows = []
     for name in MOTIONS:
-        cap = _capture(_motion(name, args.seconds), name, AZIMUTH, noise)
+        cap = film(_motion(name, args.seconds), name, AZIMUTH, noise)
         cells: list[str] = [name]
         for level in levels:
             case = run_case(cap, config=solver.FitConfig(smoothing=level))
