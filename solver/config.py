@@ -109,6 +109,12 @@ class FitConfig:
         flip_proposals: before the temporal solve, try each limb bone (upper arm, forearm, thigh, shank) mirrored in
             depth in every frame where it points out of the image plane (`solver.flips`) and choose its side over
             time by cost (the share of frames where a side was changed is `FitDiagnostics.flipped_share`).
+        keyframe_flips: after the multi-start, try each keyframe's limb bones mirrored in depth, one at a time, and
+            take a mirror whose solution costs less than a fifth of the kept one (`solver.fit.KEY_FLIP_GAIN`; two
+            rounds): the tracking starts from the keyframes, and a keyframe with a limb on the wrong side misleads
+            it. On the corpus benchmark (clean / realistic median 52.7 / 57.2 -> 49.7 / 57.3 mm) it mends the
+            Mixamo test file (101 -> 21 mm clean) and a Bandai Namco bow (14 -> 3) and costs the Rokoko dance 7 mm
+            and the Xia walk 5 (clean).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
         refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
@@ -147,6 +153,7 @@ class FitConfig:
     tracking: bool = True
     bidirectional: bool = True
     flip_proposals: bool = True
+    keyframe_flips: bool = True
     tracking_steps: int = 20
     refine_steps: int = 6
     init_steps: int = 40

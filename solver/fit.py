@@ -224,6 +224,57 @@ def _resolve_facings(
     return x, r
 
 
+KEY_FLIP_ROUNDS = 2  # rounds of `_flip_keyframes` (a second bone on the wrong side needs the second; 3 did worse)
+# `_flip_keyframes` takes a mirrored solution only where it costs less than this share of the kept one. Corpus
+# benchmark medians, clean / realistic mm: without the pass 52.7 / 57.2; gain 0.5 53.2 / 56.1; 0.2 49.7 / 57.3,
+# with the same big wins (one environment: jax 0.10.2, optimistix 0.1.0). Taking any cheaper mirror (gain 1.0, an
+# earlier environment) raised them 51.2 / 53.8 -> 54.9 / 57.1: a solve that merely polishes a keyframe wins, and the
+# 2D cost alone cannot tell a depth side.
+KEY_FLIP_GAIN = 0.2
+
+
+def _flip_keyframes(
+    solves: Any,
+    model: BodyModel,
+    camera: Camera,
+    cam: Any,
+    x: np.ndarray,
+    r: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The keyframes' limb bones mirrored in depth: for each keyframe (``x [keys, dim]``, ``r [keys, 3, 3]``,
+    ``xy``/``w [keys, keypoints(, 2)]``), each limb bone of `solver.flips.LIMBS` turned onto its mirror
+    (`solver.flips.limb_flip_starts`), solved, and the lowest-cost solution taken where it costs less than
+    `KEY_FLIP_GAIN` of the current one. A second round starts from the keyframes that changed (two bones on the
+    wrong side take two rounds). The multi-start's facings get the root's yaw right but leave some limbs on the
+    wrong depth side, a minimum the later passes climb out of only slowly. Every bone is tried, however close to the
+    image plane (with `solver.flips.MIN_DEPTH`'s filter the Mixamo corpus file's keyframes kept costs of
+    thousands). The current solutions are compared as they are: the multi-start leaves them solved."""
+    from .flips import limb_flip_starts
+    from .solve import REFINE_BATCH
+
+    x, r = x.copy(), r.copy()
+    cost = _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w], REFINE_BATCH)[0]
+    todo = np.arange(x.shape[0])
+    for _ in range(KEY_FLIP_ROUNDS):
+        starts = limb_flip_starts(model, x[todo], r[todo], camera.position)
+        if not starts:
+            break
+        at = np.tile(todo, len(starts))
+        x0 = np.concatenate([st.x for st in starts])
+        xs, rs, cs = _independent_frames(solves, x0, r[at], xy[at], w[at], cam)
+        cs = np.where(np.isfinite(cs), cs, np.inf).reshape(len(starts), todo.size)
+        best = np.argmin(cs, axis=0)
+        better = cs[best, np.arange(todo.size)] < KEY_FLIP_GAIN * cost[todo]
+        pick = best[better] * todo.size + np.nonzero(better)[0]
+        todo = todo[better]
+        x[todo], r[todo], cost[todo] = xs[pick], rs[pick], cs.reshape(-1)[pick]
+        if todo.size == 0:
+            break
+    return x, r
+
+
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
     """Call a vmapped ``fn(*arrays)`` over fixed-size batches of frames (the last padded, so one compilation);
     returns its outputs for every frame, as float64 numpy arrays."""
@@ -658,6 +709,8 @@ def _fit(
         x_keys[todo], r_keys[todo] = best_of_starts(
             solves, model, camera, xy[rest], w_fit[rest], fit_xy[rest][:, torso], dim
         )
+    if config.keyframe_flips:
+        x_keys, r_keys = _flip_keyframes(solves, model, camera, cam, x_keys, r_keys, xy[keys], w_fit[keys])
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------

@@ -565,6 +565,67 @@ def test_apply_flips_solves_only_the_coarse_samples_where_no_flip_pays(monkeypat
     np.testing.assert_allclose(r_out, r_root)
 
 
+def _raised_knee_keyframes(keys: int = 4):
+    """``(model, x [keys, dim], r_root [keys, 3, 3], camera, xy [keys, kp, 2])``: the default skeleton with the left
+    knee raised toward a camera 3 m in front (hip flexed about 57 degrees, knee bent), small random variations of
+    the other joints, and the keypoints' exact projections."""
+    from bvh.rotations import axis_angle_to_matrix
+    from capture import Camera
+
+    skeleton = bvh.default_skeleton()
+    model = solver.build_model(skeleton, COCO17)
+    rng = np.random.default_rng(5)
+    x = np.zeros((keys, 6 + 3 * model.num_free))
+    x[:, :3] = [0.0, 0.95, 0.0]
+    x[:, 6:] = model.prior_mean.reshape(-1) + rng.normal(0, 0.05, (keys, 3 * model.num_free))
+    thigh = list(model.free).index(skeleton.index("LeftUpLeg"))
+    shank = list(model.free).index(skeleton.index("LeftLeg"))
+    x[:, 6 + 3 * thigh : 9 + 3 * thigh] = [-1.0, 0.0, 0.0]  # about +X: the knee forward (+Z), toward the camera
+    x[:, 6 + 3 * shank : 9 + 3 * shank] = [1.2, 0.0, 0.0]  # the shin back down
+    r_root = np.broadcast_to(np.eye(3), (keys, 3, 3)).copy()
+    camera = Camera.from_fov(1280, 720, 60.0).look_at((0.0, 1.2, 3.0), (0.0, 1.0, 0.0))
+
+    local = np.broadcast_to(np.eye(3), (keys, skeleton.num_joints, 3, 3)).copy()
+    local[:, model.free] = axis_angle_to_matrix(x[:, 6:].reshape(keys, -1, 3))
+    offsets = np.broadcast_to(skeleton.offsets, (keys, skeleton.num_joints, 3)).copy()
+    offsets[:, model.root] = x[:, :3]
+    pos, rot = bvh.forward_kinematics(skeleton.parents, local, offsets)
+    xy = camera.project(bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset))
+    return model, x, r_root, camera, xy
+
+
+def test_a_keyframe_with_a_thigh_on_the_wrong_depth_side_is_turned_back() -> None:
+    """`solver.fit._flip_keyframes` with the real solves: keyframes whose left thigh is mirrored in depth (the
+    knee behind the hip instead of toward the camera; nearly the same image) come back to the true pose, the knee
+    within 2 cm; a keyframe given its true pose keeps it unchanged (no mirror costs less than KEY_FLIP_GAIN of it)."""
+    from solver.fit import _flip_keyframes, _independent_frames, _solves
+    from solver.flips import limb_flip_starts
+    from solver.objective import camera_arrays
+
+    model, x_true, r_root, camera, xy = _raised_knee_keyframes()
+    start = next(st for st in limb_flip_starts(model, x_true, r_root, camera.position) if st.limb == "left_hip")
+    obj, solves = _solves(model, solver.FitConfig(), COCO17.name)
+    w = np.ones(xy.shape[:2])
+    cam = camera_arrays(camera)
+    # the last keyframe starts right, as the multi-start leaves its keyframes: solved (from the truth)
+    solved_x, solved_r, _ = _independent_frames(solves, x_true[-1:], r_root[-1:], xy[-1:], w[-1:], cam)
+    x0, r0 = start.x.copy(), r_root.copy()
+    x0[-1], r0[-1] = solved_x[0], solved_r[0]
+    x_out, r_out = _flip_keyframes(solves, model, camera, cam, x0, r0, xy, w)
+
+    knee = COCO17.index("left_knee")
+    kp = list(model.kp_index)
+
+    def knees(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.stack([np.asarray(obj.keypoints_world(x[i], r[i]))[kp.index(knee)] for i in range(len(x))])
+
+    truth = knees(x_true, r_root)
+    assert np.all(np.linalg.norm(knees(x0[:-1], r_root[:-1]) - truth[:-1], axis=-1) > 0.2)  # the mirror is far off
+    np.testing.assert_array_less(np.linalg.norm(knees(x_out, r_out) - truth, axis=-1), 0.02)
+    np.testing.assert_array_equal(x_out[-1], x0[-1])
+    np.testing.assert_array_equal(r_out[-1], r0[-1])
+
+
 def _contact_problem(seed: int, n: int, dim: int):
     """Nonlinear points ``p(x_t) [2, 3]`` of every frame and a random set of held pairs: ``(points, held)``, with
     ``points(x, frames) -> (p [k, 2, 3], J [k, 2, 3, dim])`` in closed form."""
