@@ -102,6 +102,35 @@ def _inliers(cap: synthetic.SyntheticCapture) -> np.ndarray:
     return np.isfinite(cap.noisy.xy[..., 0]) & ~nt.outlier & own
 
 
+# the `solver.FitConfig` fields that `run_case` sets when given no config (`--set FIELD=VALUE` of the scripts):
+# ablations of one option on the same cases, e.g. ``--set keyframe_flips=false``
+CONFIG_OVERRIDES: dict[str, Any] = {}
+
+
+def set_config(pairs: Sequence[str]) -> None:
+    """Parse ``FIELD=VALUE`` pairs (a `solver.FitConfig` field; a bool as true/false, else the field's type) into
+    `CONFIG_OVERRIDES`; an unknown field or bad value exits with the valid choices."""
+    import dataclasses
+
+    import solver
+
+    fields = {f.name: f for f in dataclasses.fields(solver.FitConfig)}
+    for pair in pairs:
+        name, _, text = pair.partition("=")
+        if name not in fields or not text:
+            raise SystemExit(f"--set {pair}: expected FIELD=VALUE with FIELD one of {', '.join(fields)}")
+        default = getattr(solver.FitConfig(), name)
+        if isinstance(default, bool):
+            if text.lower() not in ("true", "false"):
+                raise SystemExit(f"--set {pair}: {name} is true or false")
+            CONFIG_OVERRIDES[name] = text.lower() == "true"
+        else:
+            try:
+                CONFIG_OVERRIDES[name] = type(default)(text) if default is not None else float(text)
+            except ValueError:
+                raise SystemExit(f"--set {pair}: {name} takes a {type(default).__name__}") from None
+
+
 def run_case(
     cap: synthetic.SyntheticCapture, *, camera_known: bool = True, same_map: bool = False, config: Any = None
 ) -> dict[str, Any]:
@@ -114,13 +143,13 @@ def run_case(
     focal length and world frame are estimated, and the MPJPE is reported after one rigid alignment of the whole
     sequence (``mpjpe_rigid``) beside the unaligned figure. ``same_map`` gives the fit the capture's own joint map
     (by default the fit derives its own by name rules from the skeleton's rest pose). ``config``: the
-    `solver.FitConfig` (None: the defaults).
+    `solver.FitConfig` (None: the defaults with `CONFIG_OVERRIDES`).
     """
     import solver
 
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
-    config = solver.FitConfig() if config is None else config
+    config = solver.FitConfig(**CONFIG_OVERRIDES) if config is None else config
     res = solver.fit(cap.noisy, cap.motion, camera, cap.joint_map if same_map else None, config)
     seconds = time.perf_counter() - t0
     scale = mm_per_unit(cap.motion)

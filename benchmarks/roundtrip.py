@@ -46,6 +46,7 @@ from _common import (
     jsonable,
     nanmean,
     run_case,
+    set_config,
     setting,
     table,
 )
@@ -272,8 +273,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
+    )
     parser.add_argument("--render", metavar="JSON", help="print the tables of a saved --json run; fit nothing")
     args = parser.parse_args(argv)
+    set_config(args.set)
     if args.render:
         with open(args.render, encoding="utf-8") as fh:
             _report(json.load(fh), args.markdown)

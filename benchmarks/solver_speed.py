@@ -22,7 +22,8 @@ dropout, torso occlusion), camera known.
 Goals: >= 500 frames/s steady, >= 10x the baseline's frames/s at equal or better MPJPE, cold compile < 20 s,
 second process < 5 s to its first fitted frame. MPJPE: mm on the keypoints' 3D points, no alignment.
 
-Run: ``python benchmarks/solver_speed.py [--frames 1000] [--baseline-frames 200] [--markdown] [--json out.json]``.
+Run: ``python benchmarks/solver_speed.py [--frames 1000] [--baseline-frames 200] [--set FIELD=VALUE] [--markdown]
+[--json out.json]`` (``--set``: a `solver.FitConfig` field for every fit, the children's too; repeatable).
 """
 
 from __future__ import annotations
@@ -39,8 +40,9 @@ from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")  # before JAX is imported (below, through bvh)
 
+import _common
 import numpy as np
-from _common import fmt, jsonable, setting, table
+from _common import fmt, jsonable, set_config, setting, table
 
 import bvh
 import synthetic
@@ -164,13 +166,20 @@ def _child(frames: int, started: float) -> None:
     imported = time.perf_counter()
     cap = _capture(frames)
     t0 = time.perf_counter()
-    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera)
+    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=_config())
     done = time.perf_counter()
     stages = {"imports": imported - started, "capture": t0 - imported, "fit": done - t0}
     print(json.dumps({**stages, **{f"fit.{k}": v for k, v in res.diagnostics.timings.items()}}), flush=True)
 
 
-def _second_process(frames: int) -> list[dict[str, float]]:
+def _config() -> Any:
+    """The `solver.FitConfig` of every fit here: the defaults with ``--set``'s fields (`_common.CONFIG_OVERRIDES`)."""
+    import solver
+
+    return solver.FitConfig(**_common.CONFIG_OVERRIDES)
+
+
+def _second_process(frames: int, overrides: list[str]) -> list[dict[str, float]]:
     """Two child processes sharing one new cache directory (cold, then warm): wall seconds and their stages."""
     out = []
     with tempfile.TemporaryDirectory(prefix="monocap-cache-") as cache:
@@ -178,7 +187,8 @@ def _second_process(frames: int) -> list[dict[str, float]]:
         for _ in range(2):
             t0 = time.perf_counter()
             proc = subprocess.run(
-                [sys.executable, os.path.abspath(__file__), "--child", "--frames", str(frames)],
+                [sys.executable, os.path.abspath(__file__), "--child", "--frames", str(frames)]
+                + [f"--set={pair}" for pair in overrides],
                 env=env,
                 check=True,
                 stdout=subprocess.PIPE,
@@ -196,8 +206,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child-frames", type=int, default=60, help="frames of the second-process fit")
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--json", help="also write the numbers to this JSON file")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
+    )
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    set_config(args.set)
     if args.child:
         _child(args.frames, _STARTED)
         return 0
@@ -225,7 +239,7 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
     runs, results = [], []
     for _ in range(3):
         t0 = time.perf_counter()
-        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera))
+        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=_config()))
         runs.append(time.perf_counter() - t0)
     steady = min(runs[1:])
     res = results[-1]
@@ -245,7 +259,7 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
     with one_blas_thread():
         base = _baseline(cap, n_base)
     print(f"baseline: {base['seconds']:.1f} s for {n_base} frames", file=sys.stderr, flush=True)
-    second = _second_process(args.child_frames)
+    second = _second_process(args.child_frames, args.set)
 
     md = args.markdown
     headers = ["method", "frames timed", "frames/s", "compile s", f"MPJPE mm (first {n_base})", "MPJPE mm (all)"]
