@@ -597,7 +597,8 @@ def _raised_knee_keyframes(keys: int = 4):
 def test_a_keyframe_with_a_thigh_on_the_wrong_depth_side_is_turned_back() -> None:
     """`solver.fit._flip_keyframes` with the real solves: keyframes whose left thigh is mirrored in depth (the
     knee behind the hip instead of toward the camera; nearly the same image) come back to the true pose, the knee
-    within 2 cm; a keyframe given its true pose keeps it unchanged (no mirror costs less than KEY_FLIP_GAIN of it)."""
+    within 2 cm; a keyframe given its solution from the true pose keeps it unchanged (no mirror costs less than
+    KEY_FLIP_GAIN of it; with any cheaper mirror taken, a solve that polishes it a little would replace it)."""
     from solver.fit import _flip_keyframes, _independent_frames, _solves
     from solver.flips import limb_flip_starts
     from solver.objective import camera_arrays
