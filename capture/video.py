@@ -28,9 +28,11 @@ Skipping (before ``start`` and between ``step``s) uses ``grab()`` without conver
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -87,10 +89,35 @@ def fps_from_timestamps(times_ms: np.ndarray) -> float | None:
     return fps if 0 < fps <= MAX_FPS else None
 
 
+@contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """The process's stderr (file descriptor 2) pointed at the null device for the block: FFmpeg and OpenCV print
+    their own lines there when a file will not open ("moov atom not found", "can't be used to capture by name"),
+    which would stand above the one-line error we raise. Python's ``sys.stderr`` is flushed first; where there is no
+    descriptor 2 to save (an embedding host), nothing is changed."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 2)
+        finally:
+            os.close(null)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def _open_capture(path: str):  # -> cv2.VideoCapture
     import cv2
 
-    cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
+    with _native_stderr_silenced():  # only the opening: decoding messages later (a damaged frame) stay visible
+        cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
     if not cap.isOpened():
         cap.release()
         raise CaptureError(

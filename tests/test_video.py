@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import struct
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -276,3 +277,19 @@ def test_rotation_applied_here_when_the_build_does_not(mp4, tmp_path, monkeypatc
     for (i, a), (j, b) in zip(auto, manual, strict=True):
         assert i == j and b.shape == a.shape
         assert np.abs(a.astype(float) - b).mean() < 1.0
+
+
+def test_a_file_that_will_not_open_prints_nothing_but_our_error(tmp_path, capfd):
+    """FFmpeg's and OpenCV's own lines for a file they cannot open ("moov atom not found", "can't be used to
+    capture by name") do not reach the process's stderr; only the raised error speaks. Read at the descriptor
+    level (``capfd``), where the native libraries write."""
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(range(256)) * 40)
+    capfd.readouterr()
+    with pytest.raises(CaptureError, match="not a video"):
+        open_video(bad)
+    out, err = capfd.readouterr()
+    assert err == "" and out == ""
+    print("stderr still works", file=sys.stderr)  # descriptor 2 is restored after the opening
+    sys.stderr.flush()
+    assert capfd.readouterr().err == "stderr still works\n"
