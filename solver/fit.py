@@ -252,10 +252,9 @@ def _flip_keyframes(
     image plane (with `solver.flips.MIN_DEPTH`'s filter the Mixamo corpus file's keyframes kept costs of
     thousands). The current solutions are compared as they are: the multi-start leaves them solved."""
     from .flips import limb_flip_starts
-    from .solve import REFINE_BATCH
 
     x, r = x.copy(), r.copy()
-    cost = _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w], REFINE_BATCH)[0]
+    cost = _frame_costs(solves, x, r, xy, w, cam)
     todo = np.arange(x.shape[0])
     for _ in range(KEY_FLIP_ROUNDS):
         starts = limb_flip_starts(model, x[todo], r[todo], camera.position)
@@ -273,6 +272,14 @@ def _flip_keyframes(
         if todo.size == 0:
             break
     return x, r
+
+
+def _frame_costs(solves: Any, x: np.ndarray, r: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any) -> np.ndarray:
+    """Each frame's data cost (`Objective.data_cost`) of ``x [frames, dim]`` on anchors ``r [frames, 3, 3]``, in
+    batches of `solver.solve.REFINE_BATCH` (one compiled program): ``[frames]``."""
+    from .solve import REFINE_BATCH
+
+    return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w], REFINE_BATCH)[0]
 
 
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
@@ -471,7 +478,6 @@ def _repair_spikes(
     from bvh.rotations import matrix_to_axis_angle
 
     from .sequence import local_acceleration_cost
-    from .solve import REFINE_BATCH
     from .spikes import repair_spikes, spike_groups, spike_width
 
     def positions(xs: np.ndarray, first: int = 0) -> np.ndarray:
@@ -491,9 +497,7 @@ def _repair_spikes(
         return xs, cost
 
     def data_cost(xs: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        return _in_batches(
-            lambda a, b, c, d: solves.costs(a, b, c, d, cam), [xs, anchors[frames], xy[frames], w[frames]], REFINE_BATCH
-        )[0]
+        return _frame_costs(solves, xs, anchors[frames], xy[frames], w[frames], cam)
 
     def temporal_cost(xs: np.ndarray, start: int, stop: int) -> float:
         cost = local_acceleration_cost(xs, start, stop, weights, robust, offset)
@@ -765,7 +769,7 @@ def _fit(
                 progress(int(due))
 
     def cost(x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w_track], REFINE_BATCH)[0]
+        return _frame_costs(solves, x, r, xy, w_track, cam)
 
     x_all, r_all = x_ind.copy(), r_ind.copy()
     best = cost_ind
