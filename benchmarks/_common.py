@@ -107,6 +107,21 @@ def _inliers(cap: synthetic.SyntheticCapture) -> np.ndarray:
 CONFIG_OVERRIDES: dict[str, Any] = {}
 
 
+def add_set_option(parser: Any) -> None:
+    """The scripts' ``--set FIELD=VALUE`` option (repeatable) on an `argparse.ArgumentParser`; pass its list to
+    `set_config`."""
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
+    )
+
+
+def fit_config() -> Any:
+    """The `solver.FitConfig` of a benchmark fit: the defaults with `CONFIG_OVERRIDES`."""
+    import solver
+
+    return solver.FitConfig(**CONFIG_OVERRIDES)
+
+
 def set_config(pairs: Sequence[str]) -> None:
     """Parse ``FIELD=VALUE`` pairs (a `solver.FitConfig` field; a bool as true/false, else the field's type) into
     `CONFIG_OVERRIDES`; an unknown field or bad value exits with the valid choices."""
@@ -149,7 +164,7 @@ def run_case(
 
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
-    config = solver.FitConfig(**CONFIG_OVERRIDES) if config is None else config
+    config = fit_config() if config is None else config
     res = solver.fit(cap.noisy, cap.motion, camera, cap.joint_map if same_map else None, config)
     seconds = time.perf_counter() - t0
     scale = mm_per_unit(cap.motion)

@@ -27,7 +27,7 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import SHARED_BVH, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
+from _common import SHARED_BVH, add_set_option, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
 
 import bvh
 import solver
@@ -117,9 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--files", help="comma-separated files under ../shared/data/bvh (default: all)")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
-    )
+    add_set_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
     if not SHARED_BVH.is_dir():

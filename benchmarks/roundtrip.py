@@ -40,6 +40,7 @@ from _common import (
     REPROJ_RATIO_GOAL,
     SETTINGS,
     Setting,
+    add_set_option,
     file_motion,
     film,
     fmt,
@@ -273,9 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
-    )
+    add_set_option(parser)
     parser.add_argument("--render", metavar="JSON", help="print the tables of a saved --json run; fit nothing")
     args = parser.parse_args(argv)
     set_config(args.set)

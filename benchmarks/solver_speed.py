@@ -40,9 +40,8 @@ from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")  # before JAX is imported (below, through bvh)
 
-import _common
 import numpy as np
-from _common import fmt, jsonable, set_config, setting, table
+from _common import add_set_option, fit_config, fmt, jsonable, set_config, setting, table
 
 import bvh
 import synthetic
@@ -166,17 +165,10 @@ def _child(frames: int, started: float) -> None:
     imported = time.perf_counter()
     cap = _capture(frames)
     t0 = time.perf_counter()
-    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=_config())
+    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=fit_config())
     done = time.perf_counter()
     stages = {"imports": imported - started, "capture": t0 - imported, "fit": done - t0}
     print(json.dumps({**stages, **{f"fit.{k}": v for k, v in res.diagnostics.timings.items()}}), flush=True)
-
-
-def _config() -> Any:
-    """The `solver.FitConfig` of every fit here: the defaults with ``--set``'s fields (`_common.CONFIG_OVERRIDES`)."""
-    import solver
-
-    return solver.FitConfig(**_common.CONFIG_OVERRIDES)
 
 
 def _second_process(frames: int, overrides: list[str]) -> list[dict[str, float]]:
@@ -206,9 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child-frames", type=int, default=60, help="frames of the second-process fit")
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--json", help="also write the numbers to this JSON file")
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a solver.FitConfig field (repeatable)"
-    )
+    add_set_option(parser)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     set_config(args.set)
@@ -239,7 +229,7 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
     runs, results = [], []
     for _ in range(3):
         t0 = time.perf_counter()
-        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=_config()))
+        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=fit_config()))
         runs.append(time.perf_counter() - t0)
     steady = min(runs[1:])
     res = results[-1]
