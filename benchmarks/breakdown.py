@@ -15,7 +15,8 @@ skeleton) this fits the capture with `solver.fit` and breaks the error down:
   higher: a better optimum exists near the truth) or an objective that cannot tell (the fit's cost is as low or
   lower: the data do not decide the depth).
 
-Run: ``python benchmarks/breakdown.py [--quick] [--cases walk:0:clean,squat:45:realistic] [--markdown]``.
+Run: ``python benchmarks/breakdown.py [--quick] [--cases walk:0:clean,squat:45:realistic] [--markdown]
+[--set FIELD=VALUE]`` (``--set``: a `solver.FitConfig` field for every fit; repeatable).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import SETTINGS, file_motion, fmt, mm_per_unit, setting, table
+from _common import SETTINGS, add_set_option, file_motion, fit_config, fmt, mm_per_unit, set_config, setting, table
 
 import bvh
 import synthetic
@@ -112,7 +113,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
         cap = synthetic.make_capture(motion, azimuth_deg=azimuth, noise=setting(setting_name).noise, name=name)
-    config = solver.FitConfig()
+    config = fit_config()
     res = solver.fit(cap.noisy, cap.motion, cap.camera, None, config)
     scale = mm_per_unit(cap.motion)
     names = list(cap.layout.keypoints)
@@ -189,7 +190,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cases", help="comma list of MOTION:AZIMUTH:SETTING")
     ap.add_argument("--seconds", type=float, default=3.5)
     ap.add_argument("--markdown", action="store_true")
+    add_set_option(ap)
     args = ap.parse_args(argv)
+    set_config(args.set)
     cases = args.cases.split(",") if args.cases else list(QUICK_CASES if args.quick else DEFAULT_CASES)
     seconds = 2.0 if args.quick else args.seconds
     valid = {s.name for s in SETTINGS}
