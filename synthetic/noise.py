@@ -6,7 +6,12 @@ same clean track and config give the same noisy track. Steps, in order:
 1. self-occlusion (``occlusion``): a keypoint whose image position is inside the torso quadrilateral (shoulders and
    hips, grown by 10 % about its centre) and that is farther from the camera than the torso plane along its viewing
    ray gets a score in [0.1, 0.4] and twice the pixel noise (so none when ``pixel_sigma`` is 0). Needs ``depth``.
-2. Gaussian pixel noise of std ``pixel_sigma`` on x and y.
+2. Gaussian pixel noise of std ``pixel_sigma`` on x and y; and drift (``drift_sigma``): per keypoint and axis a
+   stationary Gaussian process of std ``drift_sigma`` px whose correlation between frames ``dt`` seconds apart is
+   ``exp(-dt / drift_seconds)`` (a first-order autoregression), the slow error of a real detector, which stays put
+   over frames where the same appearance gives the same wrong answer, so that no low-pass removes it. Drift leaves
+   the scores as they are (a detector is as sure of a slowly wrong point) and is drawn from its own generator
+   (``default_rng([seed, 1])``), so that the other choices are the same with or without it.
 3. whole-body left/right swaps: each frame, with probability ``swaps``, every left keypoint takes its right twin's
    label (position and score) and vice versa.
 4. single-limb swaps: each frame, with probability ``limb_swaps``, one limb chosen uniformly (left/right arm:
@@ -45,6 +50,8 @@ class NoiseConfig:
         swaps: share of frames whose whole-body left/right labels are swapped.
         limb_swaps: share of frames with one limb's (an arm's or a leg's) left/right keypoints swapped.
         occlusion: keypoints behind the torso get a low score (0.1-0.4) and twice the pixel noise.
+        drift_sigma: std of the slow, temporally correlated error on x and y, pixels (0: none).
+        drift_seconds: its correlation time, seconds (how long a detector's error lingers).
         seed: seed of every random choice.
     """
 
@@ -54,11 +61,17 @@ class NoiseConfig:
     swaps: float = 0.0
     limb_swaps: float = 0.0
     occlusion: bool = True
+    drift_sigma: float = 0.0
+    drift_seconds: float = 0.5
     seed: int = 0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.pixel_sigma) and self.pixel_sigma >= 0):
             raise SyntheticError(f"pixel noise must be >= 0 pixels, got {self.pixel_sigma!r}")
+        if not (np.isfinite(self.drift_sigma) and self.drift_sigma >= 0):
+            raise SyntheticError(f"drift must be >= 0 pixels, got {self.drift_sigma!r}")
+        if not (np.isfinite(self.drift_seconds) and self.drift_seconds > 0):
+            raise SyntheticError(f"drift time must be a positive number of seconds, got {self.drift_seconds!r}")
         for name in ("dropout", "outliers", "swaps", "limb_swaps"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
@@ -79,7 +92,8 @@ class NoiseTruth:
         occluded: ``[frames, keypoints]`` bool, behind the torso (indexed by the clean keypoint, before swaps).
         outlier: ``[frames, keypoints]`` bool, moved to a random place (by label).
         dropped: ``[frames, keypoints]`` bool, made missing by dropout (by label).
-        error: ``[frames, keypoints, 2]`` the Gaussian pixel noise added to each clean keypoint (before swaps).
+        error: ``[frames, keypoints, 2]`` the pixel noise added to each clean keypoint, Gaussian and drift (before
+            swaps).
     """
 
     source: np.ndarray
@@ -149,6 +163,19 @@ def torso_occlusion(track: Track2D, depth: np.ndarray, points_cam: np.ndarray | 
     return out & np.isfinite(track.xy[..., 0])
 
 
+def _drift(frames: int, keypoints: int, sigma: float, frames_correlated: float, seed: int) -> np.ndarray:
+    """``[frames, keypoints, 2]`` px: per keypoint and axis a stationary first-order autoregression of std ``sigma``
+    whose lag-1 correlation is ``exp(-1 / frames_correlated)``."""
+    rng = np.random.default_rng([seed, 1])
+    a = float(np.exp(-1.0 / frames_correlated))
+    shocks = rng.standard_normal((frames, keypoints, 2)) * (sigma * np.sqrt(1.0 - a * a))
+    out = np.empty_like(shocks)
+    out[0] = rng.standard_normal((keypoints, 2)) * sigma  # the stationary start
+    for t in range(1, frames):
+        out[t] = a * out[t - 1] + shocks[t]
+    return out
+
+
 def add_noise(
     track: Track2D, config: NoiseConfig, *, depth: np.ndarray | None = None, points_cam: np.ndarray | None = None
 ) -> tuple[Track2D, NoiseTruth]:
@@ -176,6 +203,10 @@ def add_noise(
     if config.pixel_sigma > 0:
         e = np.linalg.norm(error, axis=-1)
         score = np.exp(-0.5 * (e / (3.0 * config.pixel_sigma)) ** 2) * rng.uniform(0.85, 1.0, (frames, k))
+    if config.drift_sigma > 0:
+        drift = _drift(frames, k, config.drift_sigma, config.drift_seconds * track.fps, config.seed)
+        xy = xy + drift
+        error = error + drift
     occ_score = rng.uniform(0.1, 0.4, (frames, k))
     score = np.where(occluded, np.minimum(score, occ_score), score)
     score = np.where(present, score, np.nan)

@@ -116,3 +116,43 @@ def test_bad_noise_values():
         synthetic.NoiseConfig(dropout=1.5)
     with pytest.raises(synthetic.SyntheticError, match=">= 0"):
         synthetic.NoiseConfig(pixel_sigma=-1.0)
+
+
+@pytest.mark.parametrize("fps", [30.0, 60.0])
+def test_drift_is_a_slow_error_of_the_configured_std_and_correlation_time(clean, fps: float) -> None:
+    """Drift: per keypoint and axis, std ``drift_sigma`` and correlation ``exp(-lag / (drift_seconds * fps))``
+    between frames (pooled over 17 x 2 series of 300 frames; bounds of about 3 standard errors for series that
+    persistent); the scores and every other choice of the seed are those of the same config without drift."""
+    from dataclasses import replace
+
+    sigma, seconds = 3.0, 0.2
+    track = replace(clean.clean, fps=fps)
+    cam_points = clean.camera.to_camera(clean.points_world)
+    kw = {"pixel_sigma": 1.0, "dropout": 0.05, "seed": 4}
+    plain, plain_truth = synthetic.add_noise(track, synthetic.NoiseConfig(**kw), points_cam=cam_points)
+    drifted, truth = synthetic.add_noise(
+        track, synthetic.NoiseConfig(drift_sigma=sigma, drift_seconds=seconds, **kw), points_cam=cam_points
+    )
+    assert np.array_equal(truth.dropped, plain_truth.dropped)
+    np.testing.assert_array_equal(drifted.score, plain.score)
+    d = (drifted.xy - plain.xy)[~truth.dropped]  # the drift alone where present
+    np.testing.assert_allclose((drifted.xy - track.xy)[~truth.dropped], truth.error[~truth.dropped])
+    assert float(np.sqrt(np.mean(d**2))) == pytest.approx(sigma, rel=0.15)
+
+    series = (truth.error - plain_truth.error).transpose(1, 2, 0).reshape(-1, track.num_frames)  # [34, frames]
+    lag_frames = seconds * fps
+
+    def corr(h: int) -> float:
+        return float(np.sum(series[:, :-h] * series[:, h:]) / np.sum(series[:, :-h] ** 2))
+
+    assert corr(1) == pytest.approx(np.exp(-1.0 / lag_frames), abs=0.03)
+    h = round(lag_frames)
+    assert corr(h) == pytest.approx(np.exp(-h / lag_frames), abs=0.12)
+    assert abs(corr(8 * h)) < 0.15  # forgotten after several correlation times
+
+
+def test_drift_settings_are_checked() -> None:
+    with pytest.raises(synthetic.SyntheticError, match="drift must be >= 0"):
+        synthetic.NoiseConfig(drift_sigma=-1.0)
+    with pytest.raises(synthetic.SyntheticError, match="drift time must be a positive"):
+        synthetic.NoiseConfig(drift_sigma=1.0, drift_seconds=0.0)

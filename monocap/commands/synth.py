@@ -65,6 +65,10 @@ def register(app: typer.Typer) -> None:
         swaps: float = typer.Option(0.0, "--swaps", help="Share of frames with left/right labels swapped (0-1)."),
         limb_swaps: float = typer.Option(0.0, "--limb-swaps", help="Share of frames with one limb swapped (0-1)."),
         no_occlusion: bool = typer.Option(False, "--no-occlusion", help="No low scores behind the torso."),
+        drift: float = typer.Option(
+            0.0, "--drift", help="Slow, frame-to-frame correlated pixel error (a real detector's), std in pixels."
+        ),
+        drift_time: float = typer.Option(0.5, "--drift-time", help="How long the drift lingers, seconds."),
         seed: int = typer.Option(0, "--seed", help="Seed of the motion's details and of every noise choice."),
         azimuth: float = typer.Option(0.0, "--azimuth", help="Camera azimuth in degrees (0 = front, 90 = left)."),
         distance: float | None = typer.Option(
@@ -103,6 +107,8 @@ def register(app: typer.Typer) -> None:
             swaps=swaps,
             limb_swaps=limb_swaps,
             occlusion=not no_occlusion,
+            drift_sigma=drift,
+            drift_seconds=drift_time,
             seed=seed,
         )
         if file is not None:
