@@ -40,6 +40,13 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("realistic", synthetic.NoiseConfig(pixel_sigma=2.0, dropout=0.02), 30.0),
     Setting("hard", synthetic.NoiseConfig(pixel_sigma=4.0, dropout=0.05, outliers=0.01, limb_swaps=0.01), 60.0),
 )
+# not in the default runs (`--noise detector`): realistic noise plus drift, the slow, frame-to-frame correlated error
+# of a real detector (`synthetic.NoiseConfig.drift_sigma`: 4 px over 0.5 s; on the real pose2sim clip yolo11n-pose's
+# ankles wander by 10-20 px, 1-2% of the body's height, at frequencies that the 8 Hz prefilter keeps); its goal is
+# hard's, no issue's
+EXTRA_SETTINGS: tuple[Setting, ...] = (
+    Setting("detector", synthetic.NoiseConfig(pixel_sigma=2.0, dropout=0.02, drift_sigma=4.0, drift_seconds=0.5), 60.0),
+)
 REPROJ_RATIO_GOAL = 1.2
 JITTER_GOAL = 1.5
 CASE_FACTOR = 2.0
@@ -48,10 +55,10 @@ CLEAN_REPROJ_FLOOR_PX = 1.0  # no noise is injected in "clean": the RMSE goal is
 
 def setting(name: str) -> Setting:
     """The setting called ``name``."""
-    for s in SETTINGS:
+    for s in SETTINGS + EXTRA_SETTINGS:
         if s.name == name:
             return s
-    raise SystemExit(f"unknown noise setting {name!r}; valid: {', '.join(s.name for s in SETTINGS)}")
+    raise SystemExit(f"unknown noise setting {name!r}; valid: {', '.join(s.name for s in SETTINGS + EXTRA_SETTINGS)}")
 
 
 def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:

@@ -113,7 +113,11 @@ def report(data: dict[str, Any], markdown: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--azimuths", default="45", help="comma-separated camera azimuths, degrees (default 45)")
-    parser.add_argument("--noise", default="clean,realistic", help="comma-separated settings (default clean,realistic)")
+    parser.add_argument(
+        "--noise",
+        default="clean,realistic",
+        help="comma-separated settings (default clean,realistic; also: hard, detector)",
+    )
     parser.add_argument("--files", help="comma-separated files under ../shared/data/bvh (default: all)")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")

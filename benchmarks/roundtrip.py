@@ -3,7 +3,9 @@
 Cases: every built-in motion (default skeleton) and motions from ../shared/data/bvh on their own skeletons, each
 seen from three camera azimuths (0, 45, 90 degrees) at 1280x720, under three noise settings: clean (no noise, no
 occlusion scores), realistic (2 px Gaussian per axis, 2% dropout, torso occlusion) and hard (4 px, 5% dropout, 1%
-outliers, 1% single-limb swaps, torso occlusion). The camera is known (given to the fit).
+outliers, 1% single-limb swaps, torso occlusion); with ``--noise detector`` (not in the default run) also
+realistic noise plus 4 px of drift over 0.5 s (`synthetic.NoiseConfig.drift_sigma`: the slow, frame-to-frame
+correlated error of a real detector; its goal is hard's). The camera is known (given to the fit).
 
 Measured per case (on the keypoints' 3D points, i.e. the joints the keypoints observe, in mm):
 MPJPE (no alignment), PA-MPJPE (per-frame similarity alignment), reprojection RMSE (px, RMS 2D distance to the
@@ -36,6 +38,7 @@ import numpy as np
 from _common import (
     CASE_FACTOR,
     CLEAN_REPROJ_FLOOR_PX,
+    EXTRA_SETTINGS,
     JITTER_GOAL,
     REPROJ_RATIO_GOAL,
     SETTINGS,
@@ -87,7 +90,7 @@ def _print(title: str, text: str, markdown: bool) -> None:
 
 def _summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
-    for s in SETTINGS:
+    for s in SETTINGS + EXTRA_SETTINGS:
         sc = [c for c in cases if c["setting"] == s.name]
         if not sc:
             continue
@@ -193,7 +196,7 @@ def _report(data: dict[str, Any], md: bool) -> None:
 def _breakdown(cases: list[dict[str, Any]], md: bool) -> None:
     """Where the error is, per setting: depth vs across the view, first frame, bad frames, worst keypoints."""
     rows = []
-    for s in SETTINGS:
+    for s in SETTINGS + EXTRA_SETTINGS:
         sc = [c for c in cases if c["setting"] == s.name and "per_frame_mm" in c]
         if not sc:
             continue
@@ -267,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="smoke run: 1.5 s per motion, fewer cases")
     parser.add_argument("--motions", help="comma-separated built-in names and/or files under ../shared/data/bvh")
     parser.add_argument("--seconds", type=float, help="seconds of each motion (default 3.5, quick 1.5)")
-    parser.add_argument("--noise", help="comma-separated settings (default: clean,realistic,hard)")
+    parser.add_argument("--noise", help="comma-separated settings (default: clean,realistic,hard; also: detector)")
     parser.add_argument("--no-focal", action="store_true", help="skip the focal-length test")
     parser.add_argument(
         "--same-map", action="store_true", help="give the fit the capture's joint map (default: its own name rules)"
