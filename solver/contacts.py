@@ -31,7 +31,12 @@ from scipy.ndimage import median_filter, uniform_filter1d
 from .diagnostics import frame_runs
 
 WINDOW_S = 0.2  # seconds an ankle must stay within the radius to count as planted
-RADIUS = 0.03  # the radius, in torso lengths in the image
+# the radius, in torso lengths in the image. 0.06 rather than 0.03 (the round trip, same environment, clean /
+# realistic / hard: MPJPE 25.0 / 35.6 / 47.9 -> 24.8 / 36.5 / 47.4 mm, the fit's ankle slide where the truth's
+# stand, mean over the cases, 2.71 / 3.06 / 7.66 -> 2.83 / 2.41 / 6.95 mm a frame; with a detector's drift,
+# `--noise detector`, 89.3 -> 87.1 mm and a median slide of 6.92 -> 5.01; 0.1 lost the frontal walk01 there,
+# 216 -> 281 mm): real detectors' ankles wobble more than white noise of their measured level
+RADIUS = 0.06
 NOISE_RADIUS = 1.5  # ... and at least this many times the track's measured noise (px per axis)
 # the points held, per side: the heel and the toes where the layout has them (Halpe-26, BlazePose-33: the heel
 # rises first and the toes stay down as the foot rolls off), else the ankle (COCO-17)

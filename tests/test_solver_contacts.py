@@ -68,8 +68,8 @@ def test_contacts_scale_with_the_torso_and_the_3d_speed_gates_them() -> None:
     window = round(WINDOW_S * FPS)
     still = still_frames(ankle, np.ones(90, bool), np.full(90, RADIUS * 100.0), window)  # the torso: 100 px
     np.testing.assert_array_equal(found.held[:, 0], still[1:] & still[:-1])
-    # a torso of 6 px (radius 0.18 px): nothing is still any more (the ankle's noise is 0.3 px)
-    small, _, _ = _layout_track(ankle, torso_px=6.0)
+    # a torso of 0.18 / RADIUS px (a radius of 0.18 px): nothing is still any more (the ankle's noise is 0.3 px)
+    small, _, _ = _layout_track(ankle, torso_px=0.18 / RADIUS)
     assert not detect_contacts(small, weight, names, FPS, noise_px=0.1).held.any()
     # ... but a noisy track widens the radius to NOISE_RADIUS times its noise
     assert detect_contacts(small, weight, names, FPS, noise_px=3.0 / NOISE_RADIUS).held[:25].all()
