@@ -180,7 +180,7 @@ def run_case(
     inl = _inliers(cap)
     cam = res.camera
     reproj = synthetic.reprojection_rmse(pred / scale, cam, cap.noisy.xy, inl)
-    err = cap.noise_truth.error  # [F, K, 2] the injected Gaussian noise, px
+    err = cap.noise_truth.error  # [F, K, 2] the injected noise (Gaussian and drift), px
     sel = inl & np.isfinite(truth[..., 0])
     injected = float(np.sqrt(np.mean(np.sum(err[sel] ** 2, axis=-1)))) if sel.any() else float("nan")
     acc_fit, acc_truth = synthetic.mean_acceleration(pred), synthetic.mean_acceleration(truth)
