@@ -217,6 +217,7 @@ def run_case(
     if not camera_known:
         out["mpjpe_rigid_mm"] = synthetic.mpjpe(rigid_align(pred, truth), truth)
         out["focal_error"] = abs(out["focal_px"] / out["true_focal_px"] - 1.0)
+        out["focal_typical"] = bool(res.diagnostics.focal_typical)
     return out
 
 

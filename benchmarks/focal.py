@@ -27,7 +27,7 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import add_set_option, fit_config, fmt, rigid_align, set_config, setting, table
+from _common import add_set_option, fmt, run_case, set_config, setting, table
 
 import synthetic
 
@@ -36,28 +36,23 @@ WITHIN = 0.10
 
 
 def focal_case(name: str, fov: float, azimuth: float, seconds: float) -> dict[str, Any]:
-    """Fit one capture with no camera given; its focal figures."""
-    import solver
-
+    """Fit one capture with no camera given (`_common.run_case`); its focal figures."""
     motion = synthetic.builtin_motion(name, duration=seconds, fps=30.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
         cap = synthetic.make_capture(
             motion, azimuth_deg=azimuth, fov_deg=fov, noise=setting("realistic").noise, name=name
         )
-    res = solver.fit(cap.noisy, cap.motion.skeleton, config=fit_config())
-    pred = synthetic.keypoint_positions(res.motion, cap.joint_map)
-    truth = cap.points_world
-    d = res.diagnostics
+    r = run_case(cap, camera_known=False)
     return {
         "motion": name,
         "fov_deg": fov,
         "azimuth_deg": azimuth,
-        "true_focal_px": float(cap.camera.fx),
-        "focal_px": float(d.focal_px),
-        "error": abs(float(d.focal_px) / float(cap.camera.fx) - 1.0),
-        "typical": bool(d.focal_typical),
-        "mpjpe_rigid_mm": 1000.0 * synthetic.mpjpe(rigid_align(pred, truth), truth),
+        "true_focal_px": r["true_focal_px"],
+        "focal_px": r["focal_px"],
+        "error": r["focal_error"],
+        "typical": r["focal_typical"],
+        "mpjpe_rigid_mm": r["mpjpe_rigid_mm"],
     }
 
 
