@@ -47,6 +47,7 @@ SETTINGS: tuple[Setting, ...] = (
 EXTRA_SETTINGS: tuple[Setting, ...] = (
     Setting("detector", synthetic.NoiseConfig(pixel_sigma=2.0, dropout=0.02, drift_sigma=4.0, drift_seconds=0.5), 60.0),
 )
+ALL_SETTINGS = SETTINGS + EXTRA_SETTINGS
 REPROJ_RATIO_GOAL = 1.2
 JITTER_GOAL = 1.5
 CASE_FACTOR = 2.0
@@ -55,10 +56,10 @@ CLEAN_REPROJ_FLOOR_PX = 1.0  # no noise is injected in "clean": the RMSE goal is
 
 def setting(name: str) -> Setting:
     """The setting called ``name``."""
-    for s in SETTINGS + EXTRA_SETTINGS:
+    for s in ALL_SETTINGS:
         if s.name == name:
             return s
-    raise SystemExit(f"unknown noise setting {name!r}; valid: {', '.join(s.name for s in SETTINGS + EXTRA_SETTINGS)}")
+    raise SystemExit(f"unknown noise setting {name!r}; valid: {', '.join(s.name for s in ALL_SETTINGS)}")
 
 
 def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:

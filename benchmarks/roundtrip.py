@@ -36,9 +36,9 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
 from _common import (
+    ALL_SETTINGS,
     CASE_FACTOR,
     CLEAN_REPROJ_FLOOR_PX,
-    EXTRA_SETTINGS,
     JITTER_GOAL,
     REPROJ_RATIO_GOAL,
     SETTINGS,
@@ -90,7 +90,7 @@ def _print(title: str, text: str, markdown: bool) -> None:
 
 def _summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
-    for s in SETTINGS + EXTRA_SETTINGS:
+    for s in ALL_SETTINGS:
         sc = [c for c in cases if c["setting"] == s.name]
         if not sc:
             continue
@@ -196,7 +196,7 @@ def _report(data: dict[str, Any], md: bool) -> None:
 def _breakdown(cases: list[dict[str, Any]], md: bool) -> None:
     """Where the error is, per setting: depth vs across the view, first frame, bad frames, worst keypoints."""
     rows = []
-    for s in SETTINGS + EXTRA_SETTINGS:
+    for s in ALL_SETTINGS:
         sc = [c for c in cases if c["setting"] == s.name and "per_frame_mm" in c]
         if not sc:
             continue

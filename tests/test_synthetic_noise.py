@@ -121,7 +121,7 @@ def test_bad_noise_values():
 @pytest.mark.parametrize("fps", [30.0, 60.0])
 def test_drift_is_a_slow_error_of_the_configured_std_and_correlation_time(clean, fps: float) -> None:
     """Drift: per keypoint and axis, std ``drift_sigma`` and correlation ``exp(-lag / (drift_seconds * fps))``
-    between frames (pooled over 17 x 2 series of 300 frames; bounds of about 3 standard errors for series that
+    between frames (pooled over 17 x 2 series of 300 frames; bounds of about 3 standard errors for series so
     persistent); the scores and every other choice of the seed are those of the same config without drift."""
     from dataclasses import replace
 
