@@ -30,7 +30,7 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import SETTINGS, add_set_option, file_motion, fit_config, fmt, mm_per_unit, set_config, setting, table
+from _common import ALL_SETTINGS, add_set_option, file_motion, fit_config, fmt, mm_per_unit, set_config, setting, table
 
 import bvh
 import synthetic
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
     set_config(args.set)
     cases = args.cases.split(",") if args.cases else list(QUICK_CASES if args.quick else DEFAULT_CASES)
     seconds = 2.0 if args.quick else args.seconds
-    valid = {s.name for s in SETTINGS}
+    valid = {s.name for s in ALL_SETTINGS}
     rows = []
     for c in cases:
         name, az, st = c.rsplit(":", 2)

@@ -1,13 +1,15 @@
 """Time BVH load and dump: monocap's `bvh` against bvhio and pybvh (the `bench` extra), and a load's peak memory.
 
-Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 5] [--bvhio-frames 5000]
+Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-frames 5000]
 
-Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels) and a file generated here
-with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept as the original writes it).
-Each timing is the best of ``--repeats`` runs (wall time). bvhio reads and writes frame by frame in Python; on the
-big file it is timed on its first ``--bvhio-frames`` frames and extrapolated per frame (marked ``*``). Peak memory
-of a load is measured with tracemalloc (numpy reports its buffers to it), the file's bytes included, as a multiple
-of the size of the float64 values array.
+Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels), a file generated here
+with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept as the original writes it: plain
+decimals, which `bvh.load` parses as integers, `bvh.fixed_point`), and 01_01 with every value in scientific notation
+(which it parses as floats, as pybvh does: its worst case). Each timing is the best of ``--repeats`` runs (wall
+time), the libraries' runs interleaved. bvhio reads and writes frame by frame in Python; on the big file it is timed
+on its first ``--bvhio-frames`` frames and extrapolated per frame (marked ``*``). Peak memory of a load is measured
+with tracemalloc (numpy reports its buffers to it), the file's bytes included, as a multiple of the size of the
+float64 values array.
 """
 
 from __future__ import annotations
@@ -29,13 +31,17 @@ sys.path.insert(0, str(ROOT))
 import bvh  # noqa: E402
 
 
-def best_of(repeats: int, fn: Callable[[], object]) -> float:
-    """The shortest wall time of ``repeats`` calls, in seconds (the best run is the least disturbed one)."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
+def best_of(runs: dict[str, tuple[int, Callable[[], object]]]) -> dict[str, float]:
+    """The shortest wall time (seconds) of each of ``runs`` (name -> (repeats, fn)), the calls interleaved: round
+    k calls every fn that has runs left, so a slow spell of the shared machine hits every library alike (the best
+    run is the least disturbed one)."""
+    best = dict.fromkeys(runs, float("inf"))
+    for k in range(max(n for n, _ in runs.values())):
+        for name, (n, fn) in runs.items():
+            if k < n:
+                start = time.perf_counter()
+                fn()
+                best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -48,6 +54,20 @@ def tiled_file(source: Path, frames: int, folder: str) -> Path:
     body = [data[i % len(data)] for i in range(frames)]
     path = Path(folder) / f"tiled_{frames}.bvh"
     path.write_text(head + f"MOTION\nFrames: {frames}\n{frame_time}\n" + "\n".join(body) + "\n", encoding="utf-8")
+    return path
+
+
+def exponent_file(source: Path, folder: str) -> Path:
+    """``source`` with every value in scientific notation (``%.9e``, as some exporters write): a file the reader
+    cannot take as integers (`bvh.fixed_point`), so it parses the block as floats."""
+    text = source.read_text(encoding="utf-8")
+    head = text[: text.index("MOTION")]
+    motion = bvh.load(source)
+    rows = "".join(" ".join(f"{v:.9e}" for v in row) + "\n" for row in motion.values)
+    path = Path(folder) / "exponents.bvh"
+    path.write_text(
+        head + f"MOTION\nFrames: {motion.num_frames}\nFrame Time: {motion.frame_time!r}\n" + rows, encoding="utf-8"
+    )
     return path
 
 
@@ -83,7 +103,7 @@ def _row(label: str, cells: list[str]) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100_000, help="frames of the generated file")
-    parser.add_argument("--repeats", type=int, default=5, help="best of this many runs")
+    parser.add_argument("--repeats", type=int, default=15, help="best of this many runs, interleaved")
     parser.add_argument("--bvhio-frames", type=int, default=5000, help="frames bvhio is timed on for the big file")
     args = parser.parse_args(argv)
     if not SOURCE.exists():
@@ -92,25 +112,31 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as folder:
         big = tiled_file(SOURCE, args.frames, folder)
         small_bvhio = tiled_file(SOURCE, min(args.bvhio_frames, args.frames), folder)
-        cases = [("01_01.bvh (2752 frames)", SOURCE, SOURCE, 1.0), (f"{args.frames} frames", big, small_bvhio, None)]
+        sci = exponent_file(SOURCE, folder)
+        cases = [
+            ("01_01.bvh (2752 frames)", SOURCE, SOURCE, 1.0),
+            (f"{args.frames} frames", big, small_bvhio, None),
+            ("01_01, values as 1.2e+01", sci, sci, 1.0),
+        ]
         results: list[tuple[str, dict[str, float], dict[str, str]]] = []
         for name, path, bvhio_path, _ in cases:
             frames = bvh.load(path).num_frames
             bvhio_frames = bvh.load(bvhio_path).num_frames
             for op in ("load", "dump"):
-                times, marks = {}, {}
+                runs, scale, marks = {}, {}, {}
                 for lib, (load, dump) in libs.items():
                     p = bvhio_path if lib == "bvhio" else path
                     n = bvhio_frames if lib == "bvhio" else frames
                     repeats = 1 if (lib == "bvhio" and n > 3000) else args.repeats
                     if op == "load":
-                        t = best_of(repeats, lambda load=load, p=p: load(str(p)))
+                        runs[lib] = (repeats, lambda load=load, p=p: load(str(p)))
                     else:
                         obj = load(str(p))
                         out = os.path.join(folder, f"out_{lib.replace(' ', '_')}.bvh")
-                        t = best_of(repeats, lambda dump=dump, obj=obj, out=out: dump(obj, out))
-                    times[lib] = t * frames / n  # per-frame extrapolation where n < frames
+                        runs[lib] = (repeats, lambda dump=dump, obj=obj, out=out: dump(obj, out))
+                    scale[lib] = frames / n  # per-frame extrapolation where n < frames
                     marks[lib] = "*" if n < frames else ""
+                times = {lib: t * scale[lib] for lib, t in best_of(runs).items()}
                 results.append((f"{op} {name}", times, marks))
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
         print(
@@ -133,7 +159,7 @@ def main(argv: list[str] | None = None) -> None:
                 f"({nbytes / 2**20:.1f} MiB; the file is {size / 2**20:.1f} MiB)"
             )
         if args.bvhio_frames < args.frames:
-            print(f"* bvhio timed on the first {bvhio_frames} frames and extrapolated per frame to {args.frames}.")
+            print(f"* bvhio timed on the first {args.bvhio_frames} frames and extrapolated per frame to {args.frames}.")
 
 
 if __name__ == "__main__":

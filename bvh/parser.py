@@ -9,8 +9,10 @@ Declared frame count vs data lines: the declared count is read; extra lines give
 a `BVHError` unless ``strict=False``, which reads the complete frames that are there.
 
 Errors carry ``path:line:column`` and say what was expected. The motion block is parsed by numpy's C reader
-(``np.loadtxt``, which also checks that every line has the same number of values) straight from the file's bytes;
-only when it does not add up is it re-read line by line to find the faulty place or count the extra lines.
+(``np.loadtxt``, which also checks that every line has the same number of values) straight from the file's bytes:
+as integers where every value is a plain decimal (`bvh.fixed_point`: three times as fast, the same float64 bits),
+else as floats; only when it does not add up is it re-read line by line to find the faulty place or count the
+extra lines.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import BVHError
+from .fixed_point import fixed_point_values
 from .motion import Motion
 from .skeleton import EndSite, Skeleton, canonical_channel
 
@@ -375,7 +378,9 @@ def _parse(raw: bytes, strict: bool) -> Motion:
         values = _slow_values(raw[data_at:], data_line, channels, frames, strict) if raw[data_at:].strip() else None
         values = np.zeros((0, channels)) if values is None else values
     else:
-        values = _fast_values(raw, data_at, channels, frames)
+        values = fixed_point_values(raw, data_at, channels, frames)
+        if values is None:
+            values = _fast_values(raw, data_at, channels, frames)
         if values is None:
             values = _slow_values(raw[data_at:], data_line, channels, frames, strict)
     values.flags.writeable = False  # handed to Motion without a copy

@@ -2,8 +2,10 @@
 
 The hierarchy is written as it was read: names, offsets (shortest repr that round-trips exactly), channel lists in
 their order (``CHANNELS 0`` for a joint without channels), End Sites with their names. Frame Time is written as
-Python's shortest exact repr of the float. Channel values are written with 10 significant digits, so
-load -> dump -> load reproduces every value within 1e-6 absolute (and 1e-9 relative for values above 1000).
+Python's shortest exact repr of the float. Channel values are written with 6 decimals (``%.6f``, as Blender
+writes them; a channel constant over a block of frames without its trailing zeros), so load -> dump -> load
+reproduces every value within 5e-7 absolute (1e-6 degrees, a micrometre in metres) and the reader takes its
+integer fast path (`bvh.fixed_point`) on every file this writer makes, values beyond 9e9 aside.
 Tabs indent, LF ends lines. (End Sites of a joint follow its child joints.)
 """
 
@@ -18,7 +20,13 @@ from .errors import BVHError
 from .motion import Motion
 from .skeleton import Skeleton
 
-VALUE_FORMAT = "%.10g"
+VALUE_FORMAT = "%.6f"
+
+
+def _fixed(x: float) -> str:
+    """``x`` as `VALUE_FORMAT` writes it, without trailing zeros (``90``, ``0.5``; never ``-0``)."""
+    s = (VALUE_FORMAT % x).rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
 
 
 def _num(x: float) -> str:
@@ -76,7 +84,7 @@ def motion_text(motion: Motion) -> str:
     for start in range(0, motion.num_frames, block):
         chunk = values[start : start + block]
         const = np.all(chunk == chunk[0], axis=0)
-        fields = [(VALUE_FORMAT % chunk[0, c]) if const[c] else VALUE_FORMAT for c in range(channels)]
+        fields = [_fixed(chunk[0, c]) if const[c] else VALUE_FORMAT for c in range(channels)]
         row = " ".join(fields) + "\n"
         varying = chunk[:, ~const] if const.any() else chunk
         parts.append((row * chunk.shape[0]) % tuple(varying.ravel().tolist()) if varying.size else row * len(chunk))
