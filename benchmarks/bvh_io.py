@@ -5,11 +5,11 @@ Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-fra
 Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels), a file generated here
 with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept as the original writes it: plain
 decimals, which `bvh.load` parses as integers, `bvh.fixed_point`), and 01_01 with every value in scientific notation
-(which it parses as floats, as pybvh does: its worst case). Each timing is the best of ``--repeats`` runs (wall
-time), the libraries' runs interleaved. bvhio reads and writes frame by frame in Python; on the big file it is timed
-on its first ``--bvhio-frames`` frames and extrapolated per frame (marked ``*``). Peak memory of a load is measured
-with tracemalloc (numpy reports its buffers to it), the file's bytes included, as a multiple of the size of the
-float64 values array.
+(``%.9e``, as some exporters write: parsed as floats, as pybvh parses every file: its worst case). Each timing is
+the best of ``--repeats`` runs (wall time), the libraries' runs interleaved. bvhio reads and writes frame by frame
+in Python; on the big file it is timed on its first ``--bvhio-frames`` frames and extrapolated per frame (marked
+``*``). Peak memory of a load is measured with tracemalloc (numpy reports its buffers to it), the file's bytes
+included, as a multiple of the size of the float64 values array.
 """
 
 from __future__ import annotations
@@ -57,14 +57,14 @@ def tiled_file(source: Path, frames: int, folder: str) -> Path:
     return path
 
 
-def exponent_file(source: Path, folder: str) -> Path:
-    """``source`` with every value in scientific notation (``%.9e``, as some exporters write): a file the reader
-    cannot take as integers (`bvh.fixed_point`), so it parses the block as floats."""
+def formatted_file(source: Path, folder: str, fmt: str) -> Path:
+    """``source`` with every value printed as ``fmt`` (``%.9e``: scientific notation, which `bvh.fixed_point`
+    does not take as integers, so the block is parsed as floats, as pybvh parses every file)."""
     text = source.read_text(encoding="utf-8")
     head = text[: text.index("MOTION")]
     motion = bvh.load(source)
-    rows = "".join(" ".join(f"{v:.9e}" for v in row) + "\n" for row in motion.values)
-    path = Path(folder) / "exponents.bvh"
+    rows = "".join(" ".join(fmt % v for v in row) + "\n" for row in motion.values)
+    path = Path(folder) / f"values_{fmt[1:].replace('.', '_')}.bvh"
     path.write_text(
         head + f"MOTION\nFrames: {motion.num_frames}\nFrame Time: {motion.frame_time!r}\n" + rows, encoding="utf-8"
     )
@@ -112,11 +112,11 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as folder:
         big = tiled_file(SOURCE, args.frames, folder)
         small_bvhio = tiled_file(SOURCE, min(args.bvhio_frames, args.frames), folder)
-        sci = exponent_file(SOURCE, folder)
+        sci = formatted_file(SOURCE, folder, "%.9e")
         cases = [
             ("01_01.bvh (2752 frames)", SOURCE, SOURCE, 1.0),
             (f"{args.frames} frames", big, small_bvhio, None),
-            ("01_01, values as 1.2e+01", sci, sci, 1.0),
+            ("01_01, values as %.9e", sci, sci, 1.0),
         ]
         results: list[tuple[str, dict[str, float], dict[str, str]]] = []
         for name, path, bvhio_path, _ in cases:

@@ -8,11 +8,11 @@ name, names with ``:``, ``.`` and spaces (kept as written, inner whitespace coll
 Declared frame count vs data lines: the declared count is read; extra lines give a `BVHWarning`; missing lines are
 a `BVHError` unless ``strict=False``, which reads the complete frames that are there.
 
-Errors carry ``path:line:column`` and say what was expected. The motion block is parsed by numpy's C reader
-(``np.loadtxt``, which also checks that every line has the same number of values) straight from the file's bytes:
-as integers where every value is a plain decimal (`bvh.fixed_point`: three times as fast, the same float64 bits),
-else as floats; only when it does not add up is it re-read line by line to find the faulty place or count the
-extra lines.
+Errors carry ``path:line:column`` and say what was expected. The motion block is parsed straight from the file's
+bytes: as integers where every value is a plain decimal such as ``-17.3198`` (`bvh.fixed_point`: about three
+times as fast, the same float64 bits), else by numpy's float reader (``np.loadtxt``, which also checks that every
+line has the same number of values); only when that does not add up either is it re-read line by line to find the
+faulty place or count the extra lines.
 """
 
 from __future__ import annotations
