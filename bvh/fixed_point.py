@@ -39,7 +39,7 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
     while pos < end:
         cut = raw.find(b"\n", min(pos + PIECE_BYTES, end))
         stop = end if cut < 0 else cut + 1
-        # from the line end before: the piece starts with a space, so its first token needs no special case
+        # from the line end before: a piece that starts with a space spares `_tokens` a copy for its first token
         piece = raw[pos - 1 if pos > 0 and raw[pos - 1] in _SPACE else pos : stop]
         pos = stop
         values = _piece_values(piece, channels)
