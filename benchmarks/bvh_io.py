@@ -114,12 +114,12 @@ def main(argv: list[str] | None = None) -> None:
         small_bvhio = tiled_file(SOURCE, min(args.bvhio_frames, args.frames), folder)
         sci = formatted_file(SOURCE, folder, "%.9e")
         cases = [
-            ("01_01.bvh (2752 frames)", SOURCE, SOURCE, 1.0),
-            (f"{args.frames} frames", big, small_bvhio, None),
-            ("01_01, values as %.9e", sci, sci, 1.0),
+            ("01_01.bvh (2752 frames)", SOURCE, SOURCE),
+            (f"{args.frames} frames", big, small_bvhio),
+            ("01_01, values as %.9e", sci, sci),
         ]
         results: list[tuple[str, dict[str, float], dict[str, str]]] = []
-        for name, path, bvhio_path, _ in cases:
+        for name, path, bvhio_path in cases:
             frames = bvh.load(path).num_frames
             bvhio_frames = bvh.load(bvhio_path).num_frames
             for op in ("load", "dump"):
@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
             cells += [f"{t['pybvh'] / ours:.1f}x", f"{t['bvhio'] / ours:.1f}x{marks['bvhio']}"]
             print(_row(label, cells))
         print()
-        for name, path, _, _ in cases:
+        for name, path, _ in cases:
             peak, nbytes = peak_load_memory(path)
             size = path.stat().st_size
             print(
