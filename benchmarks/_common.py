@@ -213,6 +213,17 @@ def run_case(
     still = 1000.0 * synthetic.metrics.STILL_M_S / cap.noisy.fps
     out["slide_mm"] = synthetic.contact_slide(pred[:, feet], truth[:, feet], still)
     out["truth_slide_mm"] = synthetic.contact_slide(truth[:, feet], truth[:, feet], still)
+    # as WHAM and GVHMR report them: jitter (10 m/s^3) and foot sliding (mm per frame where the truth's feet move
+    # under 1 cm)
+    fps = cap.noisy.fps
+    out["jitter"] = synthetic.jitter(pred / 1000.0, fps)
+    out["truth_jitter"] = synthetic.jitter(truth / 1000.0, fps)
+    out["foot_sliding_mm"] = synthetic.foot_sliding(pred[:, feet], truth[:, feet])
+    # the root (mid-hip) against the truth's, as a share of the camera's distance, at the worst frame
+    hips = [cap.layout.index(k) for k in ("left_hip", "right_hip")]
+    root_p, root_t = pred[:, hips].mean(axis=1), truth[:, hips].mean(axis=1)
+    distance = np.linalg.norm(root_t - np.asarray(cap.camera.position) * scale, axis=-1)
+    out["root_error_share_max"] = float(np.nanmax(np.linalg.norm(root_p - root_t, axis=-1) / distance))
     out["per_keypoint_mm"] = {n: float(v) for n, v in zip(names, per_kp, strict=True) if np.isfinite(v)}
     out["per_frame_mm"] = [round(float(v), 1) for v in synthetic.mpjpe_per_frame(pred, truth)]
     if not camera_known:

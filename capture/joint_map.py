@@ -6,7 +6,8 @@ because `capture` imports no other package of ours.
 
 Name rules cover the default skeleton and CMU-style (``LeftArm``), Mixamo (``mixamorig:LeftArm``), Bandai Namco
 (``UpperArm_L`` under ``joint_Root``), Blender/MakeHuman (``upperarm01.L``, ``UpArm_L``), ASF (``lhumerus``) and
-optical-style (``LeftShoulder`` / ``LeftElbow``) names. Face keypoints (nose, eyes, ears), toes and heels are
+optical-style (``LeftShoulder`` / ``LeftElbow``) and Reallusion iClone / Character Creator (``CC_Base_L_Thigh``,
+``CC_Base_L_Upperarm``) names. Face keypoints (nose, eyes, ears), toes and heels are
 offsets from the head and feet, sized from the skeleton's own bone lengths and oriented by a reference pose.
 Offsets are in the skeleton's units, in the joint's local frame.
 """
@@ -155,7 +156,7 @@ def _unknown_keypoint(source: str, key: str, layout: Layout) -> None:
 def _side_and_core(name: str) -> tuple[str | None, str]:
     """Split a joint name into its side (``"left"``, ``"right"`` or None) and normalised core name."""
     n = name.split(":")[-1]
-    n = re.sub(r"^(joint_|bip\d*[ _]|def[-_]|orgs?[-_])", "", n, flags=re.IGNORECASE)
+    n = re.sub(r"^(joint_|bip\d*[ _]|def[-_]|orgs?[-_]|cc_base_)", "", n, flags=re.IGNORECASE)
     low = n.lower()
     side = None
     m = re.match(r"^(left|right)(.*)$", low)

@@ -39,6 +39,7 @@ HOST_SIDE = (
     "contact_speed",
     "contact_robust",
     "spike_repair",
+    "learned_prior_weight",
 )
 
 
@@ -120,6 +121,10 @@ class FitConfig:
         init_steps: steps for each start of the multi-start initialisation.
         height: target stature in metres (scales the skeleton's bone lengths); None keeps the skeleton's own.
         fix_swaps: detect and undo left/right swaps of the detector before fitting.
+        learned_prior_weight: pull of the fitted keypoints' directions (limb bones, pelvis, shoulders, torso, head:
+            `solver.prior.bones`) toward the learned prior's (`solver.prior`), per squared unit-vector difference
+            (about radians squared) at the prior's own predicted uncertainty of one radian: each direction weighs
+            this over its predicted angular variance, so confident predictions pull harder; 0 turns the prior off.
         prefilter_hz: cutoff of a zero-phase Butterworth low-pass applied to the 2D keypoints before the fit
             (detector noise is white; human motion is mostly below 6 Hz); 0 disables it.
         start_damping: Levenberg-Marquardt's damping at the first step of the solves that start from a hypothesis
@@ -159,6 +164,7 @@ class FitConfig:
     init_steps: int = 40
     height: float | None = None
     fix_swaps: bool = True
+    learned_prior_weight: float = 0.0
     prefilter_hz: float = 8.0
     start_damping: float = 1e4
     chunk: int = 16

@@ -37,7 +37,7 @@ from .diagnostics import FitDiagnostics
 from .errors import SolverError
 from .model import BodyModel, build_model, world_pose
 from .preprocess import clean_for_fit
-from .smoothing import butter, interpolate_rotations, smooth_rotations
+from .smoothing import interpolate_rotations, smooth_rotations
 from .world import level_and_floor
 
 Progress = Callable[[int], None]
@@ -157,7 +157,7 @@ def _keyframes(usable: np.ndarray) -> np.ndarray:
 
 
 def best_of_starts(
-    solves: Any, model: BodyModel, camera: Camera, xy: np.ndarray, w: np.ndarray, torso_xy: np.ndarray, dim: int
+    solves: Any, model: BodyModel, camera: Camera, obs: Any, torso_xy: np.ndarray, dim: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Each frame solved from the eight facings of `_starts` (`Solves.independent` with the damped start of
     `FitConfig.start_damping`, `KEY_BATCH` frames of eight starts per batch), the lowest-cost solution kept:
@@ -180,8 +180,7 @@ def best_of_starts(
         xs, costs = solves.independent(
             jnp.asarray(np.concatenate([starts[i][0] for i in sel]), jnp.float32),
             jnp.asarray(np.concatenate([starts[i][1] for i in sel]), jnp.float32),
-            jnp.asarray(np.repeat(xy[sel], STARTS, axis=0), jnp.float32),
-            jnp.asarray(np.repeat(w[sel], STARTS, axis=0), jnp.float32),
+            _f32(obs[np.repeat(sel, STARTS)]),
             pull,
             cams,
             damping,
@@ -196,9 +195,7 @@ def best_of_starts(
     return x_best, r_best
 
 
-def _resolve_facings(
-    solves: Any, focal: Any, camera: Camera, xy: np.ndarray, w: np.ndarray, dim: int
-) -> tuple[np.ndarray, np.ndarray]:
+def _resolve_facings(solves: Any, focal: Any, camera: Camera, obs: Any, dim: int) -> tuple[np.ndarray, np.ndarray]:
     """The focal search's sample frames solved again at the estimated focal length, each from its best facing at
     the middle field of view moved along its viewing ray to keep its image size (`solver.focal`; the camera at the
     origin): one damped solve per frame (`FitConfig.start_damping`, a hypothesis to keep) instead of eight.
@@ -214,12 +211,7 @@ def _resolve_facings(
     pull = jnp.zeros(dim, jnp.float32)
     cams = tile_camera(camera_arrays(camera), frames.size)
     x, r, _ = _solve_frames(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams, damping),
-        x0,
-        focal.r,
-        xy[frames],
-        w[frames],
-        frames.size,
+        lambda a, b, c: solves.independent(a, b, c, pull, cams, damping), x0, focal.r, obs[frames], frames.size
     )
     return x, r
 
@@ -240,11 +232,10 @@ def _flip_keyframes(
     cam: Any,
     x: np.ndarray,
     r: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The keyframes' limb bones mirrored in depth: for each keyframe (``x [keys, dim]``, ``r [keys, 3, 3]``,
-    ``xy``/``w [keys, keypoints(, 2)]``), each limb bone of `solver.flips.LIMBS` turned onto its mirror
+    ``obs`` theirs), each limb bone of `solver.flips.LIMBS` turned onto its mirror
     (`solver.flips.limb_flip_starts`), solved, and the lowest-cost solution taken where it costs less than
     `KEY_FLIP_GAIN` of the current one. A second round starts from the keyframes that changed (two bones on the
     wrong side take two rounds). The multi-start's facings get the root's yaw right but leave some limbs on the
@@ -254,7 +245,7 @@ def _flip_keyframes(
     from .flips import limb_flip_starts
 
     x, r = x.copy(), r.copy()
-    cost = _frame_costs(solves, x, r, xy, w, cam)
+    cost = _frame_costs(solves, x, r, obs, cam)
     todo = np.arange(x.shape[0])
     for _ in range(KEY_FLIP_ROUNDS):
         starts = limb_flip_starts(model, x[todo], r[todo], camera.position)
@@ -262,7 +253,7 @@ def _flip_keyframes(
             break
         at = np.tile(todo, len(starts))
         x0 = np.concatenate([st.x for st in starts])
-        xs, rs, cs = _independent_frames(solves, x0, r[at], xy[at], w[at], cam)
+        xs, rs, cs = _independent_frames(solves, x0, r[at], obs[at], cam)
         cs = np.where(np.isfinite(cs), cs, np.inf).reshape(len(starts), todo.size)
         best = np.argmin(cs, axis=0)
         better = cs[best, np.arange(todo.size)] < KEY_FLIP_GAIN * cost[todo]
@@ -274,25 +265,32 @@ def _flip_keyframes(
     return x, r
 
 
-def _frame_costs(solves: Any, x: np.ndarray, r: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any) -> np.ndarray:
-    """Each frame's data cost (`Objective.data_cost`) of ``x [frames, dim]`` on anchors ``r [frames, 3, 3]``, in
-    batches of `solver.solve.REFINE_BATCH` (one compiled program): ``[frames]``."""
+def _frame_costs(solves: Any, x: np.ndarray, r: np.ndarray, obs: Any, cam: Any) -> np.ndarray:
+    """Each frame's data cost (`Objective.data_cost`) of ``x [frames, dim]`` on anchors ``r [frames, 3, 3]`` with
+    observations ``obs``, in batches of `solver.solve.REFINE_BATCH` (one compiled program): ``[frames]``."""
     from .solve import REFINE_BATCH
 
-    return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, r, xy, w], REFINE_BATCH)[0]
+    return _in_batches(lambda a, b, c: solves.costs(a, b, c, cam), [x, r, obs], REFINE_BATCH)[0]
+
+
+def _f32(tree: Any) -> Any:
+    """Every array of ``tree`` (an array or a pytree of arrays) as a float32 JAX array."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), tree)
 
 
 def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.ndarray]:
     """Call a vmapped ``fn(*arrays)`` over fixed-size batches of frames (the last padded, so one compilation);
-    returns its outputs for every frame, as float64 numpy arrays."""
-    import jax.numpy as jnp
-
-    n = per_frame[0].shape[0]
+    ``per_frame``: arrays or pytrees indexable by frames (`solver.objective.Observed`). Returns its outputs for every
+    frame, as float64 numpy arrays."""
+    n = per_frame[0].shape[0] if hasattr(per_frame[0], "shape") else per_frame[0].xy.shape[0]
     outs: list[np.ndarray] = []
     for s in range(0, n, batch):
         idx = np.arange(s, min(s + batch, n))
         sel = np.concatenate([idx, np.full(batch - idx.size, idx[-1])])
-        res = fn(*[jnp.asarray(a[sel], jnp.float32) for a in per_frame])
+        res = fn(*[_f32(a[sel]) for a in per_frame])
         res = res if isinstance(res, tuple) else (res,)
         if not outs:
             outs = [np.zeros((n, *np.shape(r)[1:])) for r in res]
@@ -302,12 +300,12 @@ def _in_batches(fn: Any, per_frame: list[np.ndarray], batch: int) -> list[np.nda
 
 
 def _solve_frames(
-    fn: Any, x0: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, batch: int
+    fn: Any, x0: np.ndarray, anchors: np.ndarray, obs: Any, batch: int
 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Per-frame solves ``fn(x0, anchors, xy, w) -> (x, ...)`` (vmapped, batches of ``batch`` frames) from ``x0``
+    """Per-frame solves ``fn(x0, anchors, obs) -> (x, ...)`` (vmapped, batches of ``batch`` frames) from ``x0``
     with root increments on ``anchors``; returns ``(x, R_world_root, [fn's other outputs])`` with the increment
     folded into the rotation."""
-    x, *rest = _in_batches(fn, [x0, anchors, xy, w], batch)
+    x, *rest = _in_batches(fn, [x0, anchors, obs], batch)
     r = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x[:, 3:6]), anchors)
     x[:, 3:6] = 0.0
     return x, r, rest
@@ -317,8 +315,7 @@ def _independent_frames(
     solves: Any,
     x0: np.ndarray,
     anchors: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
     cam: Any,
     pull: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -333,7 +330,7 @@ def _independent_frames(
     cams = tile_camera(cam, REFINE_BATCH)
     free = jnp.asarray(1.0, jnp.float32)  # undamped first step
     x, r, (cost,) = _solve_frames(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, cams, free), x0, anchors, xy, w, REFINE_BATCH
+        lambda a, b, c: solves.independent(a, b, c, pull, cams, free), x0, anchors, obs, REFINE_BATCH
     )
     return x, r, cost
 
@@ -357,8 +354,7 @@ def _sequence_solve(
     config: FitConfig,
     x_all: np.ndarray,
     r_all: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
     cam: Any,
     fps: float,
     accel_gain: float,
@@ -383,9 +379,11 @@ def _sequence_solve(
     x0 = x_all.copy()
     x0[:, 3:6] = matrix_to_axis_angle(np.einsum("fij,fkj->fik", r_all, anchors))  # r_all = Exp(omega) @ anchor
 
+    xy, w = obs.xy, obs.w
+
     def linearize(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        per_frame = [x, anchors[frames], xy[frames], w[frames]]
-        data, h, g = _in_batches(lambda a, b, c, d: solves.linearize(a, b, c, d, cam), per_frame, REFINE_BATCH)
+        per_frame = [x, anchors[frames], obs[frames]]
+        data, h, g = _in_batches(lambda a, b, c: solves.linearize(a, b, c, cam), per_frame, REFINE_BATCH)
         return data, h, g
 
     weights = np.full(x0.shape[1], fps**2 * np.sqrt(accel_gain * config.smoothing) / config.accel_scale)
@@ -439,7 +437,7 @@ def _sequence_solve(
     # 1.53 / 1.41 / 1.98 with one pass, 26.2 / 38.5 / 50.5 and 1.50 / 1.33 / 1.96 with two)
     for _ in range(REPAIR_PASSES if config.spike_repair else 0):
         x, runs = _repair_spikes(
-            solves, model, x, anchors, xy, w, cam, fps, weights, config.accel_robust, offset, contact
+            solves, model, x, anchors, obs, cam, fps, weights, config.accel_robust, offset, contact
         )
         for run in runs:
             repaired[run.start : run.stop] = True
@@ -461,8 +459,7 @@ def _repair_spikes(
     model: BodyModel,
     x: np.ndarray,
     anchors: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
     cam: Any,
     fps: float,
     weights: np.ndarray,
@@ -492,12 +489,12 @@ def _repair_spikes(
     pull = np.sqrt(6.0) * per_unknown * np.r_[np.full(3, model.bone_scale), np.ones(per_unknown.size - 3)]
 
     def solve(x0: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xs, r, cost = _independent_frames(solves, x0, anchors[frames], xy[frames], w[frames], cam, pull)
+        xs, r, cost = _independent_frames(solves, x0, anchors[frames], obs[frames], cam, pull)
         xs[:, 3:6] = matrix_to_axis_angle(np.einsum("fij,fkj->fik", r, anchors[frames]))  # back onto the anchors
         return xs, cost
 
     def data_cost(xs: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        return _frame_costs(solves, xs, anchors[frames], xy[frames], w[frames], cam)
+        return _frame_costs(solves, xs, anchors[frames], obs[frames], cam)
 
     def temporal_cost(xs: np.ndarray, start: int, stop: int) -> float:
         cost = local_acceleration_cost(xs, start, stop, weights, robust, offset)
@@ -545,46 +542,50 @@ def _reach_starts(
     return reach_starts(model, x, r_root, targets, wanted)
 
 
-def _refine_to_lowpass(
-    solves: Any,
-    config: FitConfig,
-    x_all: np.ndarray,
-    r_all: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
-    cam: Any,
-    fps: float,
-    progress: Progress | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-frame solves pulled toward a zero-phase low-pass of the tracked trajectory (then low-passed once more);
-    returns ``(trans, delta, R_world_root)``."""
-    import jax.numpy as jnp
+def _observed(
+    obj: Any, xy: np.ndarray, w: np.ndarray, dirs: np.ndarray | None = None, dir_w: np.ndarray | None = None
+) -> Any:
+    """`solver.objective.Observed` of every frame: keypoints ``xy [frames, n, 2]``, weights ``w [frames, n]`` and
+    the prior's directions ``dirs [frames, bones, 3]`` with weights ``dir_w [frames, bones]`` (none: no pull)."""
+    from .objective import Observed
 
-    from .solve import REFINE_BATCH
+    n, b = xy.shape[0], obj.num_bones
+    if dirs is None or dir_w is None:
+        dirs, dir_w = np.zeros((n, b, 3)), np.zeros((n, b))
+    return Observed(xy, w, dirs, dir_w)
 
-    n_frames, dim = x_all.shape
-    trans, delta = x_all[:, :3], x_all[:, 6:]
-    if config.smooth_cutoff_hz <= 0 or n_frames < 10:
-        if progress:
-            progress(n_frames)
-        return trans, delta, r_all
-    trans_s = butter(trans, fps, config.smooth_cutoff_hz)
-    delta_s = butter(delta, fps, config.smooth_cutoff_hz)
-    r_s = smooth_rotations(r_all, fps, config.smooth_cutoff_hz)
-    target = np.concatenate([trans_s, np.zeros((n_frames, 3)), delta_s], axis=1)
-    pull = np.full(dim, np.sqrt(config.smooth_weight), dtype=np.float32)
-    pull_j = jnp.asarray(pull)
-    x_ref, r_root, _ = _solve_frames(
-        lambda a, b, c, d: solves.refine(a, b, c, d, pull_j, cam), target, r_s, xy, w, REFINE_BATCH
-    )
-    if progress:
-        progress(n_frames)
-    trans, delta = x_ref[:, :3], x_ref[:, 6:]
-    if config.final_smoothing:  # what the refinement let through of the noise, removed without lag
-        trans = butter(trans, fps, config.smooth_cutoff_hz)
-        delta = butter(delta, fps, config.smooth_cutoff_hz)
-        r_root = smooth_rotations(r_root, fps, config.smooth_cutoff_hz)
-    return trans, delta, r_root
+
+def _prior_directions(
+    obj: Any, track: Track2D, xy: np.ndarray, weight: np.ndarray, camera: Camera, config: FitConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The learned prior's direction of each of ``obj``'s prior bones in every frame, in the world frame ``[frames,
+    bones, 3]``, and its weight ``[frames, bones]``: `FitConfig.learned_prior_weight` over the squared angular
+    standard deviation the prior predicts for it (radians, at least `MIN_PRIOR_SIGMA_RAD`). ``xy [frames,
+    keypoints, 2]`` and ``weight [frames, keypoints]`` are the cleaned track's (all its layout's keypoints); all
+    weights are 0 without the prior (`FitConfig.learned_prior_weight` 0, or a layout without COCO-17's limbs)."""
+    from .prior.bones import bone_matrices
+    from .prior.features import coco17_from
+
+    n, b = xy.shape[0], obj.num_bones
+    zeros = (np.zeros((n, b, 3)), np.zeros((n, b)))
+    coco = coco17_from(track.layout)
+    if config.learned_prior_weight <= 0 or b == 0 or np.any(coco[5:] < 0):
+        return zeros
+    from .prior import lift
+
+    seen = (coco >= 0)[None, :] & (weight[:, np.maximum(coco, 0)] > 0) & np.isfinite(xy[:, np.maximum(coco, 0), 0])
+    lifted = lift(np.nan_to_num(xy[:, np.maximum(coco, 0)]), seen, camera.fx, camera.fy, camera.cx, camera.cy)
+    _, rows, _ = bone_matrices(list(obj.model.joint_map.as_dict()))
+    d_cam = np.einsum("bk,fkc->fbc", rows, lifted.points)
+    length = np.linalg.norm(d_cam, axis=-1)
+    sigma = np.sqrt(np.einsum("bk,fk->fb", rows**2, lifted.sigma**2)) / np.maximum(length, 1e-6)
+    d_world = d_cam @ np.asarray(camera.R_cam_world)  # R^T d for each direction (rows)
+    unit = d_world / np.maximum(length, 1e-9)[..., None]
+    w = config.learned_prior_weight / np.maximum(sigma, MIN_PRIOR_SIGMA_RAD) ** 2
+    return unit, np.where(length > 1e-6, w, 0.0)
+
+
+MIN_PRIOR_SIGMA_RAD = 0.03
 
 
 def fit(
@@ -694,10 +695,18 @@ def _fit(
         t1 = time.perf_counter()
         from .focal import estimate_focal
 
-        focal = estimate_focal(solves, model, camera, xy, w_fit, cleaned.xy[:, torso], keys, dim)
+        focal = estimate_focal(solves, model, camera, _observed(obj, xy, w_fit), cleaned.xy[:, torso], keys, dim)
         camera, focal_estimated, focal_typical = focal.camera, not focal.typical, focal.typical
         timings["focal"] = time.perf_counter() - t1
     cam = camera_arrays(camera)
+
+    # --- the learned prior: every frame's 3D from its window of keypoints, as directions to pull toward ------------
+    t1 = time.perf_counter()
+    w_track = np.where(usable[:, None], w_fit, 0.0)
+    dirs, dir_w = _prior_directions(obj, track, fit_xy, cleaned.weight, camera, config)
+    obs_fit = _observed(obj, xy, w_fit, dirs, dir_w)
+    obs = _observed(obj, xy, w_track, dirs, np.where(usable[:, None], dir_w, 0.0))
+    timings["prior"] = time.perf_counter() - t1
 
     # --- keyframes: about every KEY_STEP-th usable frame solved from eight facings; the best start of each -----
     # (the focal search's samples, which are keyframes, from their best facing there: one solve each at the estimate)
@@ -706,15 +715,13 @@ def _fit(
     todo = np.ones(keys.size, dtype=bool)
     if focal is not None:
         at = np.searchsorted(keys, focal.frames)
-        x_keys[at], r_keys[at] = _resolve_facings(solves, focal, camera, xy, w_fit, dim)
+        x_keys[at], r_keys[at] = _resolve_facings(solves, focal, camera, obs_fit, dim)
         todo[at] = False
     if np.any(todo):
         rest = keys[todo]
-        x_keys[todo], r_keys[todo] = best_of_starts(
-            solves, model, camera, xy[rest], w_fit[rest], fit_xy[rest][:, torso], dim
-        )
+        x_keys[todo], r_keys[todo] = best_of_starts(solves, model, camera, obs_fit[rest], fit_xy[rest][:, torso], dim)
     if config.keyframe_flips:
-        x_keys, r_keys = _flip_keyframes(solves, model, camera, cam, x_keys, r_keys, xy[keys], w_fit[keys])
+        x_keys, r_keys = _flip_keyframes(solves, model, camera, cam, x_keys, r_keys, obs_fit[keys])
     timings["init"] = time.perf_counter() - t1
 
     # --- independent per-frame solves from the interpolated keyframe root and the neutral pose --------------
@@ -725,8 +732,7 @@ def _fit(
     x_init = np.zeros((n_frames, dim))
     x_init[:, :3] = t_interp
     x_init[:, 6:] = model.prior_mean.reshape(-1)
-    w_track = np.where(usable[:, None], w_fit, 0.0)
-    x_ind, r_ind, cost_ind = _independent_frames(solves, x_init, r_interp, xy, w_track, cam)
+    x_ind, r_ind, cost_ind = _independent_frames(solves, x_init, r_interp, obs, cam)
     timings["independent"] = time.perf_counter() - t1
 
     # --- tracking from the first keyframe (forward, then back to frame 0) and from the last one (backward, then on
@@ -752,8 +758,7 @@ def _fit(
                     sel[p], active[p, : idx.size] = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])]), True
             carry, (xc, rc, _, _) = solves.track(
                 carry,
-                jnp.asarray(xy[sel], jnp.float32),
-                jnp.asarray(w_track[sel], jnp.float32),
+                _f32(obs[sel]),
                 jnp.asarray(active),
                 cam,
                 jnp.asarray(vel),
@@ -769,7 +774,7 @@ def _fit(
                 progress(int(due))
 
     def cost(x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return _frame_costs(solves, x, r, xy, w_track, cam)
+        return _frame_costs(solves, x, r, obs, cam)
 
     x_all, r_all = x_ind.copy(), r_ind.copy()
     best = cost_ind
@@ -803,10 +808,10 @@ def _fit(
         from .solve import REFINE_BATCH
 
         def solve_from(x0: np.ndarray, anchors: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, ...]:
-            return _independent_frames(solves, x0, anchors, xy[frames], w_track[frames], cam)
+            return _independent_frames(solves, x0, anchors, obs[frames], cam)
 
         def reach(x: np.ndarray, r: np.ndarray) -> list[Any]:
-            return _reach_starts(model, x, r, xy, w_track, track.fps, noise_px)
+            return _reach_starts(model, x, r, xy, obs.w, track.fps, noise_px)
 
         x_all, r_all, flipped = apply_flips(
             model,
@@ -829,14 +834,16 @@ def _fit(
         trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
         if progress:
             progress(n_frames)
-    elif config.accel_scale > 0 and n_frames >= 3:
+    elif n_frames >= 3:
         trans, delta, r_root, planted, held_share, repaired_share = _sequence_solve(
-            solves, model, config, x_all, r_all, xy, w_track, cam, fps, accel_gain, noise_px
+            solves, model, config, x_all, r_all, obs, cam, fps, accel_gain, noise_px
         )
         if progress:
             progress(n_frames)
     else:
-        trans, delta, r_root = _refine_to_lowpass(solves, config, x_all, r_all, xy, w_track, cam, fps, progress)
+        trans, delta, r_root = x_all[:, :3].copy(), x_all[:, 6:].copy(), r_all.copy()
+        if progress:
+            progress(n_frames)
     timings["refine"] = time.perf_counter() - t1
 
     # --- reprojection diagnostics in the solve frame -------------------------------------------------------------

@@ -80,11 +80,11 @@ def _grid_costs(
     focals: np.ndarray,
     x: np.ndarray,
     r: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
 ) -> np.ndarray:
-    """Every sample frame solved at every candidate focal length (one batched solve): the summed cost over the
-    sample frames per candidate ``[CANDIDATES]``."""
+    """Every sample frame (observations ``obs``) solved at every candidate focal length (one batched solve): the
+    summed cost over the sample frames per candidate ``[CANDIDATES]``."""
+    import jax
     import jax.numpy as jnp
 
     from .objective import camera_arrays, tile_camera
@@ -95,11 +95,11 @@ def _grid_costs(
     n = focals.size * SAMPLES
     per_lane = np.repeat(focals, SAMPLES).astype(np.float32)  # [n]: the candidate of each (candidate, frame) pair
     cams = replace(tile_camera(camera_arrays(camera), n), f=jnp.asarray(np.stack([per_lane, per_lane], axis=1)))
+    lanes = np.tile(np.arange(SAMPLES), focals.size)
     _, costs = solves.independent(
         jnp.asarray(x0.reshape(n, -1), jnp.float32),
         jnp.asarray(np.tile(r, (focals.size, 1, 1)), jnp.float32),
-        jnp.asarray(np.tile(xy, (focals.size, 1, 1)), jnp.float32),
-        jnp.asarray(np.tile(w, (focals.size, 1)), jnp.float32),
+        jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), obs[lanes]),
         jnp.zeros(x.shape[1], jnp.float32),
         cams,
         jnp.asarray(1.0, jnp.float32),
@@ -111,32 +111,31 @@ def estimate_focal(
     solves: Any,
     model: Any,
     camera: Camera,
-    xy: np.ndarray,
-    w: np.ndarray,
+    obs: Any,
     torso_xy: np.ndarray,
     candidates: np.ndarray,
     dim: int,
 ) -> FocalEstimate:
     """The camera with its focal length (fx = fy) estimated (principal point at the image centre).
 
-    Args: ``xy [frames, n, 2]`` and ``w [frames, n]`` the mapped keypoints; ``torso_xy [frames, 4, 2]`` the
+    Args: ``obs`` the observations of every frame (`solver.objective.Observed`); ``torso_xy [frames, 4, 2]`` the
     shoulders and hips; ``candidates``: the frames to sample from (indices, sorted; the fit passes its keyframes, so
     that the samples are keyframes). The camera must sit at the world origin (the fit's provisional extrinsics).
     """
     frames = candidates[np.linspace(0, candidates.size - 1, min(SAMPLES, candidates.size)).round().astype(int)]
     frames = np.concatenate([frames, np.full(SAMPLES - frames.size, frames[-1])])  # short tracks: the last repeated
-    sample_xy, sample_w = xy[frames], w[frames]
+    sample = obs[frames]
     long_side = max(camera.width, camera.height)
     middle = replace(camera, fx=float(_focal_for_fov(long_side, MIDDLE_FOV_DEG)))
     middle = replace(middle, fy=middle.fx)
     from .fit import best_of_starts
 
-    x, r = best_of_starts(solves, model, middle, sample_xy, sample_w, torso_xy[frames], dim)
+    x, r = best_of_starts(solves, model, middle, sample, torso_xy[frames], dim)
 
     log_range = np.log(FOV_RANGE_DEG)
     grid = np.linspace(log_range[0], log_range[1], CANDIDATES)  # log field of view across the long side
     focals = _focal_for_fov(long_side, np.exp(grid))
-    costs = _grid_costs(solves, middle, focals, x, r, sample_xy, sample_w)
+    costs = _grid_costs(solves, middle, focals, x, r, sample)
     k = int(np.argmin(costs))
     typical = k in (0, CANDIDATES - 1)
     if typical:

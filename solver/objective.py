@@ -36,26 +36,57 @@ from capture.camera import project_points
 
 from .config import FitConfig
 from .model import REACH_BACK_DEG, BodyModel
+from .prior.bones import bone_matrices
 
 
 @dataclass(frozen=True)
-class FrameData:
-    """Observations of one frame (a pytree of arrays; batch with a leading axis).
+class Observed:
+    """What a frame's solve fits (a pytree of arrays; batch with leading axes; index it like an array to pick
+    frames).
 
     Attributes:
-        xy: observed keypoints ``[n, 2]`` px (0 where missing); w: weights ``[n]`` (0 = ignore).
-        anchor: ``R_world_root`` the root increment is applied to ``[3, 3]``.
-        target: the vector the pull term pulls toward ``[dim]``; pull: its weight per unknown ``[dim]``.
+        xy: observed keypoints ``[n, 2]`` px (0 where missing); w: their weights ``[n]`` (0 = ignore).
+        dirs: the learned prior's unit direction of each of the model's prior bones, world frame ``[bones, 3]``
+            (`Objective.bones`); dir_w: their weights ``[bones]`` (0 = no pull).
     """
 
     xy: Any
     w: Any
+    dirs: Any
+    dir_w: Any
+
+    def __getitem__(self, index: Any) -> Observed:
+        return Observed(self.xy[index], self.w[index], self.dirs[index], self.dir_w[index])
+
+
+jax.tree_util.register_dataclass(Observed, data_fields=["xy", "w", "dirs", "dir_w"], meta_fields=[])
+
+
+@dataclass(frozen=True)
+class FrameData:
+    """One frame's solve inputs (a pytree of arrays; batch with a leading axis).
+
+    Attributes:
+        obs: the observations (`Observed`).
+        anchor: ``R_world_root`` the root increment is applied to ``[3, 3]``.
+        target: the vector the pull term pulls toward ``[dim]``; pull: its weight per unknown ``[dim]``.
+    """
+
+    obs: Observed
     anchor: Any
     target: Any
     pull: Any
 
+    @property
+    def xy(self) -> Any:
+        return self.obs.xy
 
-jax.tree_util.register_dataclass(FrameData, data_fields=["xy", "w", "anchor", "target", "pull"], meta_fields=[])
+    @property
+    def w(self) -> Any:
+        return self.obs.w
+
+
+jax.tree_util.register_dataclass(FrameData, data_fields=["obs", "anchor", "target", "pull"], meta_fields=[])
 
 
 @dataclass(frozen=True)
@@ -158,8 +189,14 @@ class Objective:
             np.stack([under(int(j)) for j in model.reach_parent]).reshape(-1, len(movers)), dtype
         )
         n_kp = len(model.kp_joint)
+        # the learned prior's directions (`solver.prior.bones`): combinations of the mapped keypoints
+        bones, _, self.bone_names = bone_matrices(list(model.joint_map.as_dict()))
+        self.bones = jnp.asarray(bones, dtype)
+        self.num_bones = bones.shape[0]
         # rows of `residuals` that may depend on several unknowns; the rest (prior, pull) depend on one each
-        self.dense_rows = 3 * n_kp + 3 * hinge_free.size + 2 * self.limit_free.size + model.reach_kp.shape[0]
+        self.dense_rows = (
+            3 * n_kp + 3 * hinge_free.size + 2 * self.limit_free.size + model.reach_kp.shape[0] + 3 * self.num_bones
+        )
         # the Jacobian's rows that do not depend on x: hinges, the limits' (where active) and the prior
         dim = self.dim
         hinge = np.zeros((3 * hinge_free.size, dim))
@@ -222,6 +259,12 @@ class Objective:
         each shoulder turns it (`BodyModel.reach_forward` in that joint's frame)."""
         m = self.model
         return jax.vmap(self._arm)(kp_world[m.reach_kp[:, 0]], kp_world[m.reach_kp[:, 1]], forward)
+
+    def _directions(self, kp_world: Any) -> tuple[Any, Any]:
+        """The prior bones' unit directions ``[bones, 3]`` and lengths ``[bones]`` at keypoints ``[n, 3]``."""
+        d = self.bones @ kp_world
+        length = jnp.sqrt(jnp.sum(d * d, axis=-1) + 1e-12)
+        return d / length[:, None], length
 
     def _arm(self, shoulder: Any, elbow: Any, forward: Any) -> Any:
         """One arm's range residual: the upper arm ``elbow - shoulder`` against the world ``forward`` ``[3]``."""
@@ -330,6 +373,9 @@ class Objective:
             parts += [lim * jax.nn.relu(self.limit_lo - angle), lim * jax.nn.relu(angle - self.limit_hi)]
         if self.model.reach_kp.shape[0]:
             parts.append(np.sqrt(cfg.limit_weight) * reach)
+        if self.num_bones:
+            u, _ = self._directions(kp_world)
+            parts.append((jnp.sqrt(data.obs.dir_w)[:, None] * (u - data.obs.dirs)).reshape(-1))
         # from here on every row depends on one unknown (`dense_rows`, solver.descent)
         parts.append(self.prior * (delta - self.prior_mean))
         diff = x - data.target
@@ -391,6 +437,13 @@ class Objective:
             a0, a1, af = jax.vmap(jax.jacfwd(self._arm, argnums=(0, 1, 2)))(kp[i0], kp[i1], forward)
             reach = jnp.sum(a0[:, :, None] * j_kp[i0] + a1[:, :, None] * j_kp[i1] + af[:, :, None] * j_fwd, axis=1)
             rows.append(np.sqrt(cfg.limit_weight) * reach)
+        if self.num_bones:
+            u, length = self._directions(kp)
+            j_d = jnp.einsum("bk,kid->bid", self.bones, j_kp)  # [bones, 3, dim]
+            eye = jnp.eye(3, dtype=kp.dtype)
+            proj = (eye - u[:, :, None] * u[:, None, :]) / length[:, None, None]  # d(unit)/d(vector)
+            j_u = _mul(proj, j_d) * jnp.sqrt(data.obs.dir_w)[:, None, None]
+            rows.append(j_u.reshape(-1, dim))
         rows += [self._prior_rows, jnp.diag(data.pull * self._pull_scale)]
         return jnp.concatenate(rows)
 

@@ -34,11 +34,10 @@ import optimistix as optx
 from .cache import StoredFunction
 from .contacts import contact_points
 from .descent import LevenbergMarquardt, structured_normal
-from .objective import CameraArrays, FrameData, Objective
+from .objective import CameraArrays, FrameData, Objective, Observed
 
 REFINE_BATCH = 128
 STARTS = 8
-DAMPING = 1.0  # share of the previous frame's velocity kept in the tracking prediction
 
 
 def _solve(
@@ -99,14 +98,17 @@ class Solves:
             return StoredFunction(jax.jit(fn), f"{key}:{name}", split)
 
         frames, whole = True, False  # arguments split over the devices (`solver.devices`) or given whole to each
-        per_frame = (frames, frames, frames, frames, whole)
-        self.track = stored("track", partial(self._track_passes, steps=cfg.tracking_steps), (*per_frame, whole))
-        self.refine = stored("refine", partial(self._refine, steps=cfg.refine_steps), (*per_frame, whole))
-        self.independent = stored(
-            "independent", partial(self._independent, steps=cfg.init_steps // 2), per_frame + (frames, whole)
+        per_frame = (frames, frames, frames, whole)  # (x, anchor, observed, camera)
+        self.track = stored(
+            "track", partial(self._track_passes, steps=cfg.tracking_steps), (frames, frames, frames, whole, whole)
         )
-        self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, 0, None)), per_frame)
-        self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, 0, None)), per_frame)
+        self.independent = stored(
+            "independent",
+            partial(self._independent, steps=cfg.init_steps // 2),
+            (frames, frames, frames, whole, frames, whole),
+        )
+        self.costs = stored("costs", jax.vmap(self._cost, in_axes=(0, 0, 0, None)), per_frame)
+        self.linearize = stored("linearize", jax.vmap(self._linearize, in_axes=(0, 0, 0, None)), per_frame)
         names = list(obj.model.joint_map.as_dict())
         self.contact_keypoints = np.asarray(contact_points(names), dtype=int)
         self.contact_points = stored("contact_points", jax.vmap(self._contact_points), (frames, frames))
@@ -116,12 +118,12 @@ class Solves:
         early once ``cancel`` (a `threading.Event`) is set."""
         return sum(f.prepare(cancel) for f in vars(self).values() if isinstance(f, StoredFunction))
 
-    def _linearize(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any, Any]:
+    def _linearize(self, x: Any, anchor: Any, obs: Observed, cam: CameraArrays) -> tuple[Any, Any, Any]:
         """A frame's linearisation without the pull block, as normal-equation pieces (`solver.sequence`): the summed
         squared residuals ``[]``, ``J^T J [dim, dim]`` (`descent.structured_normal`) and ``J^T r [dim]``
         (`Objective.jacobian`). Formed here rather than in numpy: a tenth of the data to move, and XLA's batched
         product."""
-        args = (FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
+        args = (FrameData(obs, anchor, x, jnp.zeros_like(x)), cam)
         dim, dense = self.obj.dim, self.obj.dense_rows
         r, jac = self.obj.residuals(x, args)[:-dim], self.obj.jacobian(x, args)[:-dim]
         return jnp.sum(r * r), structured_normal(jac, dense), jac.T @ r
@@ -131,19 +133,20 @@ class Solves:
         `Solves.contact_keypoints`) and their Jacobian ``[m, 3, dim]`` with respect to ``x``."""
         return self.obj.keypoints_world_jacobian(x, anchor, self.contact_keypoints)
 
-    def _cost(self, x: Any, anchor: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
-        return self.obj.data_cost(x, FrameData(xy, w, anchor, x, jnp.zeros_like(x)), cam)
+    def _cost(self, x: Any, anchor: Any, obs: Observed, cam: CameraArrays) -> Any:
+        return self.obj.data_cost(x, FrameData(obs, anchor, x, jnp.zeros_like(x)), cam)
 
     def _track_passes(
-        self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int
+        self, carry: Any, obs: Observed, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int
     ) -> Any:
         """`_track` of one tracking pass per device: every array argument and output with a leading axis of
         passes (one here, one device's share; `Solves.track` is called with as many passes as `devices.count`)."""
-        out = self._track(jax.tree.map(lambda a: a[0], carry), xy[0], w[0], active[0], cam, vel_w, steps=steps)
+        first = jax.tree.map(lambda a: a[0], (carry, obs))
+        out = self._track(first[0], first[1], active[0], cam, vel_w, steps=steps)
         return jax.tree.map(lambda a: a[None], out)
 
-    def _track(self, carry: Any, xy: Any, w: Any, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int) -> Any:
-        """Track a chunk of frames: ``xy [chunk, n, 2]``, ``w [chunk, n]``, ``active [chunk]`` (padding False: its
+    def _track(self, carry: Any, obs: Observed, active: Any, cam: CameraArrays, vel_w: Any, *, steps: int) -> Any:
+        """Track a chunk of frames: ``obs`` with a leading axis ``[chunk]``, ``active [chunk]`` (padding False: its
         solve is discarded and the carry kept; skipping it with a `jax.lax.cond` made every call slower: 13 -> 18-27
         ms, with more CPU time than wall time).
 
@@ -154,20 +157,20 @@ class Solves:
 
         def step(carry: Any, inputs: Any) -> tuple[Any, Any]:
             x1, x2, anchor = carry
-            xy_t, w_t, act = inputs
-            pred = x1 + DAMPING * (x1 - x2)
-            pred = pred.at[3:6].set(DAMPING * x1[3:6])  # angular velocity of the root, damped
-            d = FrameData(xy_t, w_t, anchor, pred, vel_w)
+            obs_t, act = inputs
+            pred = 2.0 * x1 - x2
+            pred = pred.at[3:6].set(x1[3:6])  # the root's angular velocity: the last frame's increment again
+            d = FrameData(obs_t, anchor, pred, vel_w)
             x, ok, n = _solve(obj, pred, d, cam, steps, obj.config.start_damping)
             x = jnp.where(act, x, x1)
             r_root = jax.numpy.where(act, _exp(x[3:6]) @ anchor, anchor)
             new = (x, jnp.where(act, x1, x2), r_root)
             return new, (x, r_root, ok, n)
 
-        return jax.lax.scan(step, carry, (xy, w, active))
+        return jax.lax.scan(step, carry, (obs, active))
 
     def _independent(
-        self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cams: CameraArrays, damping: Any, *, steps: int
+        self, x0: Any, anchors: Any, obs: Observed, pull: Any, cams: CameraArrays, damping: Any, *, steps: int
     ) -> tuple[Any, Any]:
         """Batched per-frame solves, each frame with its own camera (``cams`` leaves ``[batch, ...]``, see
         `objective.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
@@ -176,23 +179,12 @@ class Solves:
         solutions ``[batch, dim]`` and their costs ``[batch]`` (`Objective.data_cost`)."""
         obj = self.obj
 
-        def one(x0_t: Any, anchor: Any, xy_t: Any, w_t: Any, cam: CameraArrays) -> tuple[Any, Any]:
-            d = FrameData(xy_t, w_t, anchor, x0_t, pull)
+        def one(x0_t: Any, anchor: Any, obs_t: Observed, cam: CameraArrays) -> tuple[Any, Any]:
+            d = FrameData(obs_t, anchor, x0_t, pull)
             x, _, _ = _solve(obj, x0_t, d, cam, steps, damping)
             return x, obj.data_cost(x, d, cam)
 
-        return jax.vmap(one)(x0, anchors, xy, w, cams)
-
-    def _refine(self, x0: Any, anchors: Any, xy: Any, w: Any, pull: Any, cam: CameraArrays, *, steps: int) -> Any:
-        """Batched per-frame solves pulled toward ``x0`` (the smoothed trajectory): ``[batch, ...]`` inputs."""
-        obj = self.obj
-
-        def one(x0_t: Any, anchor: Any, xy_t: Any, w_t: Any) -> Any:
-            d = FrameData(xy_t, w_t, anchor, x0_t, pull)
-            x, ok, n = _solve(obj, x0_t, d, cam, steps)
-            return x, ok, n
-
-        return jax.vmap(one)(x0, anchors, xy, w)
+        return jax.vmap(one)(x0, anchors, obs, cams)
 
 
 def _exp(omega: Any) -> Any:

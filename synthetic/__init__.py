@@ -16,8 +16,11 @@ from .dataset import make_capture as make_capture
 from .errors import SyntheticError as SyntheticError
 from .metrics import MotionComparison as MotionComparison
 from .metrics import acceleration_error as acceleration_error
+from .metrics import clip_aligned_mpjpe as clip_aligned_mpjpe
 from .metrics import compare_motions as compare_motions
 from .metrics import contact_slide as contact_slide
+from .metrics import foot_sliding as foot_sliding
+from .metrics import jitter as jitter
 from .metrics import joint_errors as joint_errors
 from .metrics import mean_acceleration as mean_acceleration
 from .metrics import mpjpe as mpjpe
@@ -27,6 +30,7 @@ from .metrics import pa_mpjpe as pa_mpjpe
 from .metrics import procrustes_align as procrustes_align
 from .metrics import reprojection_rmse as reprojection_rmse
 from .metrics import rules_joint_map as rules_joint_map
+from .metrics import similarity_align as similarity_align
 from .motions import BUILTIN_MOTIONS as BUILTIN_MOTIONS
 from .motions import DESCRIPTIONS as DESCRIPTIONS
 from .motions import builtin_motion as builtin_motion
@@ -42,3 +46,6 @@ from .projection import SubjectFrame as SubjectFrame
 from .projection import keypoint_positions as keypoint_positions
 from .projection import project_motion as project_motion
 from .projection import subject_frame as subject_frame
+from .proportions import Proportions as Proportions
+from .proportions import proportioned as proportioned
+from .proportions import random_proportions as random_proportions

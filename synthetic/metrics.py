@@ -13,6 +13,13 @@ Conventions:
   prediction's and the truth's accelerations; `mean_acceleration` is one motion's own mean acceleration norm (its
   jitter).
 - Reprojection RMSE: root mean square of the 2D distance in pixels between projected points and keypoints.
+- As WHAM and GVHMR report them (so figures compare with theirs): jitter, the mean norm of the third difference
+  ``x[t+2] - 3 x[t+1] + 3 x[t] - x[t-1]`` times ``fps^3``, in units of 10 m/s^3 (`jitter`, points in metres);
+  foot sliding, the mean displacement per frame of the feet on the frame pairs where the truth's feet move less
+  than `SLIDE_STILL_M` (1 cm), in millimetres (`foot_sliding`, points in millimetres).
+- Clip-aligned MPJPE (`clip_aligned_mpjpe`): the MPJPE after ONE similarity transform for the whole clip, which
+  (unlike the per-frame alignment of PA-MPJPE) also scores the root's path, drift in depth and a body that leans
+  or turns over time.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from .errors import SyntheticError
 from .projection import keypoint_positions
 
 STILL_M_S = 0.1  # a truth ankle slower than this (m/s) stands: `MotionComparison.foot_slide` is measured there
+SLIDE_STILL_M = 0.01  # WHAM's and GVHMR's foot sliding: on frame pairs where the truth's foot moves less than this
 
 
 # --- point metrics ----------------------------------------------------------------------------------------------
@@ -104,6 +112,39 @@ def procrustes_align(pred: Any, truth: Any) -> np.ndarray:
     out[same] = p[same]
     out[bad] = np.nan
     return out
+
+
+def similarity_align(pred: Any, truth: Any) -> np.ndarray:
+    """``pred [F, N, 3]`` aligned to ``truth`` by ONE similarity transform (rotation, translation, uniform scale)
+    for all frames together: Umeyama over every (frame, point) pair present on both sides (``det R = +1``); NaN
+    everywhere when fewer than three pairs are."""
+    p, t = _pair(pred, truth)
+    flat_p, flat_t = p.reshape(1, -1, 3), t.reshape(1, -1, 3)
+    return procrustes_align(flat_p, flat_t).reshape(p.shape)
+
+
+def clip_aligned_mpjpe(pred: Any, truth: Any) -> float:
+    """MPJPE after `similarity_align` (one similarity for the whole clip)."""
+    _, t = _pair(pred, truth)
+    return mpjpe(similarity_align(pred, truth), t)
+
+
+def jitter(points_m: Any, fps: float) -> float:
+    """Mean jerk norm of points ``[F, N, 3]`` in metres at ``fps``, in 10 m/s^3 (WHAM's and GVHMR's jitter); NaN
+    with fewer than four frames."""
+    a = np.asarray(points_m, dtype=np.float64)
+    if a.ndim != 3 or a.shape[-1] != 3:
+        raise SyntheticError(f"points have shape {a.shape}; expected [frames, points, 3]")
+    if a.shape[0] < 4:
+        return float("nan")
+    jerk = a[3:] - 3.0 * a[2:-1] + 3.0 * a[1:-2] - a[:-3]
+    return _nanmean(np.linalg.norm(jerk, axis=-1)) * float(fps) ** 3 / 10.0
+
+
+def foot_sliding(pred_mm: Any, truth_mm: Any) -> float:
+    """WHAM's and GVHMR's foot sliding of feet ``[F, N, 3]`` (millimetres): the mean displacement per frame of the
+    prediction's feet on the frame pairs where the truth's move less than `SLIDE_STILL_M`, mm (`contact_slide`)."""
+    return contact_slide(pred_mm, truth_mm, 1000.0 * SLIDE_STILL_M)
 
 
 def pa_mpjpe(pred: Any, truth: Any) -> float:

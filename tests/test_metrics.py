@@ -7,6 +7,7 @@ import pytest
 from scipy.optimize import minimize
 
 import bvh
+import synthetic
 from bvh.rotations import axis_angle_to_matrix
 from capture import Camera
 from synthetic import (
@@ -313,3 +314,34 @@ def test_a_real_asf_named_file_against_a_cmu_named_copy():
     assert c.method == "keypoints:halpe26" and {"left_knee", "right_elbow", "left_ankle"} <= set(c.joints)
     assert c.units == "mm" and c.mpjpe == pytest.approx(2.0 * unit.metres_per_unit * 1000)
     assert c.pa_mpjpe == pytest.approx(0.0, abs=1e-6)
+
+
+def test_jitter_of_a_cubic_path_is_its_constant_jerk_in_tens_of_metres_per_cubic_second() -> None:
+    """x(t) = a t^3 has jerk 6a everywhere: WHAM's jitter (third difference times fps^3, in 10 m/s^3) is 0.6 a."""
+    fps, a = 30.0, 2.5
+    t = np.arange(40) / fps
+    pts = np.zeros((40, 2, 3))
+    pts[:, 0, 0] = a * t**3
+    pts[:, 1, 1] = a * t**3  # a second point, along y
+    assert synthetic.jitter(pts, fps) == pytest.approx(0.6 * a, rel=1e-9)
+    assert synthetic.jitter(np.ones((40, 2, 3)), fps) == 0.0
+    assert np.isnan(synthetic.jitter(pts[:3], fps))
+
+
+def test_foot_sliding_counts_the_prediction_only_where_the_truths_foot_moves_under_a_centimetre() -> None:
+    truth = np.zeros((5, 1, 3))
+    truth[:, 0, 0] = [0.0, 0.0, 50.0, 100.0, 105.0]  # mm: still, moving 50, moving 50, moving 5 (still)
+    pred = np.zeros((5, 1, 3))
+    pred[:, 0, 0] = [0.0, 3.0, 40.0, 90.0, 92.0]  # slides 3 mm on the first still pair, 2 mm on the last
+    assert synthetic.foot_sliding(pred, truth) == pytest.approx(2.5)
+
+
+def test_clip_aligned_mpjpe_forgives_one_similarity_but_not_a_drift() -> None:
+    rng = np.random.default_rng(0)
+    truth = rng.normal(size=(20, 6, 3))
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    moved = 1.7 * truth @ rot.T + np.array([3.0, -1.0, 2.0])
+    assert synthetic.clip_aligned_mpjpe(moved, truth) == pytest.approx(0.0, abs=1e-9)
+    drift = moved + np.linspace(0, 1, 20)[:, None, None] * np.array([0.0, 0.0, 5.0])  # depth drifting over time
+    assert synthetic.clip_aligned_mpjpe(drift, truth) > 0.5
+    assert synthetic.pa_mpjpe(drift, truth) == pytest.approx(0.0, abs=1e-9)  # per frame it is forgiven

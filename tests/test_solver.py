@@ -36,7 +36,7 @@ def objective_parts(capture: synthetic.SyntheticCapture):
     import jax.numpy as jnp
 
     from bvh.rotations import matrix_to_axis_angle
-    from solver.objective import FrameData, Objective, camera_arrays
+    from solver.objective import FrameData, Objective, Observed, camera_arrays
 
     with jax.enable_x64(True):
         skeleton = capture.motion.skeleton
@@ -51,8 +51,12 @@ def objective_parts(capture: synthetic.SyntheticCapture):
         rng = np.random.default_rng(3)
         n = model.kp_index.size
         data = FrameData(
-            xy=jnp.asarray(capture.clean.xy[10, model.kp_index] + rng.normal(0.0, 3.0, (n, 2))),
-            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            obs=Observed(
+                xy=jnp.asarray(capture.clean.xy[10, model.kp_index] + rng.normal(0.0, 3.0, (n, 2))),
+                w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+                dirs=jnp.asarray(_unit_rows(rng, obj.num_bones)),
+                dir_w=jnp.asarray(rng.uniform(5.0, 50.0, obj.num_bones)),
+            ),
             anchor=jnp.asarray(rot[0, model.root]),
             target=jnp.asarray(x_true + rng.normal(0.0, 0.05, obj.dim)),
             pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
@@ -64,6 +68,12 @@ def objective_parts(capture: synthetic.SyntheticCapture):
             return jnp.sum(r * r)
 
         return jax.jit(cost), jax.jit(jax.grad(cost)), x_true
+
+
+def _unit_rows(rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` random unit vectors ``[n, 3]``."""
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
 def _central_differences(cost, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -364,7 +374,7 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
     import jax.numpy as jnp
 
     from bvh.rotations import axis_angle_to_matrix
-    from solver.objective import FrameData, Objective, camera_arrays
+    from solver.objective import FrameData, Objective, Observed, camera_arrays
 
     rng = np.random.default_rng(8)
     skeleton = capture.motion.skeleton
@@ -377,8 +387,12 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
         if where == "rest":
             x[3:] = 0.0
         data = FrameData(
-            xy=jnp.asarray(capture.clean.xy[5, model.kp_index] + rng.normal(0.0, 20.0, (n, 2))),
-            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            obs=Observed(
+                xy=jnp.asarray(capture.clean.xy[5, model.kp_index] + rng.normal(0.0, 20.0, (n, 2))),
+                w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+                dirs=jnp.asarray(_unit_rows(rng, obj.num_bones)),
+                dir_w=jnp.asarray(rng.uniform(5.0, 50.0, obj.num_bones)),
+            ),
             anchor=jnp.asarray(axis_angle_to_matrix(rng.normal(0.0, 0.5, 3))),
             target=jnp.asarray(x + rng.normal(0.0, 0.05, obj.dim)),
             pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
@@ -429,7 +443,7 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
     truth."""
     from dataclasses import replace
 
-    from solver.fit import _PROVISIONAL_R, _keyframes, _resolve_facings, _solves, _target, best_of_starts
+    from solver.fit import _PROVISIONAL_R, _keyframes, _observed, _resolve_facings, _solves, _target, best_of_starts
     from solver.focal import FocalEstimate
 
     config = solver.FitConfig()
@@ -441,13 +455,14 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
         [track.layout.index(k) for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")],
     )
     xy, w = np.nan_to_num(track.xy[:, kp]), np.clip(np.nan_to_num(track.score[:, kp]), 0.0, 1.0)
+    obs = _observed(obj, xy, w)
     keys = _keyframes(np.arange(track.num_frames))
     camera = replace(capture.camera, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
     middle = replace(camera, fx=0.7 * camera.fx, fy=0.7 * camera.fy)  # the search's middle: not the estimate
-    x_mid, r_mid = best_of_starts(solves, model, middle, xy[keys], w[keys], track.xy[keys][:, torso], obj.dim)
+    x_mid, r_mid = best_of_starts(solves, model, middle, obs[keys], track.xy[keys][:, torso], obj.dim)
     estimate = FocalEstimate(camera, False, keys, x_mid, r_mid, middle.fx)
-    x_once, r_once = _resolve_facings(solves, estimate, camera, xy, w, obj.dim)
-    x_all, r_all = best_of_starts(solves, model, camera, xy[keys], w[keys], track.xy[keys][:, torso], obj.dim)
+    x_once, r_once = _resolve_facings(solves, estimate, camera, obs, obj.dim)
+    x_all, r_all = best_of_starts(solves, model, camera, obs[keys], track.xy[keys][:, torso], obj.dim)
 
     def points(x: np.ndarray, r: np.ndarray) -> np.ndarray:
         return np.stack([np.asarray(obj.keypoints_world(np.asarray(a, np.float32), np.asarray(b, np.float32)))

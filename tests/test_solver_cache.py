@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from solver.cache import StoredFunction, exported_dir
-from solver.objective import CameraArrays, FrameData
+from solver.objective import CameraArrays, FrameData, Observed
 
 
 def _inputs(n: int = 5) -> tuple[FrameData, CameraArrays]:
     rng = np.random.default_rng(0)
     f32 = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
-    data = FrameData(f32(n, 2), f32(n), f32(3, 3), f32(4), f32(4))
+    data = FrameData(Observed(f32(n, 2), f32(n), f32(2, 3), f32(2)), f32(3, 3), f32(4), f32(4))
     return data, CameraArrays(f32(2), f32(2), f32(5), f32(3, 3), f32(3))
 
 
@@ -200,7 +200,9 @@ def test_solver_programs_compile_without_ynnpack_fusions_on_cpu() -> None:
     obj = Objective(model, solver.FitConfig())
     n, f32 = model.kp_index.size, jnp.float32
     x = jnp.zeros(obj.dim, f32)
-    data = FrameData(jnp.zeros((n, 2), f32), jnp.ones(n, f32), jnp.eye(3, dtype=f32), x, jnp.ones(obj.dim, f32))
+    b = obj.num_bones
+    obs = Observed(jnp.zeros((n, 2), f32), jnp.ones(n, f32), jnp.zeros((b, 3), f32), jnp.zeros(b, f32))
+    data = FrameData(obs, jnp.eye(3, dtype=f32), x, jnp.ones(obj.dim, f32))
     args = (x, (data, *_inputs()[1:]))
     if _library_fusions(jax.jit(obj.residuals), *args) == 0:
         pytest.skip("this XLA compiles the residuals without YNNPACK fusions by default: nothing to compare")

@@ -17,7 +17,7 @@ def frame_problem():
     import jax
     import jax.numpy as jnp
 
-    from solver.objective import FrameData, Objective, camera_arrays
+    from solver.objective import FrameData, Objective, Observed, camera_arrays
 
     motion = synthetic.builtin_motion("walk", duration=0.5, fps=30.0)
     capture = synthetic.make_capture(motion, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))
@@ -28,9 +28,14 @@ def frame_problem():
         n = model.kp_index.size
         pos, rot = motion.slice(12, 13).world_transforms()
         x0 = np.concatenate([pos[0, model.root], rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.3, obj.dim - 6)])
+        dirs = rng.normal(size=(obj.num_bones, 3))
         data = FrameData(
-            xy=jnp.asarray(capture.clean.xy[12, model.kp_index] + rng.normal(0.0, 15.0, (n, 2))),
-            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            obs=Observed(
+                xy=jnp.asarray(capture.clean.xy[12, model.kp_index] + rng.normal(0.0, 15.0, (n, 2))),
+                w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+                dirs=jnp.asarray(dirs / np.linalg.norm(dirs, axis=1, keepdims=True)),
+                dir_w=jnp.asarray(rng.uniform(0.5, 2.0, obj.num_bones)),
+            ),
             anchor=jnp.asarray(rot[0, model.root]),
             target=jnp.asarray(x0),
             pull=jnp.asarray(np.full(obj.dim, 0.3)),

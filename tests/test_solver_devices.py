@@ -57,7 +57,11 @@ def walk():
 
 def _frame_inputs(walk, n: int):
     """Per-frame solve inputs for ``n`` lanes (the walk's frames repeated): start ``x0`` (true root position, the
-    prior's mean pose), anchors (true root rotation), keypoints and weights."""
+    prior's mean pose), anchors (true root rotation) and the observations (keypoints and weights; no prior)."""
+    import jax
+
+    from solver.fit import _observed
+
     solves, model, capture, root_pos, root_rot = walk
     frames = np.resize(np.arange(capture.noisy.num_frames), n)
     x0 = np.zeros((n, solves.obj.dim), np.float32)
@@ -65,7 +69,8 @@ def _frame_inputs(walk, n: int):
     x0[:, 6:] = model.prior_mean.reshape(-1)
     xy = np.nan_to_num(capture.noisy.xy[frames][:, model.kp_index]).astype(np.float32)
     w = capture.noisy.score[frames][:, model.kp_index].astype(np.float32)
-    return x0, root_rot[frames].astype(np.float32), xy, w
+    obs = jax.tree.map(lambda a: np.asarray(a, np.float32), _observed(solves.obj, xy, w))
+    return x0, root_rot[frames].astype(np.float32), obs
 
 
 def test_batched_solve_split_over_two_devices_matches_one_device(walk) -> None:
@@ -79,12 +84,11 @@ def test_batched_solve_split_over_two_devices_matches_one_device(walk) -> None:
     from solver.solve import REFINE_BATCH
 
     solves, _, capture, _, _ = walk
-    x0, anchors, xy, w = _frame_inputs(walk, REFINE_BATCH)
+    x0, anchors, obs = _frame_inputs(walk, REFINE_BATCH)
     args = (
         jnp.asarray(x0),
         jnp.asarray(anchors),
-        jnp.asarray(xy),
-        jnp.asarray(w),
+        obs,
         jnp.zeros(solves.obj.dim, jnp.float32),
         tile_camera(camera_arrays(capture.camera), REFINE_BATCH),
         jnp.asarray(1.0, jnp.float32),
@@ -102,7 +106,7 @@ def test_batched_solve_split_over_two_devices_matches_one_device(walk) -> None:
     # wrong device or frame would differ everywhere
     assert np.mean(same) > 0.85, f"only {np.mean(same):.0%} of the frames agree"
     assert abs(cost_split.sum() - cost_one.sum()) < 0.02 * cost_one.sum()
-    start_cost = solves.costs(*args[:4], camera_arrays(capture.camera))  # the solves did move
+    start_cost = solves.costs(*args[:3], camera_arrays(capture.camera))  # the solves did move
     assert float(np.mean(np.asarray(cost_one))) < 0.5 * float(np.mean(np.asarray(start_cost)))
 
 
@@ -117,7 +121,7 @@ def test_tracking_passes_side_by_side_match_each_pass_alone(walk) -> None:
 
     solves, model, capture, _, _ = walk
     chunk = solves.obj.config.chunk
-    x0, anchors, xy, w = _frame_inputs(walk, capture.noisy.num_frames)
+    x0, anchors, obs = _frame_inputs(walk, capture.noisy.num_frames)
     orders = [np.arange(chunk), np.arange(capture.noisy.num_frames - 1, -1, -1)[:chunk]]
     starts = [(x0[o[0]], x0[o[0]], anchors[o[0]]) for o in orders]
     active = np.ones((2, chunk), bool)
@@ -125,8 +129,8 @@ def test_tracking_passes_side_by_side_match_each_pass_alone(walk) -> None:
     cam = camera_arrays(capture.camera)
     vel = jnp.full(solves.obj.dim, 2.0, jnp.float32)
     carry = tuple(jnp.asarray(np.stack(c)) for c in zip(*starts, strict=True))
-    xy_p, w_p = np.stack([xy[o] for o in orders]), np.stack([w[o] for o in orders])
-    new_carry, (x_both, r_both, _, _) = solves.track(carry, xy_p, w_p, jnp.asarray(active), cam, vel)
+    obs_p = jax.tree.map(lambda *a: np.stack(a), *[obs[o] for o in orders])
+    new_carry, (x_both, r_both, _, _) = solves.track(carry, obs_p, jnp.asarray(active), cam, vel)
     assert any(sig[3] == 2 for sig in solves.track.signatures), "the passes were not split"
     alone = jit(partial(solves._track, steps=solves.obj.config.tracking_steps))
     cpu0 = jax.devices("cpu")[0]
@@ -135,10 +139,10 @@ def test_tracking_passes_side_by_side_match_each_pass_alone(walk) -> None:
         """Each tracked frame's data cost, its root increment folded into ``r`` (`Solves.costs`)."""
         x = x.copy()
         x[:, 3:6] = 0.0
-        return np.asarray(solves.costs(jnp.asarray(x), jnp.asarray(r), xy_p[p], w_p[p], cam))
+        return np.asarray(solves.costs(jnp.asarray(x), jnp.asarray(r), obs_p[p], cam))
 
     for p in range(2):
-        c_p, (x_p, r_p, _, _) = alone(*jax.device_put((starts[p], xy_p[p], w_p[p], active[p], cam, vel), cpu0))
+        c_p, (x_p, r_p, _, _) = alone(*jax.device_put((starts[p], obs_p[p], active[p], cam, vel), cpu0))
         xb, xa = np.asarray(x_both)[p], np.asarray(x_p)
         rb, ra = np.asarray(r_both)[p], np.asarray(r_p)
         # The two programs round differently in float32, and a frame whose solve is bistable (two minima of about

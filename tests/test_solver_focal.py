@@ -17,6 +17,7 @@ import bvh
 import solver
 from capture import COCO17, Camera
 from solver import focal
+from solver.objective import Observed
 
 WIDTH, HEIGHT = 720, 1280  # portrait: the long side is the height
 
@@ -29,7 +30,7 @@ class _Solves:
         self.calls = 0
         self.obj = SimpleNamespace(config=solver.FitConfig())  # the multi-start reads its start damping here
 
-    def independent(self, x0, anchors, xy, w, pull, cams, damping):
+    def independent(self, x0, anchors, obs, pull, cams, damping):
         self.calls += 1
         fx = np.asarray(cams.f)[:, 0].astype(np.float64)
         fov = 2 * np.degrees(np.arctan(0.5 * max(WIDTH, HEIGHT) / fx))
@@ -46,7 +47,8 @@ def _estimate(cost):
     camera = Camera(WIDTH, HEIGHT, 1000.0, 1000.0, WIDTH / 2, HEIGHT / 2, R_cam_world=np.diag([1.0, -1.0, -1.0]))
     solves = _Solves(cost)
     dim = 6 + 3 * model.num_free
-    return focal.estimate_focal(solves, model, camera, xy, w, torso, np.arange(n), dim), solves
+    obs = Observed(xy, w, np.zeros((n, 0, 3)), np.zeros((n, 0)))
+    return focal.estimate_focal(solves, model, camera, obs, torso, np.arange(n), dim), solves
 
 
 def _focal(fov_deg: float) -> float:

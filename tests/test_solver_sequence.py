@@ -599,20 +599,20 @@ def test_a_keyframe_with_a_thigh_on_the_wrong_depth_side_is_turned_back() -> Non
     knee behind the hip instead of toward the camera; nearly the same image) come back to the true pose, the knee
     within 2 cm; a keyframe given its solution from the true pose keeps it unchanged (no mirror costs less than
     KEY_FLIP_GAIN of it; with any cheaper mirror taken, a solve that polishes it a little would replace it)."""
-    from solver.fit import _flip_keyframes, _independent_frames, _solves
+    from solver.fit import _flip_keyframes, _independent_frames, _observed, _solves
     from solver.flips import limb_flip_starts
     from solver.objective import camera_arrays
 
     model, x_true, r_root, camera, xy = _raised_knee_keyframes()
     start = next(st for st in limb_flip_starts(model, x_true, r_root, camera.position) if st.limb == "left_hip")
     obj, solves = _solves(model, solver.FitConfig(), COCO17.name)
-    w = np.ones(xy.shape[:2])
+    obs = _observed(obj, xy, np.ones(xy.shape[:2]))
     cam = camera_arrays(camera)
     # the last keyframe starts right, as the multi-start leaves its keyframes: solved (from the truth)
-    solved_x, solved_r, _ = _independent_frames(solves, x_true[-1:], r_root[-1:], xy[-1:], w[-1:], cam)
+    solved_x, solved_r, _ = _independent_frames(solves, x_true[-1:], r_root[-1:], obs[-1:], cam)
     x0, r0 = start.x.copy(), r_root.copy()
     x0[-1], r0[-1] = solved_x[0], solved_r[0]
-    x_out, r_out = _flip_keyframes(solves, model, camera, cam, x0, r0, xy, w)
+    x_out, r_out = _flip_keyframes(solves, model, camera, cam, x0, r0, obs)
 
     knee = COCO17.index("left_knee")
     kp = list(model.kp_index)

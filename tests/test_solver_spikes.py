@@ -211,7 +211,7 @@ def test_a_leg_left_in_its_depth_flip_for_two_frames_comes_back(frontal: synthet
     # the shank's mirror, solved per frame: a minimum of its own; the two neighbouring frames where it moves the
     # ankle farthest are the spike
     flip = next(s for s in limb_flip_starts(model, x_true, r_true, cap.camera.position) if s.limb == "left_knee")
-    x_f, r_f, _ = fit_module._independent_frames(solves, flip.x, r_true, xy, w, cam)
+    x_f, r_f, _ = fit_module._independent_frames(solves, flip.x, r_true, fit_module._observed(solves.obj, xy, w), cam)
     away = np.linalg.norm(ankles(x_f, r_f) - ankles(x_true, r_true), axis=-1)
     pair = np.minimum(away[5:-6], away[6:-5])
     f = 5 + int(np.argmax(pair))
@@ -224,7 +224,7 @@ def test_a_leg_left_in_its_depth_flip_for_two_frames_comes_back(frontal: synthet
     for repair in (False, True):
         cfg = solver.FitConfig(spike_repair=repair, contact_speed=0.0)
         trans, delta, r_root, _, _, share = fit_module._sequence_solve(
-            solves, model, cfg, x_all, r_all, xy, w, cam, 30.0, 1.0 / 256.0, 0.0
+            solves, model, cfg, x_all, r_all, fit_module._observed(solves.obj, xy, w), cam, 30.0, 1.0 / 256.0, 0.0
         )
         x = np.concatenate([trans, np.zeros((n, 3)), delta], axis=1)
         out[repair] = (np.linalg.norm(ankles(x, r_root) - truth, axis=-1), share)

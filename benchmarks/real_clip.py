@@ -1,0 +1,187 @@
+"""The real clip against its 3D reference: monocap's fit of ``pose2sim_single_cam03.mp4`` scored on truth from three
+other calibrated cameras (``../shared/data/video/pose2sim_single_cam03_ref3d.npz``, see SOURCES.md there).
+
+The clip's keypoints are detected once with YOLO11n-pose (``../shared/models``; kept in ``--work``), then fitted as
+`monocap video` fits them (the built-in skeleton; the camera estimated, as a user's run does, and again with the
+clip's calibrated camera given), with the learned prior and without it (``learned_prior_weight=0``). Scored on the
+12 limb keypoints (shoulders to ankles) the fit's skeleton carries, against the reference's:
+
+- PA-MPJPE (mm): a similarity per frame (the pose alone); the reference's own accuracy is a few centimetres (its
+  SOURCES.md: differences under about 30 mm are not resolvable with it). MediaPipe BlazePose scores 109.5 mm.
+- clip MPJPE (mm): after ONE similarity for the whole clip, which also scores the root's path and depth drift.
+- torso lean error (degrees): the mean absolute difference between the fit's torso lean (mid-hip to mid-shoulder
+  against its world's up) and the reference's (against the lab's up, +Z).
+- floor (mm): on the frames where a reference ankle stands (moves less than 1 cm to the next frame), the fit's
+  lowest foot point above the floor: with the calibrated camera the fit is in the lab's world (floor z = 0); with
+  the estimated camera after the clip's similarity into the lab's world.
+- jitter (10 m/s^3, WHAM's and GVHMR's definition) of the fit and of the reference.
+
+No setting of the solver or the prior was chosen by these figures (the clip and its reference are held out).
+
+Run: ``python benchmarks/real_clip.py [--work DIR] [--set FIELD=VALUE] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import numpy as np
+from _common import add_set_option, fit_config, fmt, jsonable, set_config, table
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
+REFERENCE = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
+MODEL = SHARED / "models" / "yolo11n-pose.onnx"
+LIMBS = tuple(f"{s}_{p}" for p in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle") for s in ("left", "right"))
+STILL_M = 0.01  # a reference ankle moving less than this to the next frame stands
+
+
+def _track(work: Path) -> Any:
+    """The clip's YOLO11n-pose keypoints (detected once, then read from ``work``)."""
+    from capture import detect_video, load_model, open_video, read_keypoints, write_keypoints
+
+    csv = work / "pose2sim_cam03.csv"
+    if not csv.exists():
+        work.mkdir(parents=True, exist_ok=True)
+        track, _ = detect_video(open_video(VIDEO), load_model(str(MODEL)))
+        write_keypoints(track, csv)
+    return read_keypoints(csv)
+
+
+def _lean(torso: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Angle (degrees) of torso vectors ``[F, 3]`` from ``up``."""
+    u = torso / np.linalg.norm(torso, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(u @ up, -1.0, 1.0)))
+
+
+def score(res: Any, ref: dict[str, Any], known_camera: bool) -> dict[str, float]:
+    """The fit ``res`` (`solver.FitResult`) against the reference (see the module docstring)."""
+    import bvh
+    import synthetic
+
+    names = list(ref["keypoints"])
+    idx = [names.index(k) for k in LIMBS]
+    truth = ref["points_world"][:, idx]  # [F, 12, 3] metres, lab world (+Z up)
+    jm = res.joint_map
+    pts = synthetic.keypoint_positions(res.motion, jm)
+    layout = jm.layout.keypoints
+    pred = pts[:, [layout.index(k) for k in LIMBS]]
+    metres = bvh.guess_units(res.motion).metres_per_unit
+    pred_m = pred * metres
+    out = {
+        "pa_mpjpe_mm": 1000.0 * synthetic.pa_mpjpe(pred_m, truth),
+        "clip_mpjpe_mm": 1000.0 * synthetic.clip_aligned_mpjpe(pred_m, truth),
+        "jitter": synthetic.jitter(pred_m, res.motion.fps),
+        "reference_jitter": synthetic.jitter(truth, res.motion.fps),
+    }
+
+    def torso(p: np.ndarray) -> np.ndarray:
+        sh = 0.5 * (p[:, LIMBS.index("left_shoulder")] + p[:, LIMBS.index("right_shoulder")])
+        hp = 0.5 * (p[:, LIMBS.index("left_hip")] + p[:, LIMBS.index("right_hip")])
+        return sh - hp
+
+    up_fit = np.array([0.0, 0.0, 1.0]) if known_camera else np.array([0.0, 1.0, 0.0])
+    ref_torso = torso(truth)
+    ok = np.all(np.isfinite(ref_torso), axis=1)
+    out["lean_error_deg"] = float(
+        np.mean(np.abs(_lean(torso(pred_m)[ok], up_fit) - _lean(ref_torso[ok], np.r_[0, 0, 1])))
+    )
+    out["lean_fit_deg"] = float(np.mean(_lean(torso(pred_m)[ok], up_fit)))
+    out["lean_reference_deg"] = float(np.mean(_lean(ref_torso[ok], np.r_[0, 0, 1])))
+    # the lowest foot point on stance frames: every joint and End Site below the knees
+    joints = np.concatenate([res.motion.world_positions(), res.motion.end_site_positions()], axis=1) * metres
+    sk = res.motion.skeleton
+    knee_joints = {sk.index(jm.as_dict()[k].joint) for k in ("left_knee", "right_knee")}
+    below = [j for j in range(sk.num_joints) if any(_descends(sk.parents, j, k) for k in knee_joints)]
+    below += [sk.num_joints + i for i, e in enumerate(sk.end_sites) if any(
+        e.parent == k or _descends(sk.parents, e.parent, k) for k in knee_joints)]  # fmt: skip
+    feet = joints[:, below]
+    if not known_camera:  # into the lab's world by the clip's similarity (fitted on the limb keypoints)
+        feet = _apply_similarity(pred_m, truth, feet)
+    ankles = truth[:, [LIMBS.index("left_ankle"), LIMBS.index("right_ankle")]]
+    step = np.linalg.norm(np.diff(ankles, axis=0), axis=-1)
+    stance = np.r_[np.any(step < STILL_M, axis=1), False]
+    lowest = np.min(feet[..., 2], axis=1)
+    out["floor_mm"] = float(1000.0 * np.mean(lowest[stance])) if stance.any() else float("nan")
+    out["floor_abs_mm"] = float(1000.0 * np.mean(np.abs(lowest[stance]))) if stance.any() else float("nan")
+    return out
+
+
+def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:
+    j = joint
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = parents[j]
+    return False
+
+
+def _apply_similarity(pred: np.ndarray, truth: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points [F, M, 3]`` moved by the one similarity that takes ``pred [F, N, 3]`` onto ``truth``."""
+    p, t = pred.reshape(-1, 3), truth.reshape(-1, 3)
+    ok = np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(t), axis=1)
+    mp, mt = p[ok].mean(0), t[ok].mean(0)
+    dp, dt = p[ok] - mp, t[ok] - mt
+    u, s, vt = np.linalg.svd(dt.T @ dp / ok.sum())
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rot = u @ d @ vt
+    scale = float(np.sum(s * np.diag(d)) / (np.sum(dp**2) / ok.sum()))
+    return scale * (points - mp) @ rot.T + mt
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=Path("/tmp/monocap-real-clip"), help="Keeps the detection.")
+    parser.add_argument("--json", type=Path, default=None)
+    add_set_option(parser)
+    args = parser.parse_args()
+    set_config(args.set)
+    for p in (VIDEO, REFERENCE, MODEL):
+        if not p.exists():
+            raise SystemExit(f"{p} is absent (the shared material lives in ../shared beside the project)")
+    import bvh
+    import solver
+    from capture import Camera
+
+    z = np.load(REFERENCE)
+    ref = {k: z[k] for k in z.files}
+    track = _track(args.work)
+    k = ref["K"]
+    calibrated = Camera(int(ref["width"]), int(ref["height"]), float(k[0, 0]), float(k[1, 1]), float(k[0, 2]),
+                        float(k[1, 2]), R_cam_world=ref["R_cam_world"], t_cam_world=ref["t_cam_world"])  # fmt: skip
+    skeleton = bvh.default_motion()  # as `monocap video` passes the built-in skeleton (with its reference pose)
+    base = fit_config()
+    rows, results = [], {}
+    for prior in (True, False):
+        config = base if prior else replace(base, learned_prior_weight=0.0)
+        for known in (False, True):
+            t0 = time.perf_counter()
+            res = solver.fit(track, skeleton, calibrated if known else None, config=config)
+            s = score(res, ref, known)
+            s["fit_s"] = time.perf_counter() - t0
+            s["focal_px"] = res.diagnostics.focal_px
+            key = f"{'prior' if prior else 'no prior'}, {'camera given' if known else 'camera estimated'}"
+            results[key] = s
+            rows.append([key, s["pa_mpjpe_mm"], s["clip_mpjpe_mm"], s["lean_error_deg"], s["floor_mm"],
+                         s["jitter"], s["focal_px"], s["fit_s"]])  # fmt: skip
+    print(f"real clip (pose2sim cam03, 100 frames, YOLO11n-pose) against its 3D reference; "
+          f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f}")  # fmt: skip
+    heads = ["fit", "PA-MPJPE mm", "clip MPJPE mm", "lean err deg", "floor mm", "jitter", "focal px", "fit s"]
+    print(table(heads, rows, markdown=False))
+    print(
+        f"reference jitter {fmt(results[next(iter(results))]['reference_jitter'])}; MediaPipe BlazePose PA-MPJPE 109.5"
+    )
+    if args.json:
+        args.json.write_text(json.dumps(jsonable(results), indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,144 @@
+"""People built unlike a skeleton: its segments lengthened or shortened, left and right alike.
+
+A segment is the chain of joints between two body points of the joint map (the body points are those a COCO-17 map
+puts on the skeleton: shoulders, elbows, wrists, hips, knees, ankles; the pelvis is the root). `SEGMENTS` names
+them; scaling one multiplies every OFFSET along its chain (End Sites and side branches keep theirs), so the same
+channel values pose a body of other proportions. The root's position channels are scaled by the change of leg
+length, so that a standing figure stays on its floor and its steps match its legs.
+
+Factors are plain numbers (1.0 = unchanged); a proportions file is JSON ``{"thigh": 1.08, "forearm": 0.93, ...}``
+with any subset of `SEGMENTS`' names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+import bvh
+from capture import JointMap
+
+from .errors import SyntheticError
+
+# segment -> (proximal body point, distal body point) per side; "spine", "neck", "shoulders" and "hips" are chains
+# from the pelvis (the root) or the joint where the arms branch off
+SEGMENTS: tuple[str, ...] = ("thigh", "shank", "upper_arm", "forearm", "hips", "shoulders", "spine", "neck")
+_LIMBS = {"thigh": ("hip", "knee"), "shank": ("knee", "ankle"), "upper_arm": ("shoulder", "elbow"),
+          "forearm": ("elbow", "wrist")}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Proportions:
+    """Length factors per segment (`SEGMENTS`; missing ones are 1)."""
+
+    factors: tuple[tuple[str, float], ...]
+
+    def __post_init__(self) -> None:
+        for name, value in self.factors:
+            if name not in SEGMENTS:
+                raise SyntheticError(f"unknown segment {name!r}; valid: {', '.join(SEGMENTS)}")
+            if not (np.isfinite(value) and 0.5 <= value <= 2.0):
+                raise SyntheticError(f"segment {name}: factor {value!r} is outside 0.5-2.0")
+
+    def get(self, name: str) -> float:
+        return dict(self.factors).get(name, 1.0)
+
+    def to_json(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.factors}
+
+    @classmethod
+    def from_json(cls, data: object, source: str = "proportions") -> Proportions:
+        if not isinstance(data, dict) or not all(isinstance(v, int | float) for v in data.values()):
+            raise SyntheticError(f"{source}: expected {{segment: factor}} with segments among {', '.join(SEGMENTS)}")
+        try:
+            return cls(tuple((str(k), float(v)) for k, v in data.items()))
+        except SyntheticError as err:
+            raise SyntheticError(f"{source}: {err}") from None
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Proportions:
+        p = os.fspath(path)
+        try:
+            with open(p, encoding="utf-8") as f:
+                data = json.load(f)
+        except FileNotFoundError:
+            raise SyntheticError(f"{p}: no such proportions file") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise SyntheticError(f"{p}: not a JSON proportions file ({err})") from None
+        return cls.from_json(data, p)
+
+
+def random_proportions(rng: np.random.Generator, spread: float = 0.15) -> Proportions:
+    """Every segment's factor uniform in ``[1 - spread, 1 + spread]`` (the same for left and right)."""
+    return Proportions(tuple((name, float(rng.uniform(1.0 - spread, 1.0 + spread))) for name in SEGMENTS))
+
+
+def _chain(parents: tuple[int, ...], top: int, bottom: int) -> list[int]:
+    """The joints from ``top`` (excluded) down to ``bottom`` (included); empty unless ``bottom`` descends from it."""
+    out, j = [], bottom
+    while j >= 0 and j != top:
+        out.append(j)
+        j = parents[j]
+    return out[::-1] if j == top else []
+
+
+def _ancestors(parents: tuple[int, ...], j: int) -> list[int]:
+    out = []
+    while j >= 0:
+        out.append(j)
+        j = parents[j]
+    return out
+
+
+def segment_chains(skeleton: bvh.Skeleton, joint_map: JointMap) -> dict[str, list[int]]:
+    """The joints whose OFFSETs make each segment, both sides together (segments the map cannot place are left
+    out), and ``"pelvis_height"``: the chain from the root to where the legs part, which the leg's change scales."""
+    d = joint_map.as_dict()
+    idx = {k: skeleton.index(e.joint) for k, e in d.items()}
+    par = skeleton.parents
+    chains: dict[str, list[int]] = {}
+    for name, (a, b) in _LIMBS.items():
+        chains[name] = [j for s in ("left", "right") if f"{s}_{a}" in idx and f"{s}_{b}" in idx
+                        for j in _chain(par, idx[f"{s}_{a}"], idx[f"{s}_{b}"])]  # fmt: skip
+    root = skeleton.roots[0]
+    pelvis = root
+    if "left_hip" in idx and "right_hip" in idx:
+        right = set(_ancestors(par, idx["right_hip"]))
+        pelvis = next(j for j in _ancestors(par, idx["left_hip"]) if j in right)  # where the legs part
+        chains["hips"] = _chain(par, pelvis, idx["left_hip"]) + _chain(par, pelvis, idx["right_hip"])
+        chains["pelvis_height"] = _chain(par, root, pelvis)  # what holds the pelvis up: follows the legs
+    if "left_shoulder" in idx and "right_shoulder" in idx:
+        right = set(_ancestors(par, idx["right_shoulder"]))
+        branch = next(j for j in _ancestors(par, idx["left_shoulder"]) if j in right)  # where the arms part
+        below = set(_ancestors(par, pelvis))
+        start = next(j for j in _ancestors(par, branch) if j in below)  # where the spine leaves the pelvis's chain
+        chains["spine"] = _chain(par, start, branch)
+        chains["shoulders"] = _chain(par, branch, idx["left_shoulder"]) + _chain(par, branch, idx["right_shoulder"])
+        head = next((idx[k] for k in ("nose", "left_eye", "left_ear") if k in idx), None)
+        if head is not None:
+            chains["neck"] = _chain(par, branch, head)
+    return {k: v for k, v in chains.items() if v}
+
+
+def proportioned(motion: bvh.Motion, proportions: Proportions, joint_map: JointMap) -> bvh.Motion:
+    """``motion`` on its skeleton re-proportioned by ``proportions`` (see the module docstring); the same channel
+    values, the root's position channels scaled by the leg's length change."""
+    sk = motion.skeleton
+    offsets = np.array(sk.offsets, dtype=np.float64)
+    chains = segment_chains(sk, joint_map)
+    lengths = {
+        n: float(np.sum(np.linalg.norm(sk.offsets[chains[n]], axis=1))) for n in ("thigh", "shank") if n in chains
+    }
+    leg = sum(lengths.values())
+    ratio = sum(proportions.get(n) * v for n, v in lengths.items()) / leg if leg > 0 else 1.0
+    for name, joints in chains.items():
+        offsets[joints] *= ratio if name == "pelvis_height" else proportions.get(name)
+    values = np.array(motion.values)
+    live = sk.position_columns[sk.roots[0]]
+    values[:, live[live >= 0]] *= ratio
+    skeleton = dataclasses.replace(sk, offsets=offsets)
+    return bvh.Motion(skeleton, motion.frame_time, values)
