@@ -9,10 +9,10 @@ before the batch (widened a little per frame ahead, see `SubjectTracker.hint_box
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from itertools import islice
 
 import numpy as np
 
@@ -60,17 +60,32 @@ class DetectReport:
 
 def _batches(reader: VideoReader, size: int) -> Iterator[list[tuple[int, np.ndarray]]]:
     """Batches of ``(index, frame)``; the next batch is decoded in a background thread while the caller runs the
-    model on this one (OpenCV releases the GIL while decoding; two batches in memory at most)."""
+    model on this one (OpenCV releases the GIL while decoding; two batches in memory at most). Closing the generator
+    (an error or Ctrl-C in the caller) stops the decoding after the frame under way, not after the whole batch, and
+    releases the video."""
     it = iter(reader)
+    stop = threading.Event()
 
     def read() -> list[tuple[int, np.ndarray]]:
-        return list(islice(it, size))
+        batch: list[tuple[int, np.ndarray]] = []
+        while len(batch) < size and not stop.is_set():
+            item = next(it, None)
+            if item is None:
+                break
+            batch.append(item)
+        return batch
 
-    with ThreadPoolExecutor(1, thread_name_prefix="decode") as pool:
+    pool = ThreadPoolExecutor(1, thread_name_prefix="decode")
+    try:
         ahead = pool.submit(read)
         while batch := ahead.result():
             ahead = pool.submit(read)
             yield batch
+    finally:
+        stop.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        if hasattr(it, "close"):
+            it.close()
 
 
 def detect_video(
@@ -105,34 +120,38 @@ def detect_video(
     missing: list[int] = []
     nan_xy = np.full((k, 2), np.nan)
     nan_score = np.full(k, np.nan)
-    for chunk in _batches(reader, size):
-        frames = [frame for _, frame in chunk]
-        hints = [tracker.hint_box(frames_ahead=i + 1) for i in range(len(chunk))]
-        results = model(frames, hints)
-        if len(results) != len(frames):
-            raise CaptureError(f"model {model.name} returned {len(results)} results for {len(frames)} frames")
-        for (index, _), people in zip(chunk, results, strict=True):
-            row = (index - reader.start) // reader.step
-            while len(rows_xy) < row:  # frames that failed to decode
-                rows_xy.append(nan_xy)
-                rows_score.append(nan_score)
-            subject = tracker.update(people)
-            if subject is None:
-                missing.append(row)
-                rows_xy.append(nan_xy)
-                rows_score.append(nan_score)
-                continue
-            xy = np.asarray(subject.xy, dtype=np.float64)
-            score = np.asarray(subject.kp_score, dtype=np.float64)
-            if xy.shape != (k, 2) or score.shape != (k,):
-                raise CaptureError(
-                    f"model {model.name} returned keypoints of shape {xy.shape} and scores {score.shape}; "
-                    f"expected ({k}, 2) and ({k},) for layout {model.layout.name}"
-                )
-            rows_xy.append(xy)
-            rows_score.append(np.clip(score, 0.0, 1.0))
-        if progress is not None:
-            progress(len(chunk))
+    batches = _batches(reader, size)
+    try:
+        for chunk in batches:
+            frames = [frame for _, frame in chunk]
+            hints = [tracker.hint_box(frames_ahead=i + 1) for i in range(len(chunk))]
+            results = model(frames, hints)
+            if len(results) != len(frames):
+                raise CaptureError(f"model {model.name} returned {len(results)} results for {len(frames)} frames")
+            for (index, _), people in zip(chunk, results, strict=True):
+                row = (index - reader.start) // reader.step
+                while len(rows_xy) < row:  # frames that failed to decode
+                    rows_xy.append(nan_xy)
+                    rows_score.append(nan_score)
+                subject = tracker.update(people)
+                if subject is None:
+                    missing.append(row)
+                    rows_xy.append(nan_xy)
+                    rows_score.append(nan_score)
+                    continue
+                xy = np.asarray(subject.xy, dtype=np.float64)
+                score = np.asarray(subject.kp_score, dtype=np.float64)
+                if xy.shape != (k, 2) or score.shape != (k,):
+                    raise CaptureError(
+                        f"model {model.name} returned keypoints of shape {xy.shape} and scores {score.shape}; "
+                        f"expected ({k}, 2) and ({k},) for layout {model.layout.name}"
+                    )
+                rows_xy.append(xy)
+                rows_score.append(np.clip(score, 0.0, 1.0))
+            if progress is not None:
+                progress(len(chunk))
+    finally:
+        batches.close()  # an error or Ctrl-C stops the decoding now, not when the generator is collected
     if not tracker.started:
         if tracker.seen_anyone:
             raise CaptureError(f"no {choice} found in {reader.path}; check --person against the first frame")

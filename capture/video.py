@@ -182,9 +182,10 @@ class VideoReader:
                 f"{self.path}: --end ({end}) is not after --start ({start}); the end is exclusive, give a later one"
             )
         if self.source_frame_count is not None and self.start >= self.source_frame_count:
+            last = self.source_frame_count - 1
             raise CaptureError(
                 f"{self.path}: start {start} (frame {self.start}) is past the end of the video "
-                f"({self.source_frame_count} frames, {self.source_frame_count / fps:.2f} s)"
+                f"({self.source_frame_count} frames at {fps:.4g} fps: the last, frame {last}, is at {last / fps:.3f} s)"
             )
         stop = self.end
         if self.source_frame_count is not None:

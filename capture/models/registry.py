@@ -139,12 +139,10 @@ def download(
         if e.code == 416 and have:  # the .part is already complete: fall through to verification
             pass
         else:
-            raise CaptureError(f"download of {url} failed: HTTP {e.code} {e.reason}") from None
+            raise CaptureError(f"download of {url} failed: HTTP {e.code} {e.reason}; {_by_hand(dest)}") from None
     except (urllib.error.URLError, OSError, TimeoutError) as e:
         reason = getattr(e, "reason", e)
-        raise CaptureError(
-            f"download of {url} failed: {reason} (no network? put the file there by hand: {dest})"
-        ) from None
+        raise CaptureError(f"download of {url} failed: {reason}; {_by_hand(dest)}") from None
     if total is not None and part.stat().st_size != total:
         raise CaptureError(
             f"download of {url} was cut short ({part.stat().st_size} of {total} bytes); run again to resume"
@@ -156,6 +154,10 @@ def download(
             raise CaptureError(f"download of {url} is corrupt: sha256 {got}, expected {sha256}; deleted, run again")
     os.replace(part, dest)
     return dest
+
+
+def _by_hand(dest: Path) -> str:
+    return f"no network? download that file by other means and put it at {dest}, then run again"
 
 
 def _extract_onnx(archive: Path) -> Path:

@@ -16,6 +16,11 @@ Settings (CPU execution provider):
   (YOLO11n-pose 640, 2 cores, `monocap detect`'s loop with decoding and tracking, ms per frame): 2 threads one
   call at a time 66; 1 thread each with 2 / 3 / 4 calls in flight 59 / 56 / 58; 2 threads each with 2 in flight 61.
   The batch is read from a session without graph optimisation (`_fixed_batch`) before the real one is made.
+- Ctrl-C: Python runs signal handlers in the main thread only, between bytecodes, so a long inference call made
+  from the main thread would hold up a KeyboardInterrupt until it returned (a person detector's or a batch of
+  crops' call: up to a second on two busy cores). `Session.run` from the main thread therefore makes the call in a
+  helper thread and waits for it interruptibly; on Ctrl-C it sets the call's ``RunOptions.terminate`` (onnxruntime
+  stops at the next node) and re-raises at once. Calls in flight from `run_batched`'s pool are stopped the same way.
 - no spinning of idle pool threads (``session.intra_op.allow_spinning = 0``): between inference calls the caller
   decodes video and tracks people on the same cores; spinning workers would steal that time for a gain of
   microseconds per call. Measured (YOLO11n-pose 640, 2 threads, busy 2-core machine): 98 ms of CPU per frame
@@ -25,6 +30,7 @@ Settings (CPU execution provider):
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,6 +127,9 @@ class Session:
         self.outputs = tuple(TensorInfo(o.name, tuple(o.shape), o.type) for o in self._session.get_outputs())
         self.metadata: dict[str, str] = dict(self._session.get_modelmeta().custom_metadata_map)
         self._pool: ThreadPoolExecutor | None = None
+        self._caller: ThreadPoolExecutor | None = None  # makes the main thread's calls (see the module docstring)
+        self._active: set[Any] = set()  # the RunOptions of the calls under way
+        self._lock = threading.Lock()
 
     @property
     def name(self) -> str:
@@ -144,8 +153,36 @@ class Session:
         return fixed * self.in_flight if fixed else dynamic
 
     def run(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
-        """Outputs, in `outputs` order, of one inference call."""
-        return self._session.run(None, feeds)
+        """Outputs, in `outputs` order, of one inference call. From the main thread, a KeyboardInterrupt (Ctrl-C)
+        stops the call and is raised at once (see the module docstring)."""
+        if threading.current_thread() is not threading.main_thread():
+            return self._call(feeds)
+        if self._caller is None:
+            self._caller = ThreadPoolExecutor(1, thread_name_prefix="onnxruntime call")
+        future = self._caller.submit(self._call, feeds)
+        try:
+            return future.result()
+        except KeyboardInterrupt:
+            self.cancel()
+            raise
+
+    def _call(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
+        import onnxruntime as ort
+
+        options = ort.RunOptions()
+        with self._lock:
+            self._active.add(options)
+        try:
+            return self._session.run(None, feeds, options)
+        finally:
+            with self._lock:
+                self._active.discard(options)
+
+    def cancel(self) -> None:
+        """Stop every call under way (each raises onnxruntime's error in its own thread, soon)."""
+        with self._lock:
+            for options in self._active:
+                options.terminate = True
 
     def run_batched(self, name: str, x: np.ndarray, max_batch: int) -> list[np.ndarray]:
         """Run input ``name`` over ``x`` ``[N, ...]`` in chunks of at most ``max_batch`` and concatenate each output
@@ -163,7 +200,11 @@ class Session:
         if fixed and len(chunks) > 1 and self.in_flight > 1:  # several calls of a fixed-batch model: at once
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(self.in_flight, thread_name_prefix="onnxruntime")
-            parts = list(self._pool.map(one, chunks))
+            try:
+                parts = list(self._pool.map(one, chunks))
+            except KeyboardInterrupt:
+                self.cancel()
+                raise
         else:
             parts = [one(c) for c in chunks]
         return [np.concatenate([p[j] for p in parts]) for j in range(len(self.outputs))]
