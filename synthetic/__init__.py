@@ -42,3 +42,5 @@ from .projection import SubjectFrame as SubjectFrame
 from .projection import keypoint_positions as keypoint_positions
 from .projection import project_motion as project_motion
 from .projection import subject_frame as subject_frame
+from .render_tag import RenderTag as RenderTag
+from .render_tag import read_render_tag as read_render_tag

@@ -1,10 +1,11 @@
 """Writing a synthetic capture folder: keypoints, video, truth and what made it.
 
 Files (see ``ARCHITECTURE.md``): ``keypoints.csv`` + ``keypoints.json`` (the noisy track, long CSV),
-``video.mp4`` (optional), ``truth.bvh``, ``camera.json``, ``truth_joints.npz`` (``positions [frames, joints, 3]``
-file units, ``joints`` names, plus ``keypoints_clean [frames, keypoints, 2]`` and ``marker_visible [frames,
-keypoints]`` when a video is written) and ``capture.json``. All are written to a hidden temporary folder inside the
-output folder and moved into place only when every file is complete, so an interrupted write leaves none of them.
+``video.mp4`` (optional; it carries the render tag of `synthetic.render_tag`), ``truth.bvh``, ``camera.json``,
+``truth_joints.npz`` (``positions [frames, joints, 3]`` file units, ``joints`` names, plus ``keypoints_clean
+[frames, keypoints, 2]`` and ``marker_visible [frames, keypoints]`` when a video is written) and ``capture.json``.
+All are written to a hidden temporary folder inside the output folder and moved into place only when every file is
+complete, so an interrupted write leaves none of them.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from capture.keypoint_files import write_keypoints
 
 from .dataset import SyntheticCapture
 from .errors import SyntheticError
+from .render_tag import RenderTag, write_render_tag
 
 CAPTURE_FILES = (
     "keypoints.csv",
@@ -110,6 +112,9 @@ def _write_all(
 
         renderer = Renderer(capture.motion, capture.camera, capture.joint_map, body_width=body_width)
         renderer.write_video(str(folder / "video.mp4"), capture.motion.fps, progress)
+        tag = RenderTag(capture.layout.name, capture.motion.num_frames, capture.camera.width, capture.camera.height,
+                        float(capture.motion.fps))  # fmt: skip
+        write_render_tag(folder / "video.mp4", tag)  # what `--model auto` recognises a render by
         extra["marker_visible"] = renderer.marker_visible
         names.append("video.mp4")
     write_keypoints(capture.noisy, folder / "keypoints.csv", "long")

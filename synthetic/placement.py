@@ -130,8 +130,8 @@ def place_camera(
     if seen.sees_nothing:
         raise SyntheticError(
             f"the camera (azimuth {azimuth_deg:g} deg, distance {distance:g}, height {h:g} file units, field of "
-            f"view {fov_deg:g} deg) sees none of the keypoints; leave --distance and --height out (the default "
-            "frames the whole motion), or use a larger distance or a wider field of view (1-179 degrees)"
+            f"view {fov_deg:g} deg) sees none of the keypoints; leave --distance and --camera-height out (the "
+            "default frames the whole motion), or use a larger distance or a wider field of view (1-179 degrees)"
         )
     if seen.keypoints_out:
         warnings.warn(
