@@ -103,16 +103,23 @@ def resolve_joint(motion: bvh.Motion, name: str) -> str:
     sk = motion.skeleton
     if name in sk.names:
         return name
-    snake = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name).lower().replace("-", "_").replace(" ", "_")
-    m = _ANATOMICAL.match(snake)
-    if m:
+    keypoint = anatomical_keypoint(name)
+    if keypoint is not None:
         from capture import COCO17, CaptureError
         from synthetic.metrics import rules_joint_map
 
         try:
-            entry = rules_joint_map(motion, COCO17).as_dict().get(f"{m.group(1)}_{m.group(2)}")
+            entry = rules_joint_map(motion, COCO17).as_dict().get(keypoint)
         except CaptureError:
             entry = None
         if entry is not None:
             return entry.joint
     raise MonocapError(f"no joint named {name!r}; joints: {', '.join(sk.names)}")
+
+
+def anatomical_keypoint(name: str) -> str | None:
+    """The keypoint an anatomical limb name means (``LeftKnee``, ``left_elbow``, ``right-hip``, ``Right Wrist`` ->
+    ``left_knee`` ...), or None for any other name."""
+    snake = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name.strip()).lower().replace("-", "_").replace(" ", "_")
+    m = _ANATOMICAL.match(snake)
+    return None if m is None else f"{m.group(1)}_{m.group(2)}"

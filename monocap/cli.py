@@ -1,12 +1,19 @@
 """The `monocap` command line: a thin layer that parses options, calls the library and maps errors to exit codes.
 
 Every command lives in `monocap.commands.<name>` and registers itself on `app`. `main` is the console entry point:
-user errors print one line ``monocap: error: ...`` and exit 2; Ctrl-C exits 130 leaving no partial output;
-anything else is an internal failure (exit 1, with the traceback, since that is a bug to report).
+user errors print one line ``monocap: error: ...`` and exit 2 (a wrong option or argument ends with where to read
+the command's help: ``(see monocap fit --help)``); Ctrl-C exits 130 leaving no partial output; anything else is an
+internal failure (exit 1, with the traceback, since that is a bug to report). ``-h`` is ``--help`` everywhere.
+
+Ctrl-C in the console command ends the process with ``os._exit`` once the message is out and every partial output
+removed: background threads (decoding ahead, a model call, the solver's warm-up inside an import of JAX or a
+compilation) are not waited for, so the process stops at once, and none of them can abort it on the way out (a
+normal exit while a thread is inside JAX's native code aborts: "terminate called ...", exit code 134).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -23,6 +30,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
     rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 
 
@@ -65,7 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         error("interrupted; no output was written")
         code, told = EXIT_INTERRUPTED, True
     except typer.TyperException as exc:
-        error(exc.format_message() + " (see monocap --help)")
+        ctx = getattr(exc, "ctx", None)
+        where = ctx.command_path if ctx is not None and ctx.command_path else "monocap"
+        error(f"{exc.format_message()} (see {where} --help)")
         code = EXIT_USER
     except KeyboardInterrupt:
         error("interrupted; no output was written")
@@ -80,5 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if code == EXIT_INTERRUPTED and not told:  # typer turns Ctrl-C inside a command into a silent exit code 130
         error("interrupted; no output was written")
     if argv is None:
+        if code == EXIT_INTERRUPTED:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
         sys.exit(code)
     return code

@@ -6,6 +6,8 @@ help) the same way. Parsers turn option text into values and raise `MonocapError
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,18 +58,78 @@ def parse_size(text: str | None) -> tuple[int | None, int | None]:
     return w, h
 
 
-def check_camera_choice(camera: Path | None, fov: float | None, focal: float | None) -> None:
-    """MonocapError unless at most one of ``--camera``, ``--fov`` and ``--focal`` is given, each valid."""
-    given = [name for name, v in (("--camera", camera), ("--fov", fov), ("--focal", focal)) if v is not None]
+FILM_DIAGONAL_MM = math.hypot(36.0, 24.0)
+"""The diagonal of a 36 x 24 mm film frame (43.27 mm): a 35 mm-equivalent focal length is the focal length that
+would give the same field of view across the diagonal on that frame (the crop-factor definition, as phones and
+EXIF's ``FocalLengthIn35mmFilm`` quote it)."""
+
+CAMERA_OPTIONS = ("--camera", "--fov", "--fov-h", "--fov-v", "--focal", "--focal-35mm")
+
+
+@dataclass(frozen=True)
+class Lens:
+    """How the user described the camera's focal length (at most one field set; none: estimate it).
+
+    Attributes:
+        fov_deg: field of view across the image's long side, degrees (``--fov``; the same axis as the fallback of
+            60 degrees used when the keypoints do not fix the focal length).
+        fov_h_deg: horizontal field of view, degrees (``--fov-h``); fov_v_deg: vertical (``--fov-v``).
+        focal_px: focal length in pixels (``--focal``).
+        focal_35mm: 35 mm-equivalent focal length in millimetres (``--focal-35mm``; see `FILM_DIAGONAL_MM`).
+    """
+
+    fov_deg: float | None = None
+    fov_h_deg: float | None = None
+    fov_v_deg: float | None = None
+    focal_px: float | None = None
+    focal_35mm: float | None = None
+
+    def given(self) -> list[str]:
+        """The options set, as the user spelled them."""
+        values = (self.fov_deg, self.fov_h_deg, self.fov_v_deg, self.focal_px, self.focal_35mm)
+        return [name for name, v in zip(CAMERA_OPTIONS[1:], values, strict=True) if v is not None]
+
+    def focal_for(self, width: int, height: int) -> float | None:
+        """The focal length in pixels for an image of ``width`` x ``height`` pixels (None: none was given)::
+
+        --fov F         f = (max(width, height) / 2) / tan(F / 2)
+        --fov-h F       f = (width / 2) / tan(F / 2)
+        --fov-v F       f = (height / 2) / tan(F / 2)
+        --focal-35mm E  f = E * hypot(width, height) / 43.27 mm
+        """
+        for fov, span in ((self.fov_deg, max(width, height)), (self.fov_h_deg, width), (self.fov_v_deg, height)):
+            if fov is not None:
+                return 0.5 * span / math.tan(math.radians(fov) / 2.0)
+        if self.focal_35mm is not None:
+            return self.focal_35mm * math.hypot(width, height) / FILM_DIAGONAL_MM
+        return self.focal_px
+
+
+def check_camera_choice(camera: Path | None, lens: Lens) -> None:
+    """MonocapError unless at most one of ``--camera``, ``--fov``, ``--fov-h``, ``--fov-v``, ``--focal`` and
+    ``--focal-35mm`` is given, each valid."""
+    given = (["--camera"] if camera is not None else []) + lens.given()
     if len(given) > 1:
         raise MonocapError(
             f"{' and '.join(given)} are mutually exclusive: give one camera description (a calibrated camera.json, "
-            "a horizontal field of view in degrees, or a focal length in pixels), or none to estimate the focal length"
+            "a field of view in degrees across the long side (--fov), the width (--fov-h) or the height (--fov-v), "
+            "a focal length in pixels (--focal) or its 35 mm equivalent in mm (--focal-35mm)), or none to "
+            "estimate the focal length"
         )
-    if fov is not None and not 1.0 <= fov <= 179.0:
-        raise MonocapError(f"--fov {fov:g}: expected a horizontal field of view in degrees, between 1 and 179")
-    if focal is not None and not focal > 0:
-        raise MonocapError(f"--focal {focal:g}: expected a focal length in pixels, greater than 0")
+    for name, fov, across in (
+        ("--fov", lens.fov_deg, "the image's long side"),
+        ("--fov-h", lens.fov_h_deg, "the image's width"),
+        ("--fov-v", lens.fov_v_deg, "the image's height"),
+    ):
+        if fov is not None and not 1.0 <= fov <= 179.0:
+            raise MonocapError(f"{name} {fov:g}: expected the field of view across {across} in degrees, 1 to 179")
+    if lens.focal_px is not None and not lens.focal_px > 0:
+        raise MonocapError(f"--focal {lens.focal_px:g}: expected a focal length in pixels, greater than 0")
+    if lens.focal_35mm is not None and not 2.0 <= lens.focal_35mm <= 2000.0:
+        raise MonocapError(
+            f"--focal-35mm {lens.focal_35mm:g}: expected a 35 mm-equivalent focal length in mm, 2 to 2000 (a "
+            "phone's main camera is about 24-28)"
+        )
 
 
 def model_path(model: str) -> Path | None:
@@ -79,11 +141,12 @@ def model_path(model: str) -> Path | None:
 # --- option declarations ----------------------------------------------------------------------------------------
 def model_option() -> Any:
     return typer.Option(
-        "markers",
+        "auto",
         "--model",
-        help="Pose model: 'markers' (default: the built-in colour-marker detector, for monocap synthetic renders "
-        "only), an ONNX file, or a registry name. For real videos pass a real model, e.g. "
-        "--model yolo11n-pose.onnx.",
+        help="Pose model. 'auto' (the default): the built-in marker detector for a video that monocap synth "
+        "rendered (recognised by the tag it writes into the file), otherwise the registry model rtmpose-m "
+        "(downloaded once into the model cache, with a progress bar). Or: 'markers', a registry name "
+        "(rtmpose-m, rtmpose-s) or an ONNX file.",
     )
 
 
@@ -142,11 +205,33 @@ def camera_option() -> Any:
 
 
 def fov_option() -> Any:
-    return typer.Option(None, "--fov", help="Horizontal field of view in degrees (instead of --camera).")
+    return typer.Option(
+        None,
+        "--fov",
+        help="Field of view in degrees across the image's LONG side (the width of a landscape clip, the height "
+        "of a portrait one), instead of --camera.",
+    )
+
+
+def fov_h_option() -> Any:
+    return typer.Option(None, "--fov-h", help="Field of view in degrees across the image's width.")
+
+
+def fov_v_option() -> Any:
+    return typer.Option(None, "--fov-v", help="Field of view in degrees across the image's height.")
 
 
 def focal_option() -> Any:
     return typer.Option(None, "--focal", help="Focal length in pixels (instead of --camera).")
+
+
+def focal_35mm_option() -> Any:
+    return typer.Option(
+        None,
+        "--focal-35mm",
+        help="35 mm-equivalent focal length in mm, as phones report it: focal in pixels = this x the image's "
+        "diagonal in pixels / 43.27 mm (the diagonal of a 36x24 mm frame).",
+    )
 
 
 def height_option() -> Any:
@@ -169,3 +254,7 @@ def contacts_option() -> Any:
         help="Hold a foot still where its ankle stands still in the image (no foot skating, and a leg that drifted "
         "off a planted foot is brought back); --no-contacts for feet that slide on purpose (skating, dance spins).",
     )
+
+
+def force_option(help: str = "Overwrite outputs that exist already (never an input).") -> Any:
+    return typer.Option(False, "--force", help=help)

@@ -33,12 +33,13 @@ from capture import Camera, Track2D
 
 from . import __version__
 from .errors import MonocapError
-from .options import apply_filter, check_camera_choice, check_filter, model_path
-from .outputs import atomic_output, check_not_input
+from .options import Lens, apply_filter, check_camera_choice, check_filter, model_path
+from .outputs import Named, atomic_output, check_outputs
 
 Progress = Callable[[int], None]
 MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
 Bars = Callable[[str, "int | None"], AbstractContextManager[Progress]]
+WARM_UP_GRACE_S = 0.2  # after Ctrl-C, how long detection waits for the solver's warm-up thread to stop
 
 
 @contextlib.contextmanager
@@ -60,9 +61,12 @@ class FitSetup:
     Attributes:
         skeleton: target BVH file (None: `bvh.default_skeleton`); the output uses its hierarchy unchanged.
         joint_map: ``MAP.toml`` (keypoint -> joint, optional offset); None: by name rules.
-        camera: calibrated ``camera.json`` (output in its world frame); exclusive with ``fov_deg`` / ``focal_px``.
-        fov_deg: horizontal field of view in degrees; focal_px: focal length in pixels. None of the three: the
-            focal length is estimated from the track.
+        camera: calibrated ``camera.json`` (output in its world frame); exclusive with the lens fields below.
+        fov_deg: field of view in degrees across the image's long side (``--fov``); focal_px: focal length in
+            pixels (``--focal``); fov_h_deg / fov_v_deg: across the width / height (``--fov-h`` / ``--fov-v``);
+            focal_35mm: 35 mm-equivalent focal length in mm (``--focal-35mm``). See `options.Lens`: each becomes a
+            focal length in pixels here, for the track's image size. None of them and no camera: the focal length
+            is estimated from the track.
         height_m: stature in metres to scale the skeleton to (None: its own).
         smooth: the temporal smoothing's weight relative to the default (`solver.FitConfig.smoothing`; 0: none).
         contacts: hold a foot still where its ankle stands still in the image (`solver.contacts`); False for motion
@@ -77,10 +81,17 @@ class FitSetup:
     height_m: float | None = None
     smooth: float = 1.0
     contacts: bool = True
+    fov_h_deg: float | None = None
+    fov_v_deg: float | None = None
+    focal_35mm: float | None = None
+
+    @property
+    def lens(self) -> Lens:
+        return Lens(self.fov_deg, self.fov_h_deg, self.fov_v_deg, self.focal_px, self.focal_35mm)
 
     def check(self) -> None:
         """MonocapError on contradictory or invalid options (before any work is done)."""
-        check_camera_choice(self.camera, self.fov_deg, self.focal_px)
+        check_camera_choice(self.camera, self.lens)
         if self.height_m is not None and not 0.3 <= self.height_m <= 3.0:
             raise MonocapError(f"--height {self.height_m:g}: expected a stature in metres, between 0.3 and 3")
         if not 0.0 <= self.smooth <= MAX_SMOOTH:
@@ -89,8 +100,9 @@ class FitSetup:
                 "default, more for slow motions, less for fast ones"
             )
 
-    def inputs(self) -> list[Path | None]:
-        return [self.skeleton, self.joint_map, self.camera]
+    def inputs(self) -> list[Named]:
+        """The input files, labelled as the user named them."""
+        return [("--skeleton", self.skeleton), ("--map", self.joint_map), ("--camera", self.camera)]
 
     def to_json(self) -> dict[str, Any]:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
@@ -107,18 +119,20 @@ def load_skeleton(setup: FitSetup) -> bvh.Skeleton:
     return load_target(setup).skeleton
 
 
-def _camera_for(setup: FitSetup, track: Track2D) -> Camera | None:
-    if setup.camera is None:
+def camera_for(path: Path | None, width: int, height: int, what: str = "the keypoints") -> Camera | None:
+    """The camera of ``path`` (None: none given) for images of ``width`` x ``height``: as it is, or rescaled from
+    another size of the same aspect ratio; MonocapError (CaptureError for the file itself) otherwise."""
+    if path is None:
         return None
-    cam = Camera.load(setup.camera)
-    if (cam.width, cam.height) == (track.width, track.height):
+    cam = Camera.load(path)
+    if (cam.width, cam.height) == (width, height):
         return cam
-    if abs(cam.width / cam.height - track.width / track.height) > 0.01:
+    if abs(cam.width / cam.height - width / height) > 0.01:
         raise MonocapError(
-            f"{setup.camera}: the camera is {cam.width}x{cam.height} but the keypoints are {track.width}x"
-            f"{track.height} (another aspect ratio); give the camera of this video, or --fov / --focal"
+            f"{path}: the camera is {cam.width}x{cam.height} but {what} are {width}x{height} (another aspect "
+            "ratio); give the camera of this video, or --fov / --focal"
         )
-    return cam.with_image_size(track.width, track.height)
+    return cam.with_image_size(width, height)
 
 
 def check_mappable(target: bvh.Skeleton | bvh.Motion, setup: FitSetup, layout: Any) -> Any:
@@ -158,15 +172,14 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
     check_usable(track, source)
     target = load_target(setup)
     joint_map = check_mappable(target, setup, track.layout)
-    camera = _camera_for(setup, track)
+    camera = camera_for(setup.camera, track.width, track.height)
     return solver.fit(
         track,
         target,
         camera,
         joint_map,
         fit_config(setup),
-        fov_deg=setup.fov_deg,
-        focal_px=setup.focal_px,
+        focal_px=setup.lens.focal_for(track.width, track.height),  # every lens option, as pixels for this image
         progress=progress,
     )
 
@@ -224,6 +237,11 @@ def fit_report(result: Any, track: Track2D, setup: FitSetup, **extra: Any) -> di
     return _finite(data)
 
 
+def plural(n: int, noun: str) -> str:
+    """``1 frame``, ``2 frames``, ``0 frames``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def summary(result: Any, outputs: list[Path]) -> str:
     """One line: frames, reprojection RMSE, focal length, flagged share, planted share, outputs."""
     d = result.diagnostics
@@ -232,9 +250,9 @@ def summary(result: Any, outputs: list[Path]) -> str:
         how = "a typical camera's: the keypoints did not fix it; pass --fov or --focal"
     planted = np.any(list(d.planted.values()), axis=0) if d.planted else np.zeros(1, dtype=bool)
     return (
-        f"{result.motion.num_frames} frames fitted: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.1f} px "
-        f"({how}), {100 * d.flagged_share:.1f}% of frames flagged, a foot planted in {100 * planted.mean():.0f}%; "
-        f"wrote {', '.join(str(p) for p in outputs)}"
+        f"{plural(result.motion.num_frames, 'frame')} fitted: reprojection RMSE {d.rmse_px:.2f} px, focal "
+        f"{d.focal_px:.1f} px ({how}), {100 * d.flagged_share:.1f}% of frames flagged, a foot planted in "
+        f"{100 * planted.mean():.0f}%; wrote {', '.join(str(p) for p in outputs)}"
     )
 
 
@@ -244,15 +262,9 @@ def _write_json(data: dict[str, Any], path: str) -> None:
         f.write("\n")
 
 
-def check_outputs(outputs: list[Path | None], inputs: list[Path | None]) -> None:
-    """MonocapError when an output would overwrite an input or another output, or its folder does not exist
-    (checked before any long work)."""
-    given = [p for p in outputs if p is not None]
-    for n, out in enumerate(given):
-        check_not_input(out, [*inputs, *given[:n]])
-        folder = out.parent if str(out.parent) else Path(".")
-        if not folder.is_dir():
-            raise MonocapError(f"{out}: folder {folder} does not exist; create it or choose another output path")
+def fit_outputs(out: Path) -> list[Named]:
+    """The files a fit writes to ``-o out``: the BVH and its diagnostics sidecar, labelled."""
+    return [("-o", out), (f"the diagnostics sidecar of -o {out}", fit_sidecar_path(out))]
 
 
 def write_fit(result: Any, out: Path, report: dict[str, Any]) -> list[Path]:
@@ -271,7 +283,7 @@ class VideoJob:
 
     input: Path
     output: Path
-    model: str = "markers"
+    model: str = "auto"
     model_type: str | None = None
     detector: Path | None = None
     person: str | None = None
@@ -283,6 +295,7 @@ class VideoJob:
     setup: FitSetup = field(default_factory=FitSetup)
     keypoints_out: Path | None = None
     preview: Path | None = None
+    force: bool = False
 
     def to_json(self) -> dict[str, Any]:
         data = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
@@ -291,21 +304,34 @@ class VideoJob:
 
 @dataclass(frozen=True)
 class VideoOutcome:
-    """What `run_video` did: the track, the detection report, the fit, the files written and seconds per stage
-    (``load``, ``detect`` (decode included), ``fit``, ``write``, ``preview``)."""
+    """What `run_video` did: the track, the detection report, the fit, the files written, seconds per stage
+    (``load``, ``detect`` (decode included), ``fit``, ``write``, ``preview``) and the model ``--model`` chose."""
 
     track: Track2D
     report: Any
     result: Any
     written: tuple[Path, ...]
     timings: dict[str, float]
+    model: Any = None  # a `model_choice.ModelChoice`
 
 
-def _output_paths(job: VideoJob) -> list[Path | None]:
+def _outputs(job: VideoJob) -> list[Named]:
+    """Every file the job writes, labelled, in the order of `run_video`'s writes (BVH, its sidecar, keypoints, their
+    sidecar, preview; None where not asked)."""
     from capture import sidecar_path
 
     kp = job.keypoints_out
-    return [job.output, fit_sidecar_path(job.output), kp, None if kp is None else sidecar_path(kp), job.preview]
+    kp_side = None if kp is None else sidecar_path(kp)
+    return [
+        *fit_outputs(job.output),
+        ("--keypoints-out", kp),
+        (f"the sidecar of --keypoints-out {kp}", kp_side),
+        ("--preview", job.preview),
+    ]
+
+
+def _output_paths(job: VideoJob) -> list[Path | None]:
+    return [None if p is None else Path(p) for _, p in _outputs(job)]
 
 
 def _check_video_job(job: VideoJob) -> None:
@@ -317,8 +343,8 @@ def _check_video_job(job: VideoJob) -> None:
         raise MonocapError(f"{job.keypoints_out}: --keypoints-out must be a .csv file (long form)")
     if job.preview is not None and job.preview.suffix.lower() != ".mp4":
         raise MonocapError(f"{job.preview}: --preview must be an .mp4 file")
-    inputs = [job.input, job.detector, model_path(job.model), *job.setup.inputs()]
-    check_outputs(_output_paths(job), inputs)
+    inputs = [("the video", job.input), ("--detector", job.detector), ("--model", model_path(job.model))]
+    check_outputs(_outputs(job), [*inputs, *job.setup.inputs()], force=job.force)
 
 
 def preview_frames(job: VideoJob, frames: int) -> Iterator[np.ndarray]:
@@ -370,15 +396,23 @@ def planted_joints(result: Any) -> np.ndarray:
 def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
     """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
     import solver
-    from capture import detect_video, load_model, open_video, write_keypoints, write_sidecar
+    from capture import detect_video, open_video, write_keypoints, write_sidecar
+    from capture.tracking import parse_person
 
-    _check_video_job(job)
+    from .model_choice import choose_model, load_pose_model
+
+    _check_video_job(job)  # every option, input and output path before any frame is decoded
+    person = parse_person(job.person)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     target = load_target(job.setup)
+    if job.setup.camera is not None:
+        Camera.load(job.setup.camera)  # a missing or broken camera file, before the video is even opened
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
-    model = load_model(
-        job.model,
+    camera_for(job.setup.camera, reader.width, reader.height, what="the video's frames")
+    choice = choose_model(job.model, job.input, reader)
+    model = load_pose_model(
+        choice,
         model_type=job.model_type,
         detector=None if job.detector is None else str(job.detector),
         threads=job.threads,
@@ -398,14 +432,20 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     warming.start()
     try:
         with bars("detect", reader.frame_count) as advance:
-            track, report = detect_video(reader, model, person=job.person, progress=advance)
-    except BaseException:  # an error or Ctrl-C: stop the warm-up first (exiting inside JAX's native code aborts)
+            track, report = detect_video(reader, model, person=person, progress=advance)
+    except KeyboardInterrupt:
+        # Ctrl-C: do not wait for the warm-up, which may be inside an import of JAX or a compilation for seconds;
+        # `monocap.cli.main` ends the process with os._exit, which no native thread can abort
+        cancel.set()
+        warming.join(timeout=WARM_UP_GRACE_S)
+        raise
+    except BaseException:  # an error: stop the warm-up first (exiting while it is inside JAX's native code aborts)
         cancel.set()
         warming.join()
         raise
     if report.skipped and warn is not None:
         shown = ", ".join(str(i) for i in report.skipped[:10]) + (" ..." if len(report.skipped) > 10 else "")
-        warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped: {shown}")
+        warn(f"{plural(len(report.skipped), 'frame')} of {job.input} failed to decode and were skipped: {shown}")
     track = apply_filter(track, job.filter)
     timings["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -429,7 +469,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
         track,
         job.setup,
         command="video",
-        inputs={"video": str(job.input), "model": job.model},
+        inputs={"video": str(job.input), "model": choice.spec},
         options=job.to_json(),
         detection=detection,
         outputs=[str(p) for p in paths if p is not None],
@@ -448,4 +488,16 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
             with bars("preview", track.num_frames) as advance:
                 _write_preview(job, result, track, tmp[4], advance)
             timings["preview"] = time.perf_counter() - t1
-    return VideoOutcome(track, report, result, tuple(p for p in paths if p is not None), timings)
+    return VideoOutcome(track, report, result, tuple(p for p in paths if p is not None), timings, choice)
+
+
+def detection_summary(report: Any, choice: Any = None) -> str:
+    """One line about a `capture.DetectReport`: frames with the subject, how it was chosen, the model (and why,
+    when ``--model auto`` chose it: ``choice`` is the `model_choice.ModelChoice`)."""
+    text = f"{report.found} of {plural(report.frames, 'frame')} with the subject ({report.person})"
+    if report.missing:
+        text += f"; not found in {len(report.missing)}"
+    if report.skipped:
+        text += f"; {plural(len(report.skipped), 'frame')} failed to decode and were skipped"
+    why = f", {choice.why}" if choice is not None and choice.why else ""
+    return f"{text}; model {report.model}{why}"

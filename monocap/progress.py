@@ -3,6 +3,7 @@
 Library code never prints: it takes an optional ``progress`` callback ``(frames_done_increment: int) -> None``.
 The CLI makes one with `progress_bar` and passes it down. Bars are hidden when stderr is not a terminal unless
 ``MONOCAP_PROGRESS=1`` (so logs and tests stay clean); a final one-line summary is printed either way.
+`download_bar` is the same for a download (bytes, MB/s), whose callback is ``(bytes_so_far, total_or_None)``.
 """
 
 from __future__ import annotations
@@ -16,17 +17,21 @@ from collections.abc import Callable, Iterator
 from rich.console import Console
 from rich.progress import (
     BarColumn,
+    DownloadColumn,
     MofNCompleteColumn,
     Progress,
     ProgressColumn,
     Task,
+    TaskID,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
+    TransferSpeedColumn,
 )
 from rich.text import Text
 
 ProgressCallback = Callable[[int], None]
+DownloadCallback = Callable[[int, int | None], None]
 
 
 class _RateColumn(ProgressColumn):
@@ -73,3 +78,51 @@ def progress_bar(description: str, total: int | None, *, unit: str = "frames") -
     elapsed = time.perf_counter() - start
     rate = done / elapsed if elapsed > 0 else float("nan")
     console.print(f"{description}: {done} {unit} in {elapsed:.1f} s ({rate:.1f} {unit}/s)", highlight=False)
+
+
+class _Download:
+    """The state of one `download_bar`: started on the first callback."""
+
+    def __init__(self, bar: Progress, console: Console, description: str, note: str) -> None:
+        self.bar, self.console, self.description, self.note = bar, console, description, note
+        self.task: TaskID | None = None
+        self.start = time.perf_counter()
+        self.first = self.done = 0
+
+    def __call__(self, done: int, total: int | None) -> None:
+        if self.task is None:
+            self.console.print(f"{self.description}{': ' + self.note if self.note else ''}", highlight=False)
+            self.bar.start()
+            self.task = self.bar.add_task(self.description, total=total)
+            self.start, self.first = time.perf_counter(), done
+        self.bar.update(self.task, completed=done, total=total)
+        self.done = done
+
+
+@contextlib.contextmanager
+def download_bar(description: str, note: str = "") -> Iterator[DownloadCallback]:
+    """A progress bar for one download; yields the ``(bytes_so_far, total_or_None)`` callback. Nothing is shown
+    unless the callback is called (not for a file already in the cache): then a first line (``description`` and
+    ``note``, e.g. where from and to), the bar, and a summary line at the end."""
+    console = Console(stderr=True)
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        DownloadColumn(),
+        TransferSpeedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+        disable=not _enabled(),
+    )
+    state = _Download(bar, console, description, note)
+    try:
+        yield state
+    finally:
+        if state.task is not None:
+            bar.stop()
+    if state.task is not None:
+        elapsed = time.perf_counter() - state.start
+        got = (state.done - state.first) / 1e6
+        console.print(f"{description}: {got:.1f} MB in {elapsed:.1f} s", highlight=False)

@@ -148,7 +148,9 @@ def fake_load(monkeypatch):
 def test_cli_writes_long_csv_and_sidecar(cli, video, tmp_path, fake_load):
     made = fake_load(FakeModel())
     out = tmp_path / "k.csv"
-    code, stdout, err = cli("detect", video, "-o", out, "--start", "4", "--end", "0.8s", "--step", "3", "--threads", 2)
+    code, stdout, err = cli(
+        "detect", video, "-o", out, "--model", "markers", "--start", "4", "--end", "0.8s", "--step", "3", "--threads", 2
+    )
     assert code == 0, err
     assert made == [("markers", None, None, 2)]
     side = json.loads((tmp_path / "k.json").read_text())
@@ -164,7 +166,9 @@ def test_cli_writes_long_csv_and_sidecar(cli, video, tmp_path, fake_load):
 def test_cli_person_box_and_filter(cli, video, tmp_path, fake_load):
     fake_load(FakeModel())
     out = tmp_path / "corner.csv"
-    code, _, err = cli("detect", video, "-o", out, "--person", "5,5,15,15", "--filter", "butterworth")
+    code, _, err = cli(
+        "detect", video, "-o", out, "--model", "markers", "--person", "5,5,15,15", "--filter", "butterworth"
+    )
     assert code == 0, err
     track = read_keypoints(out)
     centre = keypoint_box(track.xy[20], track.score[20])
@@ -186,7 +190,7 @@ def test_cli_corrupt_video_nobody_and_bad_options(cli, video, tmp_path, fake_loa
         ((video, "-o", tmp_path / "k.txt"), ".csv"),
         ((video, "-o", video), ".csv"),
     ):
-        code, _, err = cli("detect", *args)
+        code, _, err = cli("detect", *args, "--model", "markers")
         assert code == 2, (args, err)
         assert err.startswith("monocap: error:") and err.strip().count("\n") == 0 and match in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mp4"]
@@ -196,7 +200,7 @@ def test_cli_interrupt_leaves_no_output(cli, video, tmp_path, fake_load):
     fake_load(FakeModel(batch_size=2, interrupt_at=3))
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    code, _, _ = cli("detect", video, "-o", out_dir / "k.csv")
+    code, _, _ = cli("detect", video, "-o", out_dir / "k.csv", "--model", "markers")
     assert code == 130
     assert list(out_dir.iterdir()) == []
 
@@ -204,6 +208,7 @@ def test_cli_interrupt_leaves_no_output(cli, video, tmp_path, fake_load):
 def test_cli_help_says_default_model(cli):
     code, out, _ = cli("detect", "--help")
     assert code == 0 and "markers" in out and "--person" in out
+    assert "[default: auto]" in out and "rtmpose-m" in out
 
 
 def _real_load_model():

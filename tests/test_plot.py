@@ -136,7 +136,7 @@ def test_cli_errors_are_one_line_and_write_nothing(cli, two_files, tmp_path):
     for args, needle in [
         (("--joints", "Tail"), "no joint named 'Tail'"),
         (("--joints", "LeftKnee", "--size", "big"), "--size"),
-        (("--joints", "LeftKnee", "--angles", "--positions"), "choose one"),
+        (("--joints", "LeftKnee", "--angles"), "No such option: --angles"),  # angles are the default
     ]:
         code, _, err = cli("plot", folder / "take1.bvh", *args, "-o", out)
         assert code == 2 and needle in err and err.count("\n") == 1

@@ -163,7 +163,7 @@ def test_video_with_nobody_is_one_line_error(cli, tmp_path):
     writer.release()
     out = tmp_path / "out"
     out.mkdir()
-    code, _, err = cli("video", empty, "-o", out / "r.bvh", "--preview", out / "p.mp4")
+    code, _, err = cli("video", empty, "-o", out / "r.bvh", "--preview", out / "p.mp4", "--model", "markers")
     _one_line_error(code, err)
     assert "no person found" in err
     assert list(out.iterdir()) == []
@@ -209,7 +209,7 @@ def test_error_during_detection_stops_and_joins_the_warm_up(cli, tmp_path, monke
     for i in range(8):
         writer.write(np.full((120, 160, 3), 120 + i, dtype=np.uint8))
     writer.release()
-    code, _, err = cli("video", empty, "-o", tmp_path / "r.bvh")
+    code, _, err = cli("video", empty, "-o", tmp_path / "r.bvh", "--model", "markers")
     _one_line_error(code, err)
     assert seen["cancelled"] is True and not seen["thread"].is_alive()
 

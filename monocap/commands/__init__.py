@@ -21,4 +21,11 @@ def register_all(app: typer.Typer) -> None:
     names.sort(key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
     for name in names:
         importlib.import_module(f"{__name__}.{name}").register(app)
+    from typer.core import TyperCommand
+
+    from ..cli_format import MonocapCommand
+
+    for info in app.registered_commands:  # one help style for every command (see `monocap.cli_format`)
+        if info.cls in (None, TyperCommand):
+            info.cls = MonocapCommand
     _registered.add(id(app))

@@ -1,24 +1,26 @@
-"""`monocap demo [-o DIR]`: the whole product on a synthetic walk, with an accuracy table against the truth.
+"""`monocap demo [-o DIR] [--force]`: the whole product on a synthetic walk, with an accuracy table against the truth.
 
 Makes a synthetic capture of the built-in ``walk`` (``DIR/capture/``: video, truth BVH, camera, ...), converts its
 video to BVH through the same pipeline as `monocap video` (built-in colour-marker detector, the capture's camera
 given, so the result is in the truth's world frame), then writes a knee-angle plot (result vs truth) and prints
-MPJPE, PA-MPJPE (mm), the reprojection RMSE (px) and the acceleration of the result and of the truth. Needs nothing
-of the user's and no network.
+MPJPE, PA-MPJPE (mm), the reprojection RMSE (px), the acceleration of the result and of the truth and the foot
+slide, each with what a good value is. Needs nothing of the user's and no network. The folder follows the rule of
+`monocap.outputs`: new or empty, or (``--force``) an earlier demo folder; never a folder holding anything else.
 """
 
 from __future__ import annotations
 
+import math
 import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import typer
 
-from ..errors import MonocapError
+from ..options import force_option
+from ..outputs import check_output_folder
 from ..pipeline import Bars, FitSetup, VideoJob, fit_sidecar_path, quiet_bars, run_video
 
 MOTION = "walk"
@@ -26,6 +28,9 @@ DURATION_S = 3.5
 FPS = 30.0
 SIZE = (640, 480)
 KNEES = ("LeftKnee", "RightKnee")
+FILES = ("result.bvh", "result.fit.json", "preview.mp4", "knee_angles.png", "keypoints.csv", "keypoints.json")
+"""What the demo writes into its folder, besides the capture folder ``capture/``."""
+MARKER = "result.fit.json"  # a demo folder holds it (a demo that fails removes what it created)
 
 
 @dataclass(frozen=True)
@@ -48,11 +53,8 @@ class DemoResult:
 
 
 def _check_folder(out: Path, force: bool) -> bool:
-    """True when ``out`` is to be created; MonocapError when it holds files and ``force`` is not set."""
-    if out.exists() and not out.is_dir():
-        raise MonocapError(f"{out}: exists and is not a folder; choose another demo folder with -o DIR")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise MonocapError(f"{out}: the folder is not empty; choose another with -o DIR, or pass --force to overwrite")
+    """True when ``out`` is to be created; MonocapError unless it is new, empty or (with ``force``) a demo folder."""
+    check_output_folder(out, (*FILES, "capture"), command="demo", marker=MARKER, force=force)
     return not out.exists()
 
 
@@ -79,11 +81,12 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
             setup=FitSetup(camera=capture_dir / "camera.json"),
             keypoints_out=out / "keypoints.csv",
             preview=out / "preview.mp4",
+            force=force,
         )
         outcome = run_video(job, bars)
         plot = out / "knee_angles.png"
         stance = fit_sidecar_path(job.output)  # the planted feet shaded: stance and swing beside the knee angles
-        write_plot([job.output, capture_dir / "truth.bvh"], plot, list(KNEES), "angles", stance=stance)
+        write_plot([job.output, capture_dir / "truth.bvh"], plot, list(KNEES), "angles", stance=stance, force=force)
         import bvh
 
         comparison = synthetic.compare_motions(bvh.load(job.output), bvh.load(capture_dir / "truth.bvh"))
@@ -105,21 +108,31 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
 
 
 def format_demo(result: DemoResult) -> list[str]:
-    """The table and the file list, one string per line."""
+    """The table (each figure with what a good value is) and the file list, one string per line."""
     c = result.comparison
     u = c.units
+    per = f"{u}/frame"
+    rows = [
+        ("MPJPE", f"{c.mpjpe:9.2f} {u}", "mean 3D joint error, lower is better (goals: 10 mm clean, 30 mm noisy)"),
+        ("PA-MPJPE", f"{c.pa_mpjpe:9.2f} {u}", "the same, each frame aligned first: the pose alone"),
+        ("reprojection RMSE", f"{result.rmse_px:9.2f} px", "fit vs detected keypoints: under 2 px matches the image"),
+        ("acceleration, result", f"{c.result_accel:9.3f} {per}^2", "jitter: near the truth's figure is right"),
+        ("acceleration, truth", f"{c.truth_accel:9.3f} {per}^2", "the truth's own"),
+        ("acceleration error", f"{c.accel_error:9.3f} {per}^2", "lower is better; 0: the truth's motion exactly"),
+    ]
     lines = [
         f"monocap demo: a synthetic {MOTION} ({c.frames} frames, {SIZE[0]}x{SIZE[1]}) filmed, detected with the "
         f"colour-marker model and fitted (camera known), against the truth ({len(c.joints)} joints):",
-        f"  MPJPE                  {c.mpjpe:9.2f} {u}",
-        f"  PA-MPJPE               {c.pa_mpjpe:9.2f} {u}",
-        f"  reprojection RMSE      {result.rmse_px:9.2f} px",
-        f"  acceleration, result   {c.result_accel:9.3f} {u}/frame^2",
-        f"  acceleration, truth    {c.truth_accel:9.3f} {u}/frame^2",
-        f"  acceleration error     {c.accel_error:9.3f} {u}/frame^2",
+        *(f"  {label:<22} {value:<20} {good}" for label, value, good in rows),
     ]
-    if np.isfinite(c.foot_slide):
-        lines.append(f"  foot slide             {c.foot_slide:9.2f} {u}/frame (truth {c.truth_foot_slide:.2f})")
+    if math.isfinite(c.foot_slide):
+        value = f"{c.foot_slide:9.2f} {per} (truth {c.truth_foot_slide:.2f})"
+        lines += [
+            f"  {'foot slide':<22} {value}  at or below the truth's own figure: no foot skating",
+            "    (how far the ankles move per frame where the truth's ankles move under 0.1 m/s: the truth's own still",
+            f"    creep there, {c.truth_foot_slide:.2f} on average, while the fit holds a planted foot still, so it "
+            "can score less)",
+        ]
     lines.append("wrote:")
     width = max(len(k) for k in result.files)
     lines += [f"  {label:<{width}}  {path}" for label, path in result.files.items()]
@@ -130,12 +143,17 @@ def format_demo(result: DemoResult) -> list[str]:
 def register(app: typer.Typer) -> None:
     @app.command("demo")
     def demo(
-        out: Path = typer.Option(Path("monocap-demo"), "-o", "--out", help="Folder to write the demo into."),
-        force: bool = typer.Option(False, "--force", help="Write into a folder that is not empty."),
+        output: Path | None = typer.Option(
+            None, "-o", "--output", help="Folder to write the demo into: new or empty (default: ./monocap-demo)."
+        ),
+        out_alias: Path | None = typer.Option(None, "--out", hidden=True),
+        force: bool = force_option("Replace an earlier demo folder (never a folder holding anything else)."),
     ) -> None:
         """Film a synthetic walk, convert its video to BVH, and show how close the result is to the truth."""
         from ..progress import progress_bar
+        from .synth import output_folder
 
+        out = output_folder(output, out_alias, "monocap demo -o DIR") if output or out_alias else Path("monocap-demo")
         result = run_demo(out, force=force, bars=lambda d, t: progress_bar(d, t))
         for line in format_demo(result):
             typer.echo(line)

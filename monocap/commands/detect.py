@@ -8,14 +8,15 @@ import typer
 
 from .. import options as opt
 from ..errors import MonocapError
-from ..outputs import atomic_output, check_not_input
+from ..outputs import atomic_output, check_outputs
+from ..pipeline import detection_summary, plural
 from ..progress import progress_bar
 
 
 def register(app: typer.Typer) -> None:
     @app.command("detect")
     def detect(
-        input: Path = typer.Argument(..., help="A video file (MP4, MOV, AVI, WebM, ...)."),
+        input: Path = typer.Argument(..., metavar="VIDEO", help="A video file (MP4, MOV, AVI, WebM, ...)."),
         output: Path = typer.Option(..., "-o", "--output", help="Keypoint CSV to write (long form) + .json sidecar."),
         model: str = opt.model_option(),
         model_type: str | None = opt.model_type_option(),
@@ -26,34 +27,39 @@ def register(app: typer.Typer) -> None:
         step: int = opt.step_option(),
         filter: str = opt.filter_option(),
         threads: int | None = opt.threads_option(),
+        force: bool = opt.force_option(),
     ) -> None:
         """Detect one person's 2D keypoints in a video and write them as a long CSV with a .json sidecar."""
         from capture import open_video
         from capture.detect import detect_video
         from capture.keypoint_files import sidecar_path, write_keypoints, write_sidecar
-        from capture.models import load_model
         from capture.tracking import parse_person
+
+        from ..model_choice import choose_model, load_pose_model
 
         opt.check_filter(filter)
         if output.suffix.lower() != ".csv":
             raise MonocapError(f"{output}: the keypoint output must be a .csv file (long form)")
         side = sidecar_path(output)
-        inputs = [input, detector, opt.model_path(model)]
-        check_not_input(output, inputs)
-        check_not_input(side, inputs)
+        inputs = [("the video", input), ("--detector", detector), ("--model", opt.model_path(model))]
+        check_outputs([("-o", output), (f"the sidecar of -o {output}", side)], inputs, force=force)
         choice = parse_person(person)
         reader = open_video(input, start=start, end=end, step=step)
-        pose = load_model(
-            model, model_type=model_type, detector=None if detector is None else str(detector), threads=threads
+        picked = choose_model(model, input, reader)
+        pose = load_pose_model(
+            picked, model_type=model_type, detector=None if detector is None else str(detector), threads=threads
         )
         with progress_bar("detect", reader.frame_count) as advance:
             track, report = detect_video(reader, pose, person=choice, progress=advance)
         if report.skipped:
             shown = ", ".join(str(i) for i in report.skipped[:10]) + (" ..." if len(report.skipped) > 10 else "")
-            typer.echo(f"warning: {len(report.skipped)} frames of {input} failed to decode: {shown}", err=True)
+            typer.echo(
+                f"monocap: warning: {plural(len(report.skipped), 'frame')} of {input} failed to decode: {shown}",
+                err=True,
+            )
         track = opt.apply_filter(track, filter)
         with atomic_output(output) as tmp, atomic_output(side) as tmp_side:
             write_keypoints(track, tmp, form="long", sidecar=False)
             write_sidecar(track, tmp_side)
-        typer.echo(f"{report.summary()}")
+        typer.echo(detection_summary(report, picked))
         typer.echo(f"wrote {output} and {side}")

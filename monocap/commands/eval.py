@@ -6,7 +6,9 @@ guessed. Points compared: the joints when both skeletons have the same joint nam
 file (``"ResultJoint" = "TruthJoint"``); else the keypoints both skeletons observe by name rules. With a camera and a
 keypoint file, the 2D reprojection RMSE (pixels) of the result's keypoints, found by name rules on the result's
 skeleton for the keypoint file's layout; the result must then be in the camera's world frame and units (as
-`monocap fit --camera` writes it).
+`monocap fit --camera` writes it), and the camera of the keypoints' image size (a camera of another size with the
+same aspect ratio is rescaled, as `monocap fit` does; another aspect ratio is an error). ``--joints`` takes the
+names of the points compared, or anatomical names (``LeftKnee``, ``right_elbow``) as `monocap plot` does.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from capture import Camera
 from synthetic.metrics import compare_motions, reprojection_rmse, rules_joint_map
 from synthetic.projection import keypoint_positions
 
+from ..angles import anatomical_keypoint, resolve_joint
 from ..errors import MonocapError
 
 
@@ -37,6 +40,17 @@ def reprojection(result: bvh.Motion, camera: Camera, keypoints: str | Path) -> d
         options = {"fps": result.fps, "width": camera.width, "height": camera.height}
     track = read_keypoints(keypoints, **options)
     notes = []
+    if (camera.width, camera.height) != (track.width, track.height):
+        if abs(camera.width / camera.height - track.width / track.height) > 0.01:
+            raise MonocapError(
+                f"the camera is {camera.width}x{camera.height} but the keypoints of {keypoints} are {track.width}x"
+                f"{track.height} (another aspect ratio); give the camera the keypoints were seen with"
+            )
+        notes.append(
+            f"the camera is {camera.width}x{camera.height}, the keypoints {track.width}x{track.height}: the camera "
+            "was rescaled to the keypoints' size (same field of view)"
+        )
+        camera = camera.with_image_size(track.width, track.height)
     frames = min(track.num_frames, result.num_frames)
     if track.num_frames != result.num_frames:
         notes.append(
@@ -71,6 +85,27 @@ def read_joint_pairs(path: str | Path) -> dict[str, str]:
     return dict(data)
 
 
+def resolve_points(
+    names: Sequence[str], result: bvh.Motion, truth: bvh.Motion, pairs: dict[str, str] | None
+) -> list[str]:
+    """``--joints`` as the names `synthetic.compare_motions` compares: when joints are compared (same joint names, or
+    a ``--map``), a result joint name or an anatomical name found on the result's skeleton (``LeftKnee`` ->
+    ``LeftLeg`` on a CMU-style one, as `monocap plot` reads it); when keypoints are compared (other skeletons), a
+    keypoint name, anatomical names in any spelling (``LeftKnee`` -> ``left_knee``). Anything else is passed on
+    unchanged (the comparison then names the valid points)."""
+    by_joints = pairs is not None or set(result.skeleton.names) == set(truth.skeleton.names)
+    out = []
+    for name in names:
+        if not by_joints:
+            out.append(anatomical_keypoint(name) or name)
+            continue
+        try:
+            out.append(resolve_joint(result, name))
+        except MonocapError:
+            out.append(name)
+    return out
+
+
 def evaluate(
     result_path: str | Path,
     truth_path: str | Path,
@@ -85,6 +120,8 @@ def evaluate(
         raise MonocapError("the reprojection error needs both --camera camera.json and --keypoints K.csv")
     result, truth = bvh.load(result_path), bvh.load(truth_path)
     pairs = read_joint_pairs(map_path) if map_path is not None else None
+    if joints is not None:
+        joints = resolve_points(joints, result, truth, pairs)
     comparison = compare_motions(result, truth, joints=joints, joint_map=pairs)
     report: dict[str, Any] = {"result": str(result_path), "truth": str(truth_path), **comparison.to_dict()}
     report["reprojection_rmse_px"] = None
@@ -133,11 +170,13 @@ def format_report(report: dict[str, Any]) -> list[str]:
 def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_(
-        result: Path = typer.Argument(..., help="The BVH to evaluate."),
-        truth: Path = typer.Argument(..., help="The ground-truth BVH."),
+        result: Path = typer.Argument(..., metavar="RESULT.bvh", help="The BVH to evaluate."),
+        truth: Path = typer.Argument(..., metavar="TRUTH.bvh", help="The ground-truth BVH."),
         camera: Path | None = typer.Option(None, "--camera", help="camera.json (with --keypoints: reprojection)."),
         keypoints: Path | None = typer.Option(None, "--keypoints", help="Keypoint file (with --camera)."),
-        joints: str | None = typer.Option(None, "--joints", help="Comma-separated subset of points to compare."),
+        joints: str | None = typer.Option(
+            None, "--joints", help="Comma-separated points to compare (names, or LeftKnee-style as in plot)."
+        ),
         map_file: Path | None = typer.Option(None, "--map", help='TOML of ResultJoint = "TruthJoint" pairs.'),
         as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     ) -> None:

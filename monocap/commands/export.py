@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,8 @@ import typer
 import bvh
 
 from ..errors import MonocapError
-from ..outputs import atomic_output, check_not_input
+from ..options import force_option
+from ..outputs import atomic_output, check_outputs
 
 
 def write_positions_csv(motion: bvh.Motion, path: str) -> None:
@@ -51,22 +53,21 @@ def _quote(text: str) -> str:
 def register(app: typer.Typer) -> None:
     @app.command("export")
     def export(
-        file: Path = typer.Argument(..., help="A BVH file."),
+        file: Path = typer.Argument(..., metavar="FILE.bvh", help="A BVH file."),
         positions: Path | None = typer.Option(None, "--positions", help="CSV of joint world positions."),
         angles: Path | None = typer.Option(None, "--angles", help="CSV of rotation channel values (degrees)."),
+        force: bool = force_option(),
     ) -> None:
         """Export world joint positions and/or joint angles of a BVH file to CSV, for spreadsheets."""
         if positions is None and angles is None:
             raise MonocapError("nothing to export: pass --positions OUT.csv and/or --angles OUT.csv")
+        check_outputs([("--positions", positions), ("--angles", angles)], [("the BVH file", file)], force=force)
+        motion = bvh.load(file)
+        with contextlib.ExitStack() as stack:  # both files or neither
+            if positions is not None:
+                write_positions_csv(motion, stack.enter_context(atomic_output(positions)))
+            if angles is not None:
+                write_angles_csv(motion, stack.enter_context(atomic_output(angles)))
         for out in (positions, angles):
             if out is not None:
-                check_not_input(out, [file])
-        motion = bvh.load(file)
-        if positions is not None:
-            with atomic_output(positions) as tmp:
-                write_positions_csv(motion, tmp)
-            typer.echo(f"wrote {positions}")
-        if angles is not None:
-            with atomic_output(angles) as tmp:
-                write_angles_csv(motion, tmp)
-            typer.echo(f"wrote {angles}")
+                typer.echo(f"wrote {out}")

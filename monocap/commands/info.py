@@ -60,7 +60,7 @@ def _tree(motion: bvh.Motion) -> list[str]:
 def register(app: typer.Typer) -> None:
     @app.command("info")
     def info(
-        file: Path = typer.Argument(..., help="A BVH file."),
+        file: Path = typer.Argument(..., metavar="FILE.bvh", help="A BVH file."),
         as_json: bool = typer.Option(False, "--json", help="Print a machine-readable JSON description."),
     ) -> None:
         """Show a BVH file's joints (tree), channel orders, frames, frame rate, duration, unit and up axis."""
@@ -74,7 +74,7 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"  rotation orders: {', '.join(d['rotation_orders']) or 'none'}")
         typer.echo(
             f"  frames: {d['frames']}, frame time {d['frame_time']!r} s ({d['fps']:.4g} fps), "
-            f"duration {d['duration']:.3f} s"
+            f"duration {d['duration']:.3f} s (the last frame's time; frames start at 0)"
         )
         typer.echo(
             f"  guess: up axis {d['up_axis_guess']}, unit {d['unit_guess']} "

@@ -1,5 +1,4 @@
-"""`monocap plot FILE.bvh [MORE.bvh ...] --joints LeftKnee,RightKnee [--angles | --positions] [--stance FIT.json]
--o PLOT.png`.
+"""`monocap plot FILE.bvh [MORE.bvh ...] --joints LeftKnee,RightKnee [--positions] [--stance FIT.json] -o PLOT.png`.
 
 Joint angle curves (flexion angles, degrees, 0 = straight: see `monocap.angles`) or world position curves (x, y,
 z in the files' guessed unit) over time in seconds, one panel per joint (per joint and axis for positions), every
@@ -21,7 +20,8 @@ import bvh
 
 from ..angles import flexion_angles, resolve_joint
 from ..errors import MonocapError
-from ..outputs import atomic_output, check_not_input
+from ..options import force_option
+from ..outputs import atomic_output, check_outputs
 
 DPI = 100
 KINDS = ("angles", "positions")
@@ -165,13 +165,17 @@ def write_plot(
     kind: str = "angles",
     size: tuple[int, int] = (1200, 800),
     stance: str | Path | None = None,
+    *,
+    force: bool = False,
 ) -> None:
-    """Read the BVH files (and the ``stance`` sidecar) and write the PNG plot ``out`` (atomically)."""
+    """Read the BVH files (and the ``stance`` sidecar) and write the PNG plot ``out`` (atomically; an existing
+    ``out`` only with ``force``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     if Path(out).suffix.lower() != ".png":
         raise MonocapError(f"{out}: the plot is written as PNG; give the output a .png name")
-    check_not_input(out, [*paths, *([stance] if stance is not None else [])])
+    inputs = [(f"the BVH file {p}", p) for p in paths] + [("--stance", stance)]
+    check_outputs([("-o", out)], inputs, force=force)
     runs = read_stance(stance) if stance is not None else None
     motions = [bvh.load(p) for p in paths]
     fig = make_figure(motions, _labels([str(p) for p in paths]), joints, kind, size, runs)
@@ -183,19 +187,20 @@ def write_plot(
 def register(app: typer.Typer) -> None:
     @app.command("plot")
     def plot(
-        files: list[Path] = typer.Argument(..., help="One or more BVH files (overlaid)."),
+        files: list[Path] = typer.Argument(..., metavar="FILE.bvh", help="One or more BVH files (overlaid)."),
         joints: str = typer.Option(..., "--joints", help="Comma-separated joints (names, or LeftKnee-style)."),
-        angles: bool = typer.Option(False, "--angles", help="Flexion angle curves in degrees (the default)."),
-        positions: bool = typer.Option(False, "--positions", help="World position curves (x, y, z)."),
+        positions: bool = typer.Option(
+            False, "--positions", help="World position curves (x, y, z) instead of the flexion angles (degrees)."
+        ),
         output: Path = typer.Option(..., "-o", "--output", help="The PNG to write."),
         size: str = typer.Option("1200x800", "--size", help="Image size in pixels, WIDTHxHEIGHT."),
         stance: Path | None = typer.Option(
             None, "--stance", help="A fit's .fit.json: shade the frames each foot was planted (stance phases)."
         ),
+        force: bool = force_option(),
     ) -> None:
         """Plot joint flexion angles (or positions) over time from BVH files, overlaid, to a PNG."""
-        if angles and positions:
-            raise MonocapError("choose one of --angles and --positions")
         names = [j.strip() for j in joints.split(",") if j.strip()]
-        write_plot(files, output, names, "positions" if positions else "angles", parse_size(size), stance)
+        kind = "positions" if positions else "angles"
+        write_plot(files, output, names, kind, parse_size(size), stance, force=force)
         typer.echo(f"wrote {output}")

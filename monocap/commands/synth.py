@@ -12,9 +12,30 @@ import typer
 import bvh
 
 from ..errors import MonocapError
-from ..options import parse_size
-from ..outputs import check_not_input
+from ..options import force_option, parse_size
+from ..outputs import check_output_folder
+from ..pipeline import plural
 from ..progress import progress_bar
+
+
+def output_folder(output: Path | None, alias: Path | None, usage: str) -> Path:
+    """The folder of ``-o/--output`` (or its older spelling ``--out``, kept hidden); MonocapError when neither or
+    two different folders are given."""
+    if output is not None and alias is not None and output != alias:
+        raise MonocapError(f"-o {output} and --out {alias} name two folders; give one (-o DIR)")
+    folder = output if output is not None else alias
+    if folder is None:
+        raise MonocapError(f"no output folder: pass -o DIR ({usage})")
+    return folder
+
+
+def horizontal_fov(long_side_fov_deg: float, width: int, height: int) -> float:
+    """The horizontal field of view (degrees) of an image ``width`` x ``height`` whose field of view across its long
+    side is ``long_side_fov_deg``."""
+    if width >= height:
+        return long_side_fov_deg
+    half = math.atan(math.tan(math.radians(long_side_fov_deg) / 2.0) * width / height)
+    return math.degrees(2.0 * half)
 
 
 def _source_motion(
@@ -55,9 +76,12 @@ def _source_motion(
 def register(app: typer.Typer) -> None:
     @app.command("synth")
     def synth(
-        file: Path | None = typer.Argument(None, help="A BVH file to film (on its own skeleton)."),
         motion: str | None = typer.Option(None, "--motion", "-m", help="A built-in motion (see --list)."),
-        out: Path | None = typer.Option(None, "--out", "-o", help="Output folder (created)."),
+        file: Path | None = typer.Argument(None, metavar="FILE.bvh", help="A BVH file to film (on its own skeleton)."),
+        output: Path | None = typer.Option(
+            None, "-o", "--output", help="Output folder: new or empty, or with --force one that synth wrote before."
+        ),
+        out_alias: Path | None = typer.Option(None, "--out", hidden=True),
         list_motions: bool = typer.Option(False, "--list", help="List the built-in motions and exit."),
         noise: float = typer.Option(0.0, "--noise", help="Gaussian pixel noise, std in pixels."),
         dropout: float = typer.Option(0.0, "--dropout", help="Share of keypoints missing (0-1)."),
@@ -74,8 +98,12 @@ def register(app: typer.Typer) -> None:
         distance: float | None = typer.Option(
             None, "--distance", help="Camera distance in metres (default: frame all)."
         ),
-        height: float | None = typer.Option(None, "--height", help="Camera height above the floor in metres."),
-        fov: float = typer.Option(50.0, "--fov", help="Horizontal field of view in degrees."),
+        camera_height: float | None = typer.Option(
+            None, "--camera-height", help="Camera height above the floor in metres (default: chest height)."
+        ),
+        fov: float = typer.Option(
+            50.0, "--fov", help="Field of view in degrees across the image's long side (as in monocap video and fit)."
+        ),
         size: str = typer.Option("1280x720", "--size", help="Image size WIDTHxHEIGHT in pixels."),
         fps: float | None = typer.Option(None, "--fps", help="Frame rate (built-in: default 30; BVH: a divisor)."),
         frames: int | None = typer.Option(None, "--frames", help="Number of frames (default: 4 s or the whole file)."),
@@ -85,6 +113,7 @@ def register(app: typer.Typer) -> None:
         layout: str = typer.Option("coco17", "--layout", help="Keypoint layout: coco17, halpe26, blazepose33."),
         map_file: Path | None = typer.Option(None, "--map", help="Joint map MAP.toml (default: by joint names)."),
         no_video: bool = typer.Option(False, "--no-video", help="Do not render video.mp4."),
+        force: bool = force_option("Replace an earlier synth folder (never a folder holding anything else)."),
     ) -> None:
         """Film a known motion with a virtual camera: keypoints (with noise), video, truth BVH and camera."""
         import synthetic
@@ -94,8 +123,15 @@ def register(app: typer.Typer) -> None:
             for name in synthetic.BUILTIN_MOTIONS:
                 typer.echo(f"{name:14s} {synthetic.DESCRIPTIONS[name]}")
             return
-        if out is None:
-            raise MonocapError("no output folder: pass -o DIR")
+        out = output_folder(output, out_alias, "monocap synth --motion walk -o DIR")
+        check_output_folder(
+            out,
+            synthetic.CAPTURE_FILES,
+            command="synth",
+            marker="capture.json",
+            force=force,
+            inputs=[("the BVH file", file), ("--map", map_file)],
+        )
         if frames is not None and frames < 1:
             raise MonocapError(f"--frames must be at least 1, got {frames}")
         width, height_px = parse_size(size)
@@ -111,9 +147,6 @@ def register(app: typer.Typer) -> None:
             drift_seconds=drift_time,
             seed=seed,
         )
-        if file is not None:
-            for name in synthetic.CAPTURE_FILES:
-                check_not_input(out / name, [file])
         source, name = _source_motion(file, motion, fps, frames, duration, speed, seed)
         joint_map = None if map_file is None else JointMap.load_toml(map_file, lay)
         scale = bvh.guess_units(source).metres_per_unit
@@ -126,8 +159,8 @@ def register(app: typer.Typer) -> None:
                 joint_map=joint_map,
                 azimuth_deg=azimuth,
                 distance=None if distance is None else distance * per_metre,
-                camera_height=None if height is None else height * per_metre,
-                fov_deg=fov,
+                camera_height=None if camera_height is None else camera_height * per_metre,
+                fov_deg=horizontal_fov(fov, width, height_px) if 1.0 <= fov <= 179.0 else fov,
                 width=width,
                 height=height_px,
                 noise=config,
@@ -150,7 +183,8 @@ def register(app: typer.Typer) -> None:
         seen = synthetic.framing(capture.points_world, cam)
         inside = "every keypoint inside the image" if seen.keypoints_out == 0 else "some keypoints outside the image"
         typer.echo(
-            f"wrote {out}: {capture.motion.num_frames} frames of {name} ({lay.name}, {cam.width}x{cam.height}); "
+            f"wrote {out}: {plural(capture.motion.num_frames, 'frame')} of {name} ({lay.name}, "
+            f"{cam.width}x{cam.height}); "
             f"camera {horizontal * (scale if math.isfinite(scale) else 1.0):.3g} "
             f"{'m' if math.isfinite(scale) else 'file units'} from the motion's centre at azimuth {azimuth:g} deg; "
             f"{inside}"

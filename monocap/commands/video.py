@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 
 from .. import options as opt
-from ..pipeline import FitSetup, VideoJob, run_video, summary
+from ..pipeline import FitSetup, VideoJob, detection_summary, run_video, summary
 from ..progress import progress_bar
 
 
@@ -22,7 +22,7 @@ def _bars(description: str, total: int | None):  # -> context manager of a progr
 def register(app: typer.Typer) -> None:
     @app.command("video")
     def video(
-        input: Path = typer.Argument(..., help="A video file (MP4, MOV, AVI, WebM, ...)."),
+        input: Path = typer.Argument(..., metavar="VIDEO", help="A video file (MP4, MOV, AVI, WebM, ...)."),
         output: Path = typer.Option(..., "-o", "--output", help="BVH to write (+ OUT.fit.json diagnostics)."),
         model: str = opt.model_option(),
         model_type: str | None = opt.model_type_option(),
@@ -37,7 +37,10 @@ def register(app: typer.Typer) -> None:
         map_file: Path | None = opt.map_option(),
         camera: Path | None = opt.camera_option(),
         fov: float | None = opt.fov_option(),
+        fov_h: float | None = opt.fov_h_option(),
+        fov_v: float | None = opt.fov_v_option(),
         focal: float | None = opt.focal_option(),
+        focal_35mm: float | None = opt.focal_35mm_option(),
         height: float | None = opt.height_option(),
         smooth: float = opt.smooth_option(),
         contacts: bool = opt.contacts_option(),
@@ -47,6 +50,7 @@ def register(app: typer.Typer) -> None:
         preview: Path | None = typer.Option(
             None, "--preview", help="Also write a preview .mp4: keypoints and fit on the video, and a side view."
         ),
+        force: bool = opt.force_option(),
     ) -> None:
         """Convert a video of one person to a BVH animation (detection, then the fit), with a .fit.json sidecar."""
         job = VideoJob(
@@ -61,10 +65,23 @@ def register(app: typer.Typer) -> None:
             step=step,
             filter=filter,
             threads=threads,
-            setup=FitSetup(skeleton, map_file, camera, fov, focal, height, smooth, contacts),
+            setup=FitSetup(
+                skeleton=skeleton,
+                joint_map=map_file,
+                camera=camera,
+                fov_deg=fov,
+                focal_px=focal,
+                height_m=height,
+                smooth=smooth,
+                contacts=contacts,
+                fov_h_deg=fov_h,
+                fov_v_deg=fov_v,
+                focal_35mm=focal_35mm,
+            ),
             keypoints_out=keypoints_out,
             preview=preview,
+            force=force,
         )
         outcome = run_video(job, _bars, warn=lambda text: typer.echo(f"monocap: warning: {text}", err=True))
-        typer.echo(outcome.report.summary())
+        typer.echo(detection_summary(outcome.report, outcome.model))
         typer.echo(summary(outcome.result, list(outcome.written)))

@@ -18,7 +18,9 @@ _BAR_FROM = 20_000  # frames: a progress bar only for files that take a noticeab
 def register(app: typer.Typer) -> None:
     @app.command("view")
     def view(
-        files: list[Path] = typer.Argument(..., help="One or more BVH files (shown overlaid, in different colours)."),
+        files: list[Path] = typer.Argument(
+            ..., metavar="FILE.bvh", help="One or more BVH files (shown overlaid, in different colours)."
+        ),
         port: int = typer.Option(DEFAULT_PORT, "--port", help="Port on 127.0.0.1 (0 picks a free one)."),
         no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL only; do not open a browser."),
     ) -> None:

@@ -89,6 +89,14 @@ def _unit_note(guess: bvh.UnitGuess, scale: float) -> str:
     return f"{guess.unit} -> m (x{scale:g})"
 
 
+def rate_text(frame_time: float) -> str:
+    """A frame rate for people: four significant digits at most, no trailing zeros (``30 fps`` for a frame time of
+    0.033333 s, ``29.97 fps``, ``23.98 fps``, ``120 fps``), as `monocap info` prints it."""
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        return "unknown rate"
+    return f"{1.0 / frame_time:.4g} fps"
+
+
 def pack_motion(
     path: str | os.PathLike[str], motion: bvh.Motion, progress: Callable[[int], None] | None = None
 ) -> PackedMotion:
@@ -97,7 +105,8 @@ def pack_motion(
     Header keys: ``name`` (file name), ``path``, ``frames``, ``frame_time`` (s), ``names`` and ``parents`` of the
     points (joints, then End Sites named ``"<parent> End Site"``), ``num_joints``, ``channels`` (per joint, file
     order), ``channel_start`` (per joint), ``num_channels``, ``up_axis``, ``unit``, ``metres_per_unit`` (the scale
-    applied), ``unit_note`` (what the page says about the scaling), ``height_m``.
+    applied), ``unit_note`` (what the page says about the scaling), ``height_m``, ``rate_note`` (the frame rate as
+    the page shows it: `rate_text`).
     """
     sk = motion.skeleton
     _, scale, guess = scene_transform(motion)
@@ -119,6 +128,7 @@ def pack_motion(
         "metres_per_unit": scale,
         "unit_note": _unit_note(guess, scale),
         "height_m": guess.height * scale,
+        "rate_note": rate_text(motion.frame_time),
     }
     positions = scene_positions(motion, progress)
     values = np.ascontiguousarray(motion.values, dtype="<f4")

@@ -98,7 +98,7 @@ function buildFileList() {
     const row = document.createElement('div');
     row.innerHTML = `<label class="file"><input type="checkbox" checked data-file="${i}">
       <span class="swatch" style="background:${fig.colour}"></span><span></span></label>
-      <p class="note">${fig.h.frames} frames, ${(1 / fig.h.frame_time).toFixed(4)} fps; ${fig.h.unit_note};
+      <p class="note">${fig.h.frames} frames, ${fig.h.rate_note}; ${fig.h.unit_note};
       up ${fig.h.up_axis}${fig.h.up_axis === '+Y' ? '' : ' -> +Y'}</p>`;
     row.querySelector('span:last-child').textContent = fig.h.name;
     row.querySelector('input').onchange = (e) => setVisible(i, e.target.checked);

@@ -1,0 +1,74 @@
+"""Which pose model ``--model`` means for a video, and getting a registry model onto the disk with progress bars.
+
+``auto`` (the default of `monocap video` and `monocap detect`): the built-in colour-marker detector for a video that
+`monocap synth` rendered, recognised by the tag it writes into the file (`synthetic.read_render_tag`, confirmed
+against the video as opened: frame count and size), with that render's layout; for every other video the registry
+model `DEFAULT_MODEL` (RTMPose-m with its YOLOX-m person detector, Apache-2.0), downloaded once into the model
+cache (`capture.models.cache_dir`) with a progress bar. Any other value is passed on as given (``markers``, a
+registry name, an ONNX file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .progress import download_bar
+
+AUTO = "auto"
+DEFAULT_MODEL = "rtmpose-m"
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """What ``--model`` resolved to.
+
+    Attributes:
+        spec: what `capture.models.load_model` is given (``markers``, ``markers:halpe26``, a registry name, a file).
+        why: for the user, how it was chosen (``"a monocap synth render"``, ``"not a monocap synth render"``) or
+            ``""`` when the user named the model.
+    """
+
+    spec: str
+    why: str = ""
+
+
+def choose_model(model: str, video: str | Path, reader: Any) -> ModelChoice:
+    """The model for ``video`` (opened as ``reader``, a `capture.VideoReader`) under ``--model model``."""
+    if model.strip().lower() != AUTO:
+        return ModelChoice(model)
+    from synthetic import read_render_tag
+
+    tag = read_render_tag(video)
+    if tag is not None and tag.matches(reader.source_frame_count, reader.width, reader.height):
+        spec = "markers" if tag.layout == "coco17" else f"markers:{tag.layout}"
+        return ModelChoice(spec, "a monocap synth render")
+    return ModelChoice(DEFAULT_MODEL, "not a monocap synth render")
+
+
+def load_pose_model(choice: ModelChoice, *, model_type: str | None, detector: str | None, threads: int | None) -> Any:
+    """`capture.models.load_model` of ``choice``; a registry model (and its paired person detector) is downloaded
+    first when it is not in the cache yet, each with a progress bar on stderr."""
+    from capture.models import REGISTRY, load_model
+
+    spec = choice.spec
+    entry = REGISTRY.get(spec)
+    if entry is not None and entry.model_type != "yolox":
+        spec = str(_fetch(spec))
+        model_type = model_type or entry.model_type
+        detector = detector or entry.detector
+    if detector is not None and detector in REGISTRY:
+        detector = str(_fetch(detector))
+    return load_model(spec, model_type=model_type, detector=detector, threads=threads)
+
+
+def _fetch(name: str) -> Path:
+    """The local file of registry model ``name``, downloaded with a progress bar when it is not cached."""
+    from capture.models import REGISTRY, cache_dir
+    from capture.models.registry import fetch
+
+    entry = REGISTRY[name]
+    note = f"{entry.description}; from {entry.url} into {cache_dir()} (once)"
+    with download_bar(f"download {name}", note) as advance:
+        return fetch(name, progress=advance)
