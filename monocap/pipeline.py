@@ -499,5 +499,6 @@ def detection_summary(report: Any, choice: Any = None) -> str:
         text += f"; not found in {len(report.missing)}"
     if report.skipped:
         text += f"; {plural(len(report.skipped), 'frame')} failed to decode and were skipped"
-    why = f", {choice.why}" if choice is not None and choice.why else ""
-    return f"{text}; model {report.model}{why}"
+    if choice is not None and choice.why:
+        return f"{text}; --model auto chose {choice.spec} ({choice.why})"
+    return f"{text}; model {report.model}"

@@ -91,7 +91,8 @@ class _Download:
 
     def __call__(self, done: int, total: int | None) -> None:
         if self.task is None:
-            self.console.print(f"{self.description}{': ' + self.note if self.note else ''}", highlight=False)
+            line = f"{self.description}{': ' + self.note if self.note else ''}"
+            self.console.print(line, highlight=False, soft_wrap=True)
             self.bar.start()
             self.task = self.bar.add_task(self.description, total=total)
             self.start, self.first = time.perf_counter(), done

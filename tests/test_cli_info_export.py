@@ -146,3 +146,58 @@ def test_export_of_zero_frames(cli, tmp_path):
     code, _, err = cli("export", src, "--positions", out)
     assert code == 0, err
     assert out.read_text() == "frame,time,joint,x,y,z\n"
+
+
+def test_export_two_outputs_on_one_path_is_refused_and_writes_nothing(cli, tmp_path):
+    """Issue 26.2: --positions p.csv --angles p.csv printed "wrote p.csv" twice and kept only the angles."""
+    src = tmp_path / "odd.bvh"
+    src.write_text(COMMA_NAMES)
+    for same in ("p.csv", "./p.csv", "sub/../p.csv"):
+        code, out, err = cli("export", src, "--positions", tmp_path / "p.csv", "--angles", tmp_path / same)
+        assert code == 2 and out == "", (same, err)
+        assert err.startswith("monocap: error:") and err.count("\n") == 1
+        assert "--positions and --angles would both write this file" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.bvh"]
+
+
+def test_export_creates_folders_and_overwrites_only_with_force(cli, tmp_path):
+    src = tmp_path / "odd.bvh"
+    src.write_text(COMMA_NAMES)
+    pos, ang = tmp_path / "new" / "deeper" / "p.csv", tmp_path / "new" / "a.csv"
+    code, out, err = cli("export", src, "--positions", pos, "--angles", ang)
+    assert code == 0, err
+    assert out.splitlines() == [f"wrote {pos}", f"wrote {ang}"]
+    pos.write_text("mine\n")
+    code, _, err = cli("export", src, "--positions", pos)
+    assert code == 2 and "exists already; pass --force" in err and err.count("\n") == 1
+    assert pos.read_text() == "mine\n"
+    code, _, err = cli("export", src, "--positions", pos, "--force")
+    assert code == 0, err
+    assert pos.read_text().startswith("frame,time,joint,x,y,z\n")
+    code, _, err = cli("export", src, "--positions", src, "--force")  # an input, --force or not
+    assert code == 2 and "would overwrite the input" in err
+    assert src.read_text() == COMMA_NAMES
+
+
+def test_info_duration_and_the_start_error_name_the_same_time(cli, tmp_path):
+    """Issue 26.8: `info` said 1.650 s where a --start past the end said 1.67 s, for 100 frames at 60 fps. Both now
+    give the last frame's time, (frames - 1) / fps, to 3 decimals."""
+    import re
+
+    cv2 = pytest.importorskip("cv2")
+    motion = bvh.default_motion()
+    frames, fps = 100, 60.0
+    values = np.repeat(motion.values[:1], frames, axis=0)
+    bvh.dump(bvh.Motion(motion.skeleton, 1 / fps, values), tmp_path / "take.bvh")
+    video = tmp_path / "take.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), fps, (64, 48))
+    for i in range(frames):
+        writer.write(np.full((48, 64, 3), i, dtype=np.uint8))
+    writer.release()
+    code, out, _ = cli("info", tmp_path / "take.bvh")
+    assert code == 0
+    duration = re.search(r"duration ([0-9.]+) s", out).group(1)
+    assert duration == "1.650"
+    code, _, err = cli("video", video, "-o", tmp_path / "r.bvh", "--start", "1.66s", "--model", "markers")
+    assert code == 2 and "past the end" in err
+    assert f"is at {duration} s" in err, err

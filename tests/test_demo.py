@@ -130,3 +130,37 @@ def test_ctrl_c_removes_the_folder_it_created(cli, tmp_path, monkeypatch):
     code, _, err = cli("demo", "-o", tmp_path / "new")
     assert code == 130 and "interrupted" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_table_says_what_a_good_value_is(demo):
+    """Issue 26.8: nothing said what a good value is, and "foot slide 0.45 (truth 2.52)" needed a word."""
+    _, text = demo
+    table = text.split("wrote:")[0]
+    hints = {
+        "MPJPE": "lower is better (goals: 10 mm clean, 30 mm noisy)",
+        "PA-MPJPE": "the pose alone",
+        "reprojection RMSE": "under 2 px matches the image",
+        "acceleration, result": "near the truth's figure is right",
+        "acceleration error": "lower is better",
+        "foot slide": "at or below the truth's own figure: no foot skating",
+    }
+    for label, hint in hints.items():
+        line = next(line for line in table.splitlines() if line.strip().startswith(label + " "))
+        assert hint in line, line
+    truth = re.search(r"foot slide .*\(truth ([0-9.]+)\)", table).group(1)
+    assert (
+        f"the truth's own still\n    creep there, {truth} on average, while the fit holds a planted foot still" in table
+    )
+
+
+def test_never_writes_into_another_commands_folder(demo, cli, tmp_path):
+    """Issue 26.6: a synth capture folder (or any folder of other files) is not a demo folder, --force or not."""
+    folder, _ = demo
+    capture = folder / "capture"
+    before = sorted(p.name for p in capture.iterdir())
+    for extra in ((), ("--force",)):
+        code, _, err = cli("demo", "-o", capture, *extra)
+        assert code == 2 and err.count("\n") == 1 and "files that monocap demo did not write" in err, err
+    assert sorted(p.name for p in capture.iterdir()) == before
+    code, _, err = cli("demo", "--out", capture)  # the old spelling still works (hidden)
+    assert code == 2 and "did not write" in err

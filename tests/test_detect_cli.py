@@ -245,3 +245,55 @@ def test_real_model_first_20_frames():
     height = np.nanmax(xy[..., 1], axis=1) - np.nanmin(xy[..., 1], axis=1)
     assert np.all(height > 0.3 * 1920)
     assert np.nanmax(np.abs(np.diff(np.nanmean(xy, axis=1), axis=0))) < 40
+
+
+def test_cli_creates_missing_folders_and_refuses_existing_outputs(cli, video, tmp_path, fake_load):
+    """Issue 26.3 and 26.6: `-o missing/d.csv` failed after the whole detection; now the folder is made. An existing
+    output (the CSV or its sidecar) needs --force."""
+    fake_load(FakeModel())
+    out = tmp_path / "missing" / "deeper" / "d.csv"
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6")
+    assert code == 0, err
+    assert sorted(p.name for p in out.parent.iterdir()) == ["d.csv", "d.json"]
+    (out.parent / "d.csv").unlink()  # the sidecar alone is an output that exists
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6")
+    assert code == 2 and f"{out.parent / 'd.json'}: the sidecar of -o" in err and "--force" in err
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6", "--force")
+    assert code == 0, err
+    assert read_keypoints(out).num_frames == 6
+
+
+def test_cli_output_problems_stop_before_the_video_is_opened(cli, video, tmp_path, monkeypatch, fake_load):
+    """Issue 26.3: every output path is checked before the first frame is decoded."""
+    import capture
+
+    fake_load(FakeModel())
+    opened = []
+    monkeypatch.setattr(capture, "open_video", lambda *a, **k: opened.append(a) or open_video(*a, **k))
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "k.json").write_text("{}")
+    for out, needle in (
+        (tmp_path / "a_file" / "k.csv", "is a file, not a folder"),
+        (tmp_path / "k.csv", "k.json: the sidecar of -o"),
+        (tmp_path / "folder.csv", "is an existing folder"),
+    ):
+        if out.name == "folder.csv":
+            out.mkdir()
+        code, _, err = cli("detect", video, "-o", out, "--model", "markers")
+        assert code == 2 and needle in err and err.count("\n") == 1, err
+    assert opened == []
+
+
+def test_cli_failure_removes_the_folders_it_created(cli, video, tmp_path, fake_load):
+    fake_load(NobodyModel())
+    code, _, err = cli("detect", video, "-o", tmp_path / "new" / "sub" / "k.csv", "--model", "markers")
+    assert code == 2 and "no person found" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_one_frame_is_one_frame(cli, video, tmp_path, fake_load):
+    """Issue 26.8: "1 of 1 frames"."""
+    fake_load(FakeModel())
+    code, out, err = cli("detect", video, "-o", tmp_path / "k.csv", "--model", "markers", "--end", "1")
+    assert code == 0, err
+    assert "1 of 1 frame with the subject" in out and "frames" not in out.splitlines()[0]

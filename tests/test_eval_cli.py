@@ -176,3 +176,55 @@ def test_foot_slide_where_the_truths_feet_stand(cli, tmp_path):
     assert r["foot_slide"] == pytest.approx(2.0, rel=1e-6) and r["truth_foot_slide"] == pytest.approx(0.0, abs=1e-9)
     code, out, _ = cli("eval", tmp_path / "drift.bvh", tmp_path / "truth.bvh")
     assert code == 0 and "foot slide" in out and "2.00 mm/frame" in out
+
+
+def test_joints_by_anatomical_names_as_plot_takes_them(cli, files):
+    """Issue 26.5: `eval --joints LeftKnee` failed where `plot --joints LeftKnee` works."""
+    folder, motion = files
+    d = np.array([0.0, 0.0, 0.04])
+    values = np.array(motion.values)
+    values[:, motion.skeleton.position_columns[0]] += d
+    bvh.dump(bvh.Motion(motion.skeleton, motion.frame_time, values), folder / "shifted.bvh")
+    r = report(cli, folder / "shifted.bvh", folder / "truth.bvh", "--joints", "LeftKnee,right_elbow,Head")
+    assert r["joints"] == ["LeftLeg", "RightForeArm", "Head"] and r["mpjpe"] == pytest.approx(40.0, rel=1e-6)
+    # other skeletons are compared on keypoints: LeftKnee is left_knee there
+    sk = motion.skeleton
+    asf = {"LeftLeg": "ltibia", "RightForeArm": "rradius", "LeftUpLeg": "lfemur", "RightUpLeg": "rfemur"}
+    other = bvh.Skeleton([asf.get(n, n) for n in sk.names], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    bvh.dump(bvh.Motion(other, motion.frame_time, values), folder / "asf_shifted.bvh")
+    r = report(cli, folder / "asf_shifted.bvh", folder / "truth.bvh", "--joints", "LeftKnee,RightElbow")
+    assert r["method"].startswith("keypoints:") and r["joints"] == ["left_knee", "right_elbow"]
+    assert r["mpjpe"] == pytest.approx(40.0, rel=1e-6)
+
+
+def _keypoints_and_camera(motion, tmp_path, width, height):
+    from capture.keypoint_files import write_keypoints
+
+    camera = Camera.from_fov(width, height, 60).look_at((1.0, 1.2, -3.0), (0.0, 1.0, 0.3))
+    pos = motion.world_positions()
+    xy = np.full((motion.num_frames, COCO17.num_keypoints, 2), np.nan)
+    for side in ("left", "right"):
+        for point, joint in {"knee": "Leg", "ankle": "Foot", "wrist": "Hand"}.items():
+            xy[:, COCO17.index(f"{side}_{point}")] = camera.project(
+                pos[:, motion.skeleton.index(side.capitalize() + joint)]
+            )
+    track = Track2D(COCO17, xy, np.where(np.isfinite(xy[..., 0]), 0.9, np.nan), 30.0, width, height)
+    write_keypoints(track, tmp_path / "k.csv")
+    return camera
+
+
+def test_a_camera_of_another_image_size(cli, files, tmp_path):
+    """Issue 26.8: a camera of another image size gave a 541 px RMSE. Another aspect ratio is a one-line error; the
+    same aspect ratio is rescaled (as `monocap fit` does) and says so."""
+    folder, motion = files
+    camera = _keypoints_and_camera(motion, tmp_path, 640, 480)  # the keypoints are exact projections: RMSE 0
+    args = (folder / "truth.bvh", folder / "truth.bvh", "--keypoints", tmp_path / "k.csv", "--camera")
+    camera.with_image_size(1280, 720).save(tmp_path / "wide.json")
+    code, _, err = cli("eval", *args, tmp_path / "wide.json")
+    assert code == 2 and err.count("\n") == 1 and err.startswith("monocap: error: the camera is 1280x720")
+    assert "640x480 (another aspect ratio)" in err
+    camera.with_image_size(1280, 960).save(tmp_path / "double.json")
+    code, out, err = cli("eval", *args, tmp_path / "double.json", "--json")
+    assert code == 0, err
+    assert json.loads(out)["reprojection_rmse_px"] == pytest.approx(0.0, abs=1e-6)
+    assert "rescaled to the keypoints' size" in err

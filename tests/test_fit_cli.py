@@ -248,3 +248,44 @@ def test_the_summary_line_says_when_a_typical_camera_replaced_the_estimate() -> 
     assert "focal 1663.0 px" in typical and "typical camera" in typical and "--fov" in typical and "--focal" in typical
     assert "(estimated)" in line(True, False) and "typical" not in line(True, False)
     assert "(given)" in line(False, False)
+
+
+def test_the_fits_sidecar_never_overwrites_the_keypoint_files_sidecar(cli, capture_dir, tmp_path):
+    """`fit o.fit.csv -o o.bvh`: the BVH's o.fit.json would be the keypoint file's sidecar (an input)."""
+    import shutil
+
+    shutil.copy(capture_dir / "keypoints.csv", tmp_path / "o.fit.csv")
+    shutil.copy(capture_dir / "keypoints.json", tmp_path / "o.fit.json")
+    before = (tmp_path / "o.fit.json").read_text()
+    code, _, err = cli("fit", tmp_path / "o.fit.csv", "-o", tmp_path / "o.bvh", "--force")
+    _one_line_error(code, err)
+    assert "would overwrite the input (the keypoint file's sidecar)" in err
+    assert (tmp_path / "o.fit.json").read_text() == before and not (tmp_path / "o.bvh").exists()
+
+
+def test_an_existing_output_is_replaced_only_with_force(cli, capture_dir, fitted, tmp_path):
+    code, _, err, _ = fitted  # the compiled fit is ready
+    assert code == 0, err
+    target = tmp_path / "sub" / "again.bvh"
+    target.parent.mkdir()
+    target.write_text("not mine to lose\n")
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", target)
+    _one_line_error(code, err)
+    assert "exists already; pass --force" in err and target.read_text() == "not mine to lose\n"
+    code, stdout, err = cli("fit", capture_dir / "keypoints.csv", "-o", target, "--force", "--camera",
+                            capture_dir / "camera.json")  # fmt: skip
+    assert code == 0, err
+    assert bvh.load(target).num_frames == FRAMES and str(target) in stdout
+
+
+def test_one_frame_is_one_frame() -> None:
+    """Issue 26.8: "1 frames fitted"."""
+    from types import SimpleNamespace
+
+    from monocap.pipeline import summary
+    from solver import FitDiagnostics
+
+    d = FitDiagnostics((), np.zeros((1, 0)), np.zeros((1, 0)), ((),), 800.0, True, 2.0)
+    for frames, start in ((1, "1 frame fitted: "), (2, "2 frames fitted: ")):
+        line = summary(SimpleNamespace(diagnostics=d, motion=SimpleNamespace(num_frames=frames)), [Path("a.bvh")])
+        assert line.startswith(start), line

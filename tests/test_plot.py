@@ -188,3 +188,17 @@ def test_stance_file_errors_are_one_line(cli, two_files, tmp_path):
         code, _, err = cli("plot", folder / "take1.bvh", "--joints", "LeftKnee", "--stance", stance, "-o", out)
         assert code == 2 and needle in err and err.count("\n") == 1, err
         assert not out.exists()
+
+
+def test_cli_creates_the_folder_and_overwrites_only_with_force(cli, two_files, tmp_path):
+    folder, _, _ = two_files
+    out = tmp_path / "plots" / "new" / "knee.png"
+    code, _, err = cli("plot", folder / "take1.bvh", "--joints", "LeftKnee", "-o", out)
+    assert code == 0, err
+    first = out.read_bytes()
+    code, _, err = cli("plot", folder / "take2.bvh", "--joints", "LeftKnee", "-o", out)
+    assert code == 2 and "exists already; pass --force" in err and err.count("\n") == 1
+    assert out.read_bytes() == first
+    code, _, err = cli("plot", folder / "take2.bvh", "--joints", "LeftKnee", "-o", out, "--force")
+    assert code == 0, err
+    assert out.read_bytes() != first

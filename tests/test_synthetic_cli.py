@@ -137,3 +137,71 @@ def test_keypoints_leaving_the_frame_warn(cli, tmp_path):
     code, _, err = cli("synth", "--motion", "walk", "-o", out, "--frames", "10", "--distance", "1.2", "--no-video")
     assert code == 0
     assert "monocap: warning:" in err and "outside the image" in err
+
+
+def test_the_output_folder_rule(cli, tmp_path):
+    """Issue 26.6: synth wrote into any folder. Now: new or empty; an earlier synth folder only with --force (and
+    then a stale video goes); never a folder holding anything else, --force or not."""
+    args = ("synth", "--motion", "walk", "--frames", "3", "--size", "160x120")
+    out = tmp_path / "new" / "cap"
+    assert cli(*args, "-o", out)[0] == 0
+    code, _, err = cli(*args, "-o", out, "--no-video")
+    _assert_one_line_error(code, err, "earlier monocap synth output", "--force")
+    assert (out / "video.mp4").exists()
+    code, _, err = cli(*args, "-o", out, "--no-video", "--force")
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(set(synthetic.CAPTURE_FILES) - {"video.mp4"})
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep\n")
+    (mine / "capture.json").write_text("{}\n")
+    for extra in ((), ("--force",)):
+        code, _, err = cli(*args, "-o", mine, *extra)
+        _assert_one_line_error(code, err, "did not write (notes.txt)", "new or empty folder")
+    assert sorted(p.name for p in mine.iterdir()) == ["capture.json", "notes.txt"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli(*args, "-o", empty, "--no-video")[0] == 0
+
+
+def test_output_is_spelled_as_in_every_command(cli, tmp_path):
+    """Issue 26.5: -o/--output (the old --out still works, hidden); the camera's height is --camera-height, so that
+    --height always means the body's."""
+    code, out, _ = cli("synth", "--help")
+    assert code == 0 and "-o, --output" in out and "--out " not in out and "--camera-height" in out
+    assert "--height" not in out.replace("--camera-height", "")
+    for flag in ("--output", "--out"):
+        folder = tmp_path / flag.strip("-")
+        code, _, err = cli("synth", "--motion", "turn", flag, folder, "--frames", "2", "--no-video")
+        assert code == 0 and (folder / "capture.json").exists(), err
+    code, _, err = cli("synth", "--motion", "turn", "-o", tmp_path / "h", "--height", "2", "--no-video")
+    _assert_one_line_error(code, err, "No such option: --height", "--camera-height", "see monocap synth --help")
+    high, low = tmp_path / "high", tmp_path / "low"
+    for folder, h in ((high, "2.5"), (low, "0.5")):
+        code, _, err = cli("synth", "--motion", "turn", "-o", folder, "--frames", "2", "--no-video",
+                           "--camera-height", h)  # fmt: skip
+        assert code == 0, err
+    eyes = []
+    for folder in (high, low):
+        cam = json.loads((folder / "camera.json").read_text())
+        eyes.append(-np.array(cam["R_cam_world"]).T @ np.array(cam["t_cam_world"]))
+    assert eyes[0][1] - eyes[1][1] == pytest.approx(2.0, abs=1e-6)  # metres apart above the same floor
+    assert eyes[0][1] == pytest.approx(2.5, abs=0.01)
+
+
+@pytest.mark.parametrize("size", ["640x480", "480x640"])
+def test_fov_is_across_the_long_side(cli, tmp_path, size):
+    """Issue 26.7: --fov is the field of view across the image's long side, in synth as in video and fit."""
+    out = tmp_path / "cap"
+    code, _, err = cli("synth", "--motion", "walk", "-o", out, "--frames", "2", "--no-video", "--size", size,
+                       "--fov", "60")  # fmt: skip
+    assert code == 0, err
+    cam = json.loads((out / "camera.json").read_text())
+    assert cam["fx"] == pytest.approx(320.0 / np.tan(np.radians(30.0)), rel=1e-9)  # 640 px across 60 degrees
+    assert cam["fy"] == pytest.approx(cam["fx"], rel=1e-9)
+
+
+def test_one_frame_is_one_frame(cli, tmp_path):
+    code, out, err = cli("synth", "--motion", "walk", "-o", tmp_path / "c", "--frames", "1", "--no-video")
+    assert code == 0, err
+    assert ": 1 frame of walk" in out

@@ -218,3 +218,57 @@ def test_camera_options_are_exclusive(cli, synth_dir, tmp_path):
     code, _, err = cli("video", synth_dir / "video.mp4", "-o", tmp_path / "r.bvh", "--fov", "50", "--focal", "600")
     _one_line_error(code, err)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_keypoints_out_whose_sidecar_is_the_fits_is_named_as_an_output_clash(cli, synth_dir, tmp_path):
+    """Issue 26.8: `-o o10.bvh --keypoints-out o10.fit.csv` was refused as "would overwrite the input o10.fit.json";
+    o10.fit.json is both outputs' sidecar (the BVH's diagnostics and the keypoints' .json), and the message says so."""
+    code, _, err = cli(
+        "video", synth_dir / "video.mp4", "-o", tmp_path / "o10.bvh", "--keypoints-out", tmp_path / "o10.fit.csv"
+    )
+    _one_line_error(code, err)
+    assert "input" not in err
+    assert f"{tmp_path / 'o10.fit.json'}: the diagnostics sidecar of -o" in err
+    assert f"the sidecar of --keypoints-out {tmp_path / 'o10.fit.csv'} would both write this file" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture
+def spied(monkeypatch):
+    """Which of opening the video and detecting ran (the CLI is in-process, so the spies see it)."""
+    import capture
+
+    calls: list[str] = []
+    real_open, real_detect = capture.open_video, capture.detect_video
+    monkeypatch.setattr(capture, "open_video", lambda *a, **k: calls.append("open") or real_open(*a, **k))
+    monkeypatch.setattr(capture, "detect_video", lambda *a, **k: calls.append("detect") or real_detect(*a, **k))
+    return calls
+
+
+def test_a_bad_camera_file_stops_before_the_video_is_opened(cli, synth_dir, tmp_path, spied):
+    """Issue 26.3: `--camera missing.json` (or a JSON error) failed only after the whole detection."""
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"width": 640, "height": 480,\n "fx": }\n')
+    out = tmp_path / "out"
+    for camera, needle in ((tmp_path / "missing.json", "no such camera file"), (broken, "broken.json:2:")):
+        code, _, err = cli("video", synth_dir / "video.mp4", "-o", out / "r.bvh", "--camera", camera)
+        _one_line_error(code, err)
+        assert needle in err
+    assert spied == [] and not out.exists()
+
+
+def test_a_camera_of_another_shape_stops_before_detection(cli, synth_dir, tmp_path, spied):
+    camera = json.loads((synth_dir / "camera.json").read_text())
+    (tmp_path / "wide.json").write_text(json.dumps({**camera, "width": 1280, "height": 480}))
+    code, _, err = cli("video", synth_dir / "video.mp4", "-o", tmp_path / "r.bvh", "--camera", tmp_path / "wide.json")
+    _one_line_error(code, err)
+    assert "another aspect ratio" in err and "640x480" in err
+    assert spied == ["open"]
+
+
+def test_existing_outputs_need_force_and_are_refused_before_the_video_is_opened(cli, synth_dir, tmp_path, spied):
+    (tmp_path / "r.fit.json").write_text("{}\n")
+    code, _, err = cli("video", synth_dir / "video.mp4", "-o", tmp_path / "r.bvh")
+    _one_line_error(code, err)
+    assert "r.fit.json: the diagnostics sidecar of -o" in err and "pass --force" in err
+    assert (tmp_path / "r.fit.json").read_text() == "{}\n" and spied == []

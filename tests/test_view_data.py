@@ -229,3 +229,22 @@ def test_real_files_stand_upright_in_metres(name):
     rise = points[head] - points[motion.skeleton.roots[0]]
     assert rise[1] > 2 * max(abs(rise[0]), abs(rise[2]))  # the head is above the root
     assert 1.2 < points[head, 1] - points[:, 1].min() < 2.1  # a person's head height, in metres
+
+
+def test_the_frame_rate_reads_as_people_write_it():
+    """Issue 26.8: the page showed "30.0000 fps" (a BVH's frame time 0.033333 s)."""
+    from pathlib import Path
+
+    from monocap.viewer.data import pack_motion, rate_text
+
+    motion = bvh.default_motion()
+    for frame_time, text in (
+        (0.033333, "30 fps"),
+        (1 / 29.97, "29.97 fps"),
+        (0.0416667, "24 fps"),
+        (0.008333, "120 fps"),
+    ):
+        assert rate_text(frame_time) == text
+    assert pack_motion("a.bvh", bvh.Motion(motion.skeleton, 0.033333, motion.values)).header["rate_note"] == "30 fps"
+    script = (Path(__file__).resolve().parents[1] / "monocap" / "viewer" / "static" / "viewer.js").read_text()
+    assert "fig.h.rate_note" in script and "toFixed(4)} fps" not in script
