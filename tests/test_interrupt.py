@@ -76,6 +76,7 @@ WRAPPER = textwrap.dedent(
     from pathlib import Path
 
     sys.path.insert(0, sys.argv[1])
+    import capture
     import capture.models
     import solver
     from test_detect_cli import FakeModel
@@ -93,7 +94,7 @@ WRAPPER = textwrap.dedent(
             return super().__call__(frames, boxes)
 
     solver.warm_up = stuck
-    capture.models.load_model = lambda *args, **kwargs: SlowModel(batch_size=1)
+    capture.load_model = capture.models.load_model = lambda *args, **kwargs: SlowModel(batch_size=1)
     sys.argv = ["monocap", *sys.argv[3:]]
     from monocap.cli import main
 
@@ -110,10 +111,12 @@ def test_ctrl_c_during_video_detection_exits_130_within_a_second(tmp_path):
     script.write_text(WRAPPER)
     started = tmp_path / "started"
     out = tmp_path / "out"
+    out.mkdir()
     tests = Path(__file__).resolve().parent
     cmd = [sys.executable, str(script), str(tests), str(started), "video", str(video), "-o", str(out / "r.bvh"),
            "--model", "markers", "--keypoints-out", str(out / "k.csv")]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tests.parent), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         deadline = time.perf_counter() + 120
         while not started.exists() and proc.poll() is None and time.perf_counter() < deadline:
@@ -132,4 +135,4 @@ def test_ctrl_c_during_video_detection_exits_130_within_a_second(tmp_path):
     assert err.strip().splitlines()[-1] == "monocap: error: interrupted; no output was written"
     assert "Traceback" not in err
     assert took < GOAL_S, f"{took:.2f} s from Ctrl-C to exit"
-    assert not out.exists()
+    assert list(out.iterdir()) == []
