@@ -279,7 +279,11 @@ def write_fit(result: Any, out: Path, report: dict[str, Any]) -> list[Path]:
 # --- video ------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class VideoJob:
-    """A `monocap video` run: input, output and every option (see the command's help for each)."""
+    """A `monocap video` run: input, output and every option (see the command's help for each).
+
+    ``overwrite``: replace outputs that exist already (as library callers always could); `monocap video` passes its
+    ``--force`` here, so without it an existing output is refused before any work.
+    """
 
     input: Path
     output: Path
@@ -295,7 +299,7 @@ class VideoJob:
     setup: FitSetup = field(default_factory=FitSetup)
     keypoints_out: Path | None = None
     preview: Path | None = None
-    force: bool = False
+    overwrite: bool = True
 
     def to_json(self) -> dict[str, Any]:
         data = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
@@ -344,7 +348,7 @@ def _check_video_job(job: VideoJob) -> None:
     if job.preview is not None and job.preview.suffix.lower() != ".mp4":
         raise MonocapError(f"{job.preview}: --preview must be an .mp4 file")
     inputs = [("the video", job.input), ("--detector", job.detector), ("--model", model_path(job.model))]
-    check_outputs(_outputs(job), [*inputs, *job.setup.inputs()], force=job.force)
+    check_outputs(_outputs(job), [*inputs, *job.setup.inputs()], force=job.overwrite)
 
 
 def preview_frames(job: VideoJob, frames: int) -> Iterator[np.ndarray]:

@@ -81,7 +81,7 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
             setup=FitSetup(camera=capture_dir / "camera.json"),
             keypoints_out=out / "keypoints.csv",
             preview=out / "preview.mp4",
-            force=force,
+            overwrite=force,
         )
         outcome = run_video(job, bars)
         plot = out / "knee_angles.png"

@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
             ),
             keypoints_out=keypoints_out,
             preview=preview,
-            force=force,
+            overwrite=force,
         )
         outcome = run_video(job, _bars, warn=lambda text: typer.echo(f"monocap: warning: {text}", err=True))
         typer.echo(detection_summary(outcome.report, outcome.model))
