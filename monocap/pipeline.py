@@ -155,8 +155,8 @@ def check_usable(track: Track2D, source: str) -> None:
         usable = np.all(np.isfinite(track.xy), axis=-1) & (np.nan_to_num(track.score) > 0)
     if not usable.any():
         raise MonocapError(
-            f"{source}: no usable keypoint in any of its {track.num_frames} frames (every one is missing or has "
-            "score 0); nothing to fit"
+            f"{source}: no usable keypoint in any of its {plural(track.num_frames, 'frame')} (every one is missing or "
+            "has score 0); nothing to fit"
         )
 
 

@@ -77,7 +77,8 @@ def progress_bar(description: str, total: int | None, *, unit: str = "frames") -
         yield advance
     elapsed = time.perf_counter() - start
     rate = done / elapsed if elapsed > 0 else float("nan")
-    console.print(f"{description}: {done} {unit} in {elapsed:.1f} s ({rate:.1f} {unit}/s)", highlight=False)
+    count = f"{done} {unit.removesuffix('s')}" if done == 1 else f"{done} {unit}"
+    console.print(f"{description}: {count} in {elapsed:.1f} s ({rate:.1f} {unit}/s)", highlight=False)
 
 
 class _Download:

@@ -289,3 +289,12 @@ def test_one_frame_is_one_frame() -> None:
     for frames, start in ((1, "1 frame fitted: "), (2, "2 frames fitted: ")):
         line = summary(SimpleNamespace(diagnostics=d, motion=SimpleNamespace(num_frames=frames)), [Path("a.bvh")])
         assert line.startswith(start), line
+
+
+def test_the_progress_summary_counts_one_frame_as_one(capsys) -> None:
+    from monocap.progress import progress_bar
+
+    for frames, text in ((1, "fit: 1 frame in "), (3, "fit: 3 frames in ")):
+        with progress_bar("fit", frames) as advance:
+            advance(frames)
+        assert capsys.readouterr().err.startswith(text)

@@ -29,6 +29,7 @@ from synthetic.projection import keypoint_positions
 
 from ..angles import anatomical_keypoint, resolve_joint
 from ..errors import MonocapError
+from ..pipeline import plural
 
 
 def reprojection(result: bvh.Motion, camera: Camera, keypoints: str | Path) -> dict[str, Any]:
@@ -143,7 +144,8 @@ def format_report(report: dict[str, Any]) -> list[str]:
     u = report["units"]
     lines = [
         f"{report['result']} vs {report['truth']}",
-        f"  compared: {report['frames']} frames, {len(report['joints'])} points ({report['method']})",
+        f"  compared: {plural(report['frames'], 'frame')}, {plural(len(report['joints']), 'point')} "
+        f"({report['method']})",
         f"  MPJPE              {_num(report['mpjpe']):>10} {u}",
         f"  PA-MPJPE           {_num(report['pa_mpjpe']):>10} {u}",
         f"  acceleration error {_num(report['accel_error'], 3):>10} {u}/frame^2",
