@@ -87,6 +87,7 @@ class FitSetup:
 
     @property
     def lens(self) -> Lens:
+        """The lens options as one `options.Lens` (which turns them into a focal length in pixels)."""
         return Lens(self.fov_deg, self.fov_h_deg, self.fov_v_deg, self.focal_px, self.focal_35mm)
 
     def check(self) -> None:
