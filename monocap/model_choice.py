@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .errors import MonocapError
 from .progress import download_bar
 
 AUTO = "auto"
@@ -32,6 +33,30 @@ class ModelChoice:
 
     spec: str
     why: str = ""
+
+
+def check_model_files(model: str, detector: str | None) -> None:
+    """MonocapError, before any video is opened, when ``--model`` or ``--detector`` names neither a built-in or
+    registry model nor a file that exists."""
+    from capture.models import REGISTRY
+    from capture.models.detector import DETECTOR_KINDS
+
+    name = model.strip()
+    known = name.lower() == AUTO or name.partition(":")[0] == "markers" or name in REGISTRY
+    if not known and not Path(name).expanduser().exists():
+        raise MonocapError(
+            f"--model {model}: no such file, and not a model name; valid: auto, markers, {', '.join(REGISTRY)}, or "
+            "an .onnx file"
+        )
+    if detector is None:
+        return
+    kind, sep, rest = detector.partition(":")
+    path = rest if sep and kind.lower() in DETECTOR_KINDS else detector
+    if path not in REGISTRY and not Path(path).expanduser().exists():
+        raise MonocapError(
+            f"--detector {detector}: no such file, and not a detector name; valid: "
+            f"{', '.join(n for n, e in REGISTRY.items() if e.model_type == 'yolox')}, or a YOLOX / RTMDet .onnx file"
+        )
 
 
 def choose_model(model: str, video: str | Path, reader: Any) -> ModelChoice:

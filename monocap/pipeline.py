@@ -33,6 +33,7 @@ from capture import Camera, Track2D
 
 from . import __version__
 from .errors import MonocapError
+from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import Lens, apply_filter, check_camera_choice, check_filter, model_path
 from .outputs import Named, atomic_output, check_outputs
 
@@ -350,6 +351,24 @@ def _check_video_job(job: VideoJob) -> None:
         raise MonocapError(f"{job.preview}: --preview must be an .mp4 file")
     inputs = [("the video", job.input), ("--detector", job.detector), ("--model", model_path(job.model))]
     check_outputs(_outputs(job), [*inputs, *job.setup.inputs()], force=job.overwrite)
+    check_model_files(job.model, None if job.detector is None else str(job.detector))
+    if job.setup.joint_map is not None:
+        check_map_file(job.setup.joint_map)
+
+
+def check_map_file(path: Path) -> None:
+    """MonocapError when the joint map file is missing or not TOML (its keypoint names are checked against the
+    model's layout once the model is loaded)."""
+    import tomllib
+
+    try:
+        tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MonocapError(f"{path}: no such joint map file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise MonocapError(f"{path}: not valid TOML ({err})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise MonocapError(f"{path}: cannot read the joint map ({err})") from None
 
 
 def preview_frames(job: VideoJob, frames: int) -> Iterator[np.ndarray]:
@@ -403,8 +422,6 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     import solver
     from capture import detect_video, open_video, write_keypoints, write_sidecar
     from capture.tracking import parse_person
-
-    from .model_choice import choose_model, load_pose_model
 
     _check_video_job(job)  # every option, input and output path before any frame is decoded
     person = parse_person(job.person)

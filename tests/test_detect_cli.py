@@ -297,3 +297,13 @@ def test_one_frame_is_one_frame(cli, video, tmp_path, fake_load):
     code, out, err = cli("detect", video, "-o", tmp_path / "k.csv", "--model", "markers", "--end", "1")
     assert code == 0, err
     assert "1 of 1 frame with the subject" in out and "frames" not in out.splitlines()[0]
+
+
+def test_cli_a_missing_model_file_stops_before_the_video_is_opened(cli, video, tmp_path, monkeypatch):
+    import capture
+
+    opened = []
+    monkeypatch.setattr(capture, "open_video", lambda *a, **k: opened.append(a) or open_video(*a, **k))
+    code, _, err = cli("detect", video, "-o", tmp_path / "k.csv", "--model", tmp_path / "yolo.onnx")
+    assert code == 2 and err.count("\n") == 1 and "no such file, and not a model name" in err, err
+    assert "auto, markers, rtmpose-m" in err and opened == [] and list(tmp_path.iterdir()) == []

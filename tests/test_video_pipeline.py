@@ -272,3 +272,17 @@ def test_existing_outputs_need_force_and_are_refused_before_the_video_is_opened(
     _one_line_error(code, err)
     assert "r.fit.json: the diagnostics sidecar of -o" in err and "pass --force" in err
     assert (tmp_path / "r.fit.json").read_text() == "{}\n" and spied == []
+
+
+def test_missing_model_detector_or_map_files_stop_before_the_video_is_opened(cli, synth_dir, tmp_path, spied):
+    (tmp_path / "bad.toml").write_text("left_knee = \n")
+    for args, needle in (
+        (("--model", tmp_path / "missing.onnx"), "--model"),
+        (("--model", "rtmpose-m", "--detector", tmp_path / "det.onnx"), "--detector"),
+        (("--map", tmp_path / "missing.toml"), "no such joint map file"),
+        (("--map", tmp_path / "bad.toml"), "not valid TOML"),
+    ):
+        code, _, err = cli("video", synth_dir / "video.mp4", "-o", tmp_path / "out" / "r.bvh", *args)
+        _one_line_error(code, err)
+        assert needle in err, err
+    assert spied == [] and not (tmp_path / "out").exists()

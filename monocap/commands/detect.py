@@ -35,7 +35,7 @@ def register(app: typer.Typer) -> None:
         from capture.keypoint_files import sidecar_path, write_keypoints, write_sidecar
         from capture.tracking import parse_person
 
-        from ..model_choice import choose_model, load_pose_model
+        from ..model_choice import check_model_files, choose_model, load_pose_model
 
         opt.check_filter(filter)
         if output.suffix.lower() != ".csv":
@@ -43,6 +43,7 @@ def register(app: typer.Typer) -> None:
         side = sidecar_path(output)
         inputs = [("the video", input), ("--detector", detector), ("--model", opt.model_path(model))]
         check_outputs([("-o", output), (f"the sidecar of -o {output}", side)], inputs, force=force)
+        check_model_files(model, None if detector is None else str(detector))
         choice = parse_person(person)
         reader = open_video(input, start=start, end=end, step=step)
         picked = choose_model(model, input, reader)
