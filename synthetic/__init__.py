@@ -49,3 +49,5 @@ from .projection import subject_frame as subject_frame
 from .proportions import Proportions as Proportions
 from .proportions import proportioned as proportioned
 from .proportions import random_proportions as random_proportions
+from .render_tag import RenderTag as RenderTag
+from .render_tag import read_render_tag as read_render_tag

@@ -148,7 +148,9 @@ def fake_load(monkeypatch):
 def test_cli_writes_long_csv_and_sidecar(cli, video, tmp_path, fake_load):
     made = fake_load(FakeModel())
     out = tmp_path / "k.csv"
-    code, stdout, err = cli("detect", video, "-o", out, "--start", "4", "--end", "0.8s", "--step", "3", "--threads", 2)
+    code, stdout, err = cli(
+        "detect", video, "-o", out, "--model", "markers", "--start", "4", "--end", "0.8s", "--step", "3", "--threads", 2
+    )
     assert code == 0, err
     assert made == [("markers", None, None, 2)]
     side = json.loads((tmp_path / "k.json").read_text())
@@ -164,7 +166,9 @@ def test_cli_writes_long_csv_and_sidecar(cli, video, tmp_path, fake_load):
 def test_cli_person_box_and_filter(cli, video, tmp_path, fake_load):
     fake_load(FakeModel())
     out = tmp_path / "corner.csv"
-    code, _, err = cli("detect", video, "-o", out, "--person", "5,5,15,15", "--filter", "butterworth")
+    code, _, err = cli(
+        "detect", video, "-o", out, "--model", "markers", "--person", "5,5,15,15", "--filter", "butterworth"
+    )
     assert code == 0, err
     track = read_keypoints(out)
     centre = keypoint_box(track.xy[20], track.score[20])
@@ -186,7 +190,7 @@ def test_cli_corrupt_video_nobody_and_bad_options(cli, video, tmp_path, fake_loa
         ((video, "-o", tmp_path / "k.txt"), ".csv"),
         ((video, "-o", video), ".csv"),
     ):
-        code, _, err = cli("detect", *args)
+        code, _, err = cli("detect", *args, "--model", "markers")
         assert code == 2, (args, err)
         assert err.startswith("monocap: error:") and err.strip().count("\n") == 0 and match in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mp4"]
@@ -196,7 +200,7 @@ def test_cli_interrupt_leaves_no_output(cli, video, tmp_path, fake_load):
     fake_load(FakeModel(batch_size=2, interrupt_at=3))
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    code, _, _ = cli("detect", video, "-o", out_dir / "k.csv")
+    code, _, _ = cli("detect", video, "-o", out_dir / "k.csv", "--model", "markers")
     assert code == 130
     assert list(out_dir.iterdir()) == []
 
@@ -204,6 +208,7 @@ def test_cli_interrupt_leaves_no_output(cli, video, tmp_path, fake_load):
 def test_cli_help_says_default_model(cli):
     code, out, _ = cli("detect", "--help")
     assert code == 0 and "markers" in out and "--person" in out
+    assert "[default: auto]" in out and "rtmpose-m" in out
 
 
 def _real_load_model():
@@ -240,3 +245,65 @@ def test_real_model_first_20_frames():
     height = np.nanmax(xy[..., 1], axis=1) - np.nanmin(xy[..., 1], axis=1)
     assert np.all(height > 0.3 * 1920)
     assert np.nanmax(np.abs(np.diff(np.nanmean(xy, axis=1), axis=0))) < 40
+
+
+def test_cli_creates_missing_folders_and_refuses_existing_outputs(cli, video, tmp_path, fake_load):
+    """Issue 26.3 and 26.6: `-o missing/d.csv` failed after the whole detection; now the folder is made. An existing
+    output (the CSV or its sidecar) needs --force."""
+    fake_load(FakeModel())
+    out = tmp_path / "missing" / "deeper" / "d.csv"
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6")
+    assert code == 0, err
+    assert sorted(p.name for p in out.parent.iterdir()) == ["d.csv", "d.json"]
+    (out.parent / "d.csv").unlink()  # the sidecar alone is an output that exists
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6")
+    assert code == 2 and f"{out.parent / 'd.json'}: the sidecar of -o" in err and "--force" in err
+    code, _, err = cli("detect", video, "-o", out, "--model", "markers", "--end", "6", "--force")
+    assert code == 0, err
+    assert read_keypoints(out).num_frames == 6
+
+
+def test_cli_output_problems_stop_before_the_video_is_opened(cli, video, tmp_path, monkeypatch, fake_load):
+    """Issue 26.3: every output path is checked before the first frame is decoded."""
+    import capture
+
+    fake_load(FakeModel())
+    opened = []
+    monkeypatch.setattr(capture, "open_video", lambda *a, **k: opened.append(a) or open_video(*a, **k))
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "k.json").write_text("{}")
+    for out, needle in (
+        (tmp_path / "a_file" / "k.csv", "is a file, not a folder"),
+        (tmp_path / "k.csv", "k.json: the sidecar of -o"),
+        (tmp_path / "folder.csv", "is an existing folder"),
+    ):
+        if out.name == "folder.csv":
+            out.mkdir()
+        code, _, err = cli("detect", video, "-o", out, "--model", "markers")
+        assert code == 2 and needle in err and err.count("\n") == 1, err
+    assert opened == []
+
+
+def test_cli_failure_removes_the_folders_it_created(cli, video, tmp_path, fake_load):
+    fake_load(NobodyModel())
+    code, _, err = cli("detect", video, "-o", tmp_path / "new" / "sub" / "k.csv", "--model", "markers")
+    assert code == 2 and "no person found" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_one_frame_is_one_frame(cli, video, tmp_path, fake_load):
+    """Issue 26.8: "1 of 1 frames"."""
+    fake_load(FakeModel())
+    code, out, err = cli("detect", video, "-o", tmp_path / "k.csv", "--model", "markers", "--end", "1")
+    assert code == 0, err
+    assert "1 of 1 frame with the subject" in out and "frames" not in out.splitlines()[0]
+
+
+def test_cli_a_missing_model_file_stops_before_the_video_is_opened(cli, video, tmp_path, monkeypatch):
+    import capture
+
+    opened = []
+    monkeypatch.setattr(capture, "open_video", lambda *a, **k: opened.append(a) or open_video(*a, **k))
+    code, _, err = cli("detect", video, "-o", tmp_path / "k.csv", "--model", tmp_path / "yolo.onnx")
+    assert code == 2 and err.count("\n") == 1 and "no such file, and not a model name" in err, err
+    assert "auto, markers, rtmpose-m" in err and opened == [] and list(tmp_path.iterdir()) == []
