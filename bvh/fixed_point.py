@@ -1,48 +1,80 @@
-"""The motion block's fast path: plain decimals (``-17.3198``, ``0``, ``.5``) read as integers.
+"""The motion block's fast path: every number read as an integer ``m`` and a power of ten, in numpy passes.
 
-A token of the form ``[+-]digits[.digits]`` with ``k`` digits after the point is the integer ``m`` of its digits
-over ``10^k``. numpy's text reader (``np.fromstring(sep=" ")``) parses integers about four times as fast as
-``np.loadtxt`` parses floats (no correctly rounded ``strtod`` per value), and ``m / 10^k`` in float64 is the
-correctly rounded value of the decimal whenever ``|m| < 2^53`` and ``k <= 22`` (both operands are exact, and IEEE
-division rounds its exact quotient): the result is bit for bit what ``float(token)`` gives, negative zero included.
-Most writers print a fixed number of decimals (CMU's ``%.4f``, Blender's ``%.6f``), so this covers most real
-files; a block with anything else (an exponent, ``nan``, more than 15 significant digits, an odd character) returns
-None and the caller reads it as floats.
-Checked here, since that reader neither checks lines nor stops loudly on everything: every line holds ``channels``
-numbers, every number at most one point and a digit, and the reader gives exactly one integer per number (it
-would read ``1-2`` as two, and it warns where it stops short: ``1e5``, ``nan``, ``1,5``).
+A number ``[+-]digits[.digits][(e|E)[+-]digits]`` is ``m * 10^j``: ``m`` its digits as an integer, ``j`` its
+exponent less its count of decimals. When ``|m| < 2^53`` and ``|j| <= 22``, ``m`` and ``10^|j|`` are exact in
+float64 and IEEE multiplication or division rounds the exact result once, so the value is bit for bit what
+``float(token)`` gives (Clinger's fast path), negative zero included. Every writer seen (CMU's ``%.4f`` with bare
+integers, Blender's ``%.6f``, C's ``%g``, ``%.9e``) stays in that range; a number outside it (17 significant
+digits, ``1e-30``) is read by ``float()`` alone. A block with anything else (``nan``, ``1,5``, a lone sign, two
+points in a number, a sign inside one, a line with another count, more than `MAX_WIDTH` characters in a number)
+gives None, and the caller's float reader and its errors take over.
 
-The block is read in pieces of about `PIECE_BYTES` cut at line ends, each parsed into its rows of a preallocated
-array, so a load's peak memory stays near the file's bytes plus the values.
+No text parser is involved (numpy's and libc's differ in speed from one build to the next): the block is cut into
+pieces of about `PIECE_BYTES` at line ends (temporaries stay small: a load's peak memory is near the file's bytes
+plus the values) and each piece takes a fixed number of numpy passes:
+
+1. tokens (`_tokens`): the edges of the runs of non-separators, one ``np.flatnonzero`` over a byte mask; an ``e``
+   separates a mantissa from its exponent.
+2. digits (`_integers`): each token's last 8, 16, 24 or 32 bytes (its sign may fall outside) as 64-bit words,
+   each made of two aligned words of the piece (`_windows`: two gathers and shifts, no unaligned access); the
+   bytes before the token and its non-digits cleared; the point's place found by one multiplication of a word,
+   eight digits made an integer by three (SWAR, as simdjson and fast_float parse eight digits); the point's zero
+   digit taken out of ``m`` by one division by ``10^k1``.
+3. values (`_scaled`): ``m / 10^k``, or ``m * 10^j`` after an exponent, signs applied by the divisor.
+4. checks: only space, tab, LF and CR LF between numbers; every byte of a number a digit, its sign (first) or its
+   point (one); a digit in each; every line ``channels`` numbers (`_rows_ok`).
 """
 
 from __future__ import annotations
 
-import warnings
+from functools import cache
 
 import numpy as np
 
-PIECE_BYTES = 1 << 16  # text per piece: small enough that its temporaries stay a few MB, large enough to be fast
-_SPACE = b" \t\r\n"
-_POW10 = 10.0 ** np.arange(23)  # exact in float64
+PIECE_BYTES = 1 << 16  # text per piece: its temporaries stay near 1 MB, and per-call overheads stay small
+MAX_WIDTH = 32  # the most characters of a number (its sign aside) read here
 _EXACT = 2**53  # integers below this are exact in float64
-_DOT, _MINUS, _PLUS, _NEWLINE = ord("."), ord("-"), ord("+"), ord("\n")
+_MAX_POW = 22  # 10^22 is the largest power of ten exact in float64
+_POW10 = 10.0 ** np.arange(_MAX_POW + 1)
+_DEN = np.r_[1.0, 10.0 ** np.arange(MAX_WIDTH)]  # by k1 (decimals + 1, 0 without a point): 10^(k1 - 1), 1 for 0
+_SIGNED_DEN = np.r_[_DEN, -_DEN]  # the same, negated from index MAX_WIDTH + 1 on
+_INT_POW10 = np.r_[10 ** np.arange(19, dtype=np.int64), np.full(MAX_WIDTH - 18, 10**18)]  # 10^k1 (k1 <= 18)
+_NEWLINE, _TAB, _CR, _MINUS, _PLUS, _DOT, _ZERO, _E = (ord(c) for c in "\n\t\r-+.0e")
+_U8 = np.uint64(8)
+_TOP = np.uint64(56)
+
+
+@cache
+def _word_tables(width: int) -> tuple[np.ndarray, list[np.uint64]]:
+    """For tokens read through ``width``-byte windows (``n = width // 8`` words): ``keep [n, MAX_WIDTH + 2]``,
+    the mask of word ``i`` keeping a token's last ``length`` bytes (all of them past ``width``), and
+    ``places [n]``, the multipliers whose product's top byte is ``k1`` (the bytes from a point to the window's end)
+    for a word holding one point."""
+    n = width // 8
+    column = np.arange(width).reshape(n, 8)  # [word, byte]
+    length = np.arange(MAX_WIDTH + 2)  # a length past width: a sign outside the window
+    kept = column[:, None, :] >= width - length[None, :, None]  # [word, length, byte]
+    keep = (kept * (np.uint64(0xFF) << (_U8 * np.arange(8, dtype=np.uint64)))).sum(axis=2, dtype=np.uint64)
+    places = [np.uint64(sum((8 * (n - 1 - i) + 1 + t) << (8 * t) for t in range(8))) for i in range(n)]
+    return keep, places
 
 
 def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np.ndarray | None:
     """The ``[frames, channels]`` float64 values of ``raw[start:]``, or None unless the block is exactly
-    ``frames`` lines (blank lines aside) of ``channels`` plain decimals each (then the caller reads it as floats
-    and reports what is wrong)."""
+    ``frames`` lines (blank lines aside) of ``channels`` numbers each (then the caller reads it as floats and
+    reports what is wrong). Bit for bit ``float(token)`` for every token."""
+    if start <= MAX_WIDTH or raw[start - 1] not in b" \t\r\n":
+        raw, start = b"\n" * (MAX_WIDTH + 1) + raw[start:], MAX_WIDTH + 1  # windows reach back MAX_WIDTH bytes
+    whole = np.frombuffer(raw, dtype=np.uint8)
     out = np.empty((frames, channels))
+    scratch = np.empty((PIECE_BYTES + 2 * MAX_WIDTH) // 8 + 8, dtype=np.uint64)
     row = 0
     pos, end = start, len(raw)
     while pos < end:
         cut = raw.find(b"\n", min(pos + PIECE_BYTES, end))
         stop = end if cut < 0 else cut + 1
-        # from the line end before: a piece that starts with a space spares `_tokens` a copy for its first token
-        piece = raw[pos - 1 if pos > 0 and raw[pos - 1] in _SPACE else pos : stop]
+        values = _piece_values(raw, whole, pos, stop, channels, scratch)
         pos = stop
-        values = _piece_values(piece, channels)
         if values is None or row + values.shape[0] > frames:
             return None
         out[row : row + values.shape[0]] = values
@@ -50,79 +82,252 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
     return out if row == frames else None
 
 
-def _tokens(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The runs of non-space bytes of ``b [bytes]`` (uint8): their ``(starts, stops)``, ``[tokens]`` each."""
-    space = b <= 32
-    edges = np.flatnonzero(space[1:] != space[:-1]) + 1
-    if b.size and not space[0]:
-        edges = np.r_[0, edges]
-    if b.size and not space[-1]:
-        edges = np.r_[edges, b.size]
-    return edges[0::2], edges[1::2]
-
-
-def _decimals(
-    piece: bytes, b: np.ndarray, starts: np.ndarray, stops: np.ndarray, digits: bytes
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Each token's digits after its point and whether it has one, ``([tokens], [tokens])``; None where a token
-    has two points (``digits``: the piece without its points)."""
-    points = len(piece) - len(digits)
-    decimals = np.zeros(starts.size, dtype=np.int64)
-    if not points:
-        return decimals, np.zeros(starts.size, dtype=bool)
-    # most writers print one number of decimals k: then every point is k bytes before its token's end
-    first = piece.find(b".")
-    k = int(stops[np.searchsorted(stops, first, side="right")]) - 1 - first
-    pointed = (stops - starts > k) & (b[np.maximum(stops - 1 - k, 0)] == _DOT)
-    if np.count_nonzero(pointed) == points:  # every point, each inside its own token
-        decimals[pointed] = k
-        return decimals, pointed
-    # else: the tokens that lost a point (one each at most) and the points pair up, both in order
-    starts2, stops2 = _tokens(np.frombuffer(digits, dtype=np.uint8))
-    if starts2.size != starts.size:
-        return None  # a token that was only a point vanished
-    lost = (stops - starts) - (stops2 - starts2)
-    dotted = np.flatnonzero(lost)
-    if lost.max() > 1 or dotted.size != points:
-        return None
-    decimals[dotted] = stops[dotted] - 1 - np.flatnonzero(b == _DOT)
-    return decimals, lost > 0
-
-
-def _piece_values(piece: bytes, channels: int) -> np.ndarray | None:
-    """``[rows, channels]`` values of a piece of whole lines of plain decimals (None if it does not add up)."""
-    b = np.frombuffer(piece, dtype=np.uint8)
-    starts, stops = _tokens(b)
+def _piece_values(
+    raw: bytes, whole: np.ndarray, pos: int, stop: int, channels: int, scratch: np.ndarray
+) -> np.ndarray | None:
+    """``[rows, channels]`` values of the whole lines ``raw[pos:stop]`` (None if they do not add up).
+    ``whole``: ``raw`` as uint8; ``scratch``: words for `_integers`."""
+    cr = 0
+    if raw.find(b"\r", pos, stop) >= 0:
+        cr = raw.count(b"\r", pos, stop)
+        if cr != raw.count(b"\r\n", pos, stop):
+            return None  # lines ended by CR alone: numpy's float reader decides
+    tabs = raw.count(b"\t", pos, stop) if raw.find(b"\t", pos, stop) >= 0 else 0
+    b = whole[pos - 1 : stop]  # from the separator before, so that every token starts at an edge
+    newlines = np.count_nonzero(b == _NEWLINE)  # b[0] included, as in `_rows_ok`
+    if np.count_nonzero(b < 32) - int(b[0] < 32) != newlines - int(b[0] == _NEWLINE) + cr + tabs:
+        return None  # another control character
+    sci = raw.find(b"e", pos, stop) >= 0 or raw.find(b"E", pos, stop) >= 0
+    exp_mark = (b | 0x20) == _E if sci else None
+    starts, stops = _tokens(b, exp_mark)
     if not starts.size:
         return np.empty((0, channels))
-    if b"\r" in piece and piece.count(b"\r") != piece.count(b"\r\n"):
-        return None  # lines ended by CR alone: numpy's float reader decides
-    # every line that is not blank holds `channels` tokens
-    ends = np.r_[np.flatnonzero(b == _NEWLINE), b.size]
-    per_line = np.diff(np.searchsorted(starts, ends), prepend=0)
-    per_line = per_line[per_line > 0]
-    if np.any(per_line != channels):
-        return None
-    digits = piece.translate(None, b".")
-    found = _decimals(piece, b, starts, stops, digits)
+    found = _integers(raw, pos - 1, b, starts, stops, scratch)
     if found is None:
         return None
-    decimals, pointed = found
-    # a digit in every token (not "-", ".", "-."), so each gives numpy's reader at least one number
-    first = b[starts]
-    signed = (first == _MINUS) | (first == _PLUS)
-    if np.any(stops - starts - signed - pointed < 1) or decimals.max() >= _POW10.size:
-        return None
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # numpy warns (rather than raising) where it stops short
-        try:
-            m = np.fromstring(digits, dtype=np.int64, sep=" ")  # text mode: whitespace between numbers
-        except (ValueError, DeprecationWarning):
+    m, k1, minus, pointed, decimals, long = found
+    if sci:
+        scaled = _scaled_exponents(b, starts, stops, exp_mark, m, k1, minus, pointed, long)
+        if scaled is None:
             return None
-    if m.size != starts.size or np.abs(m).max() >= _EXACT:
-        return None  # "1-2" gave two numbers; "1e5", "nan" stopped the reader (it warns)
-    values = m / _POW10[decimals]
-    negative_zero = (m == 0) & (first == _MINUS)
-    if negative_zero.any():
-        values[negative_zero] = -0.0
-    return values.reshape(per_line.size, channels)
+        values, numbers, ends, long = scaled
+        starts = starts[numbers]
+        stops = stops[numbers]
+    else:
+        values, ends = _scaled(m, k1, minus, pointed, decimals), stops
+        numbers = None
+    if long is not None and long.any():  # outside the exact range: float() alone
+        which = np.flatnonzero(long[numbers] if numbers is not None else long)
+        try:
+            for i in which:
+                values[i] = float(raw[pos - 1 + starts[i] : pos - 1 + ends[i]])
+        except ValueError:
+            return None
+        if not np.isfinite(values[which]).all():
+            return None  # "1e999": the float reader reports it
+    if values.size % channels or not _rows_ok(b, starts, stops, channels, newlines):
+        return None
+    return values.reshape(-1, channels)
+
+
+def _tokens(b: np.ndarray, exp_mark: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of non-separators of ``b [bytes]`` (whose first byte is a separator): ``(starts, stops)``,
+    ``[tokens]`` each. Separators: bytes <= 32 and, where ``exp_mark [bytes]`` is given, its bytes (``e``, ``E``)."""
+    separator = b <= 32
+    if exp_mark is not None:
+        separator |= exp_mark
+    edges = np.flatnonzero(separator[1:] != separator[:-1])
+    edges += 1
+    if not separator[-1]:
+        edges = np.r_[edges, b.size]
+    starts, stops = edges.reshape(-1, 2).T.copy()
+    return starts, stops
+
+
+def _integers(
+    raw: bytes, lo: int, b: np.ndarray, starts: np.ndarray, stops: np.ndarray, scratch: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None, np.ndarray | None] | None:
+    """Each token's ``m`` (its digits as an integer), ``k1`` (decimals + 1, 0 without a point), ``minus`` and
+    ``pointed``, ``[tokens]`` each; the one ``k1`` of every pointed token if they share it (0 without points, else
+    None); where m or k1 leave the exact range (``[tokens]`` bool, or None if nowhere): those are read by float().
+    None where a byte of a token is not a digit, its leading sign or its one point, or a token has no digit.
+    ``b`` is ``raw[lo:]``; ``starts``, ``stops`` index it; ``scratch``: words to copy the piece into."""
+    lengths = stops - starts
+    first = b[starts]
+    minus = first == _MINUS
+    signed = minus | (first == _PLUS)
+    longest = int(lengths.max())
+    if longest % 8 == 1 and signed[lengths == longest].all():
+        longest -= 1  # a sign may fall outside the window: CMU's "-123.4567" takes one word, not two
+    if longest > MAX_WIDTH:
+        return None
+    width = max(-(-longest // 8) * 8, 8)  # a lone sign: longest 0
+    n = width // 8
+    keep, places = _word_tables(width)
+    words = _windows(raw, lo, b.size, stops + (MAX_WIDTH - width), n, scratch)
+    for i in range(n):
+        words[i] &= keep[i].take(lengths)
+    digits = words.view(np.uint8)
+    digits -= np.uint8(_ZERO)
+    dots = (digits == np.uint8(_DOT - _ZERO + 256)).view(np.uint64)
+    is_digit = digits < 10
+    digits *= is_digit
+    k1 = dots[0] * places[0]
+    k1 >>= _TOP
+    for i in range(1, n):
+        k1 += (dots[i] * places[i]) >> _TOP
+    k1 = k1.view(np.int64)
+    pointed = k1 != 0
+    npointed = np.count_nonzero(pointed)
+    # every byte of a token is a digit, its sign or its point: a sign inside, a second point, a letter miss a digit
+    if np.count_nonzero(is_digit) != int(lengths.sum()) - np.count_nonzero(signed) - npointed:
+        return None
+    some = is_digit.view(np.uint64)
+    if not np.all(some[0] if n == 1 else np.bitwise_or.reduce(some, axis=0)):
+        return None  # "-", ".", "-."
+    a, long = _eight_digit_sum(words)
+    decimals: int | None = 0
+    m = a
+    if npointed:
+        kmax = int(k1.max())
+        decimals = kmax if np.count_nonzero(k1 == kmax) == npointed else None
+        if decimals is not None and kmax <= 18:  # one count of decimals (%.4f, %.6f)
+            q = a // 10**kmax  # the digits before the point
+            q *= 9 * 10 ** (kmax - 1)
+            q *= pointed
+            m = a - q  # before * 10^k1 + after  ->  before * 10^(k1 - 1) + after
+        else:
+            m, after = np.divmod(a, _INT_POW10.take(k1))
+            m *= _INT_POW10.take(np.maximum(k1 - 1, 0))
+            m += after
+        if kmax > 18:
+            long = k1 > 18 if long is None else long | (k1 > 18)
+    if n > 1 and int(m.max()) >= _EXACT:
+        long = m >= _EXACT if long is None else long | (m >= _EXACT)
+    return m, k1, minus, pointed, decimals, long
+
+
+def _windows(raw: bytes, lo: int, size: int, at: np.ndarray, n: int, scratch: np.ndarray) -> np.ndarray:
+    """``[n, tokens]`` uint64: the ``8 n`` bytes of ``raw`` from ``lo - MAX_WIDTH + at`` (``[tokens]``), as words
+    (little-endian). The piece ``raw[lo : lo + size]`` with ``MAX_WIDTH`` bytes before it is copied into aligned
+    ``scratch`` words; a window's word i is then the high bytes of one of them and the low bytes of the next."""
+    base = lo - MAX_WIDTH
+    size = min(len(raw), lo + size + 16) - base
+    if scratch.size * 8 < size + 16:  # a piece's last line ran far past PIECE_BYTES
+        scratch = np.empty(size // 8 + 3, dtype=np.uint64)
+    scratch.view(np.uint8)[:size] = np.frombuffer(raw, dtype=np.uint8, count=size, offset=base)
+    q = at >> 3
+    shift = at.view(np.uint64)  # reused: (at & 7) * 8
+    shift <<= np.uint64(3)
+    shift &= np.uint64(63)
+    back = np.uint64(64) - shift  # a shift by 64 gives 0
+    words = np.empty((n, at.size), dtype=np.uint64)
+    high = scratch.take(q)
+    for i in range(n):
+        q += 1
+        low, high = high, scratch.take(q)
+        np.right_shift(low, shift, out=words[i])
+        words[i] |= high << back
+    return words
+
+
+def _eight_digit_sum(words: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """``words [n, tokens]``: bytes 0-9, a token's most significant in word 0's low byte (changed in place).
+    Returns the integers they spell, ``[tokens]`` int64, and where that would overflow (``[tokens]`` bool, or
+    None where it cannot: n < 3)."""
+    x = words
+    x *= np.uint64(2561)  # pairs: 10 * low byte + high byte
+    x >>= _U8
+    x &= np.uint64(0x00FF00FF00FF00FF)
+    x *= np.uint64(6553601)  # quads: 100 * low pair + high pair
+    x >>= np.uint64(16)
+    x &= np.uint64(0x0000FFFF0000FFFF)
+    x *= np.uint64(42949672960001)  # eights: 10000 * low quad + high quad
+    x >>= np.uint64(32)
+    x = x.view(np.int64)
+    if x.shape[0] == 1:
+        return x[0], None
+    total = x[0] * 100_000_000
+    total += x[1]
+    long = None
+    for i in range(2, x.shape[0]):
+        big = total >= 90_000_000_000  # times 10^8 would pass 9e18
+        long = big if long is None else long | big
+        total *= 100_000_000
+        total += x[i]
+    return total, long
+
+
+def _scaled(m: np.ndarray, k1: np.ndarray, minus: np.ndarray, pointed: np.ndarray, decimals: int | None) -> np.ndarray:
+    """``[tokens]`` float64: ``+-m / 10^(k1 - 1)`` (``k1`` 0: ``+-m``), one correctly rounded division each;
+    ``decimals``: the ``k1`` of every pointed token where they share one (see `_integers`)."""
+    if decimals is not None:
+        den = _DEN[decimals]
+        which = minus.view(np.uint8) * np.uint8(2)
+        which += pointed.view(np.uint8)
+        return m / np.array([1.0, den, -1.0, -den]).take(which)
+    return m / _SIGNED_DEN.take(k1 + minus * _DEN.size)
+
+
+def _scaled_exponents(
+    b: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    exp_mark: np.ndarray,
+    m: np.ndarray,
+    k1: np.ndarray,
+    minus: np.ndarray,
+    pointed: np.ndarray,
+    long: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Tokens split at ``e``: ``(values [numbers], numbers [tokens] bool, ends [numbers], long [tokens])``, a
+    mantissa's end being its exponent's, ``long`` (see `_integers`) with the numbers out of the exact range added.
+    None where an ``e`` does not join a mantissa to an exponent of digits right after it."""
+    is_exp = exp_mark[starts - 1]
+    has_exp = exp_mark[np.minimum(stops, b.size - 1)]
+    joined = np.flatnonzero(has_exp)
+    if (
+        joined.size != np.count_nonzero(exp_mark)
+        or has_exp[-1]
+        or is_exp[0]
+        or np.any(is_exp[1:] != has_exp[:-1])
+        or np.any(starts[joined + 1] != stops[joined] + 1)
+        or np.any(is_exp & (has_exp | pointed))
+    ):
+        return None
+    exponent = m[is_exp]
+    exponent[minus[is_exp]] *= -1
+    j = np.where(pointed, 1 - k1, 0)  # the value is m * 10^j
+    j[joined] += exponent
+    long = (j > _MAX_POW) | (j < -_MAX_POW) if long is None else long | (j > _MAX_POW) | (j < -_MAX_POW)
+    long[joined] |= long[joined + 1]  # an exponent out of range
+    j = np.clip(j, -_MAX_POW, _MAX_POW)
+    mf = m.astype(np.float64)
+    values = mf / _POW10[np.maximum(-j, 0)]
+    up = np.flatnonzero(j > 0)
+    values[up] = mf[up] * _POW10[j[up]]
+    values[minus] *= -1.0
+    numbers = ~is_exp
+    ends = stops.copy()
+    ends[joined] = stops[joined + 1]
+    return values[numbers], numbers, ends[numbers], long
+
+
+def _rows_ok(b: np.ndarray, starts: np.ndarray, stops: np.ndarray, channels: int, newlines: int) -> bool:
+    """Whether the numbers at ``starts``, ``stops`` (``[numbers]``, a multiple of ``channels``) make lines of
+    ``channels``: every newline of ``b`` lies between one row's last number and the next row's first, and each such
+    gap but the last holds one."""
+    last = stops[channels - 1 :: channels]
+    gap = np.empty_like(last)
+    np.subtract(starts[channels::channels], last[:-1], out=gap[:-1])
+    gap[-1] = b.size - last[-1]
+    widest = int(gap.max())
+    if widest > 16:  # many blank lines or spaces between rows: count the numbers on each line instead
+        ends = np.flatnonzero(b == _NEWLINE)
+        per_line = np.diff(np.searchsorted(starts, ends), prepend=0, append=starts.size)
+        return bool(np.all(per_line[per_line > 0] == channels))
+    offsets = np.arange(widest)
+    at = np.minimum(last[:, None] + offsets, b.size - 1)
+    per_gap = np.count_nonzero((b[at] == _NEWLINE) & (offsets < gap[:, None]), axis=1)
+    leading = np.count_nonzero(b[: starts[0]] == _NEWLINE)
+    return bool(per_gap.sum() + leading == newlines and np.all(per_gap[:-1] > 0))

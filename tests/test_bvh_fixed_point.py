@@ -1,9 +1,10 @@
-"""The motion block's integer fast path (`bvh.fixed_point`) gives the same float64 bits as ``float(token)``.
+"""The motion block's fast path (`bvh.fixed_point`) gives the same float64 bits as ``float(token)``.
 
 Known answers: Python's own correctly rounded ``float()`` of every token, and numpy's float reader on the shared
-files. Blocks it must not read (an exponent, nan, two points in a number, a lone point or sign, more digits than
-float64 holds exactly, a short line, too many or too few lines) return None, so the float reader and its errors
-take over; `bvh.load` then still gives every value right.
+files. Every format writers use (``%.4f``, ``%.6f``, ``%g``, ``%.9e``, ``%.17g``, tabs, CRLF, blank lines, any
+magnitude) is read, bit for bit; blocks it must not read (nan, a lone sign or point, two points or a sign inside a
+number, an ``e`` that joins nothing, control characters, a short line, too many or too few lines) return None, so
+the float reader and its errors take over, and `bvh.load` then still gives every value right or the same error.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import warnings
 import numpy as np
 import pytest
 from conftest import shared_bvh_files
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import bvh
@@ -27,13 +28,18 @@ HEADER += "\t\tOFFSET 0 1 0\n\t}\n}\nMOTION\n"
 
 
 def _decimal(rng: np.random.Generator) -> str:
-    """A plain decimal as writers print them: no sign, ``-`` or ``+``; 1-15 digits; the point anywhere or absent."""
-    digits = "".join(rng.choice(list("0123456789"), size=int(rng.integers(1, 16))))
+    """A number as writers print them: no sign, ``-`` or ``+``; 1-17 digits; the point anywhere or absent;
+    sometimes an exponent (``e``/``E``, signed or not, -30 to 30)."""
+    digits = "".join(rng.choice(list("0123456789"), size=int(rng.integers(1, 18))))
     sign = str(rng.choice(["", "-", "+"], p=[0.5, 0.4, 0.1]))
     if rng.random() < 0.2:
-        return sign + digits  # an integer
-    cut = int(rng.integers(0, len(digits) + 1))  # 0: ".123", len: "123."
-    return f"{sign}{digits[:cut]}.{digits[cut:]}"
+        text = sign + digits  # an integer
+    else:
+        cut = int(rng.integers(0, len(digits) + 1))  # 0: ".123", len: "123."
+        text = f"{sign}{digits[:cut]}.{digits[cut:]}"
+    if rng.random() < 0.25:
+        text += str(rng.choice(["e", "E"])) + str(rng.choice(["", "+", "-"])) + str(int(rng.integers(0, 31)))
+    return text
 
 
 def _block(rows: list[list[str]], newline: str = "\n", sep: str = " ") -> bytes:
@@ -44,84 +50,188 @@ def _expected(rows: list[list[str]]) -> np.ndarray:
     return np.array([[float(t) for t in r] for r in rows])
 
 
-def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and bool(np.all(a.view(np.int64) == b.view(np.int64)))
+def _same_bits(a: np.ndarray | None, b: np.ndarray) -> bool:
+    return a is not None and a.shape == b.shape and bool(np.all(a.view(np.int64) == b.view(np.int64)))
 
 
 @pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize(("newline", "sep"), [("\n", " "), ("\r\n", "\t"), ("\n", "  ")])
+@pytest.mark.parametrize(("newline", "sep"), [("\n", " "), ("\r\n", "\t"), ("\n", "  "), ("\n", " \t ")])
 def test_same_bits_as_float(seed: int, newline: str, sep: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(fixed_point, "PIECE_BYTES", 97)  # many pieces: every cut at a line end is exercised
+    # many pieces, most shorter than one line: every cut at a line end and the scratch's regrowth are exercised
+    monkeypatch.setattr(fixed_point, "PIECE_BYTES", 97)
     rng = np.random.default_rng(seed)
     rows = [[_decimal(rng) for _ in range(7)] for _ in range(60)]
     rows[3] = ["-0", "-0.000", "+0.5", "007.250", ".5", "5.", "-.125"]  # signs, zeros, points at either end
+    rows[4] = ["-0e0", "1e22", "1e23", "1E-22", "1e-30", "-12345678901234567", "0.1234567890123456789"]
     text = _block(rows, newline, sep)
     got = fixed_point_values(b"ignored" + text, len(b"ignored"), 7, 60)
-    assert got is not None
     want = _expected(rows)
     assert _same_bits(got, want), np.argwhere(got.view(np.int64) != want.view(np.int64))[:5]
     assert np.signbit(got[3]).tolist() == [True, True, False, False, False, False, True]
+    assert np.signbit(got[4, 0])
 
 
-@settings(max_examples=200, deadline=None)
+@pytest.mark.parametrize("pieces", [1 << 16, 4096])
+@pytest.mark.parametrize("fmt", ["%.4f", "%.6f", "%.9e", "%.6E", "%g", "%.17g", "%.3f"])
+@pytest.mark.parametrize("scale", [1.0, 1e3, 1e-3, 1e6])
+def test_writers_formats(fmt: str, scale: float, pieces: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Formats writers use, at magnitudes from millimetres to kilometres, give ``float()``'s bits."""
+    monkeypatch.setattr(fixed_point, "PIECE_BYTES", pieces)
+    rng = np.random.default_rng(3)
+    values = rng.normal(0.0, 60.0, (400, 12)) * scale
+    values[::7, 2] = 0.0
+    values[::11, 3] = -0.0
+    rows = [[fmt % v for v in row] for row in values]
+    assert _same_bits(fixed_point_values(b"\n" + _block(rows), 1, 12, 400), _expected(rows))
+
+
+@settings(max_examples=300, deadline=None)
 @given(st.integers(0, 2**53 - 1), st.integers(0, 22), st.booleans())
 def test_correctly_rounded(m: int, k: int, negative: bool) -> None:
     """``m / 10^k`` is Python's correctly rounded decimal for every exact ``m`` and ``k <= 22``."""
     digits = str(m).rjust(k + 1, "0")
     token = ("-" if negative else "") + digits[: len(digits) - k] + "." + digits[len(digits) - k :]
     got = fixed_point_values(token.encode() + b"\n", 0, 1, 1)
-    assert got is not None
     assert _same_bits(got, np.array([[float(token)]]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 10**17), st.integers(0, 17), st.integers(-40, 40), st.sampled_from(["e", "E"]))
+def test_exponents_correctly_rounded(m: int, k: int, exponent: int, e: str) -> None:
+    """``m * 10^j`` with an exponent: bit for bit ``float()``, in the exact range and out of it (17 digits,
+    ``|j| > 22``, read by ``float()``)."""
+    digits = str(m).rjust(k + 1, "0")
+    token = f"{digits[: len(digits) - k]}.{digits[len(digits) - k :]}{e}{exponent:+d}"
+    got = fixed_point_values(b"-" + token.encode() + b" " + token.encode() + b"\n", 0, 2, 1)
+    assert _same_bits(got, np.array([[float("-" + token), float(token)]]))
+
+
+def _float_reader(text: str, channels: int, frames: int) -> np.ndarray | None:
+    """What a correct reader gives: every line's tokens through ``float()``, or None where that fails."""
+    rows = [line.split() for line in text.split("\n") if line.split()]
+    if len(rows) != frames or any(len(r) != channels for r in rows):
+        return None
+    try:
+        values = np.array([[float(t) for t in r] for r in rows]).reshape(frames, channels)
+    except ValueError:
+        return None
+    return values if np.isfinite(values).all() else None
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.text(alphabet="0123456789.+-eE \t\n", max_size=80), st.integers(1, 3))
+@example("1-2 3\n", 2)
+@example("1e5e5 1\n", 2)
+@example("1e 5\n", 2)
+@example(".e5 1\n", 2)
+@example("1.5e5.5 1\n", 2)
+@example("1.2.3 4\n", 2)
+@example("-\n", 1)
+def test_any_text_reads_as_float_or_none(text: str, channels: int) -> None:
+    """On any text of digits, signs, points, exponents and whitespace: the fast path gives ``float()``'s bits
+    for what ``float()`` reads, and None for the rest."""
+    frames = max(1, len([ln for ln in text.split("\n") if ln.split()]))
+    want = _float_reader(text, channels, frames)
+    got = fixed_point_values(text.encode(), 0, channels, frames)
+    if want is None:
+        assert got is None
+    elif max(len(t.lstrip("+-")) for t in text.split()) <= fixed_point.MAX_WIDTH:
+        assert _same_bits(got, want)
+    else:
+        assert got is None or _same_bits(got, want)
 
 
 @pytest.mark.parametrize(
     "text",
     [
-        "1.5 2.5\n1e-5 3\n",  # an exponent
         "1.5 nan\n1 2\n",
+        "1.5 inf\n1 2\n",
+        "1e999 1\n2 3\n",  # finite digits, infinite value: the float reader reports it
         "1.2.3 4\n5 6\n",  # two points in one number
         "12 3.4.5\n6.5 7.5\n",  # ... and as many points as numbers
-        "1 2 .\n3 4\n",  # a lone point would vanish and leave the right count
+        "1 2 .\n3 4\n",  # a lone point
         "1 -\n3 4\n",
-        "1-2 3\n4 5\n",
-        "1-2 .\n4 5\n",  # numpy's text reader would take "1-2" as two numbers, and the point vanishes
+        "1-2 3\n4 5\n",  # a sign inside a number
+        "--1 3\n4 5\n",
+        "+-1 3\n4 5\n",
         "-. 3\n4 5\n",
         "1 +\n4 5\n",
+        "1e 2\n3 4\n",  # an exponent without digits
+        "1e+ 2\n3 4\n",
+        "e5 2\n3 4\n",  # an exponent without a mantissa
+        "1 e5\n3 4\n",
+        "1ee5 2\n3 4\n",
+        "1e5e5 2\n3 4\n",
+        "1.5e5.5 2\n3 4\n",  # a point in an exponent
+        ".e5 2\n3 4\n",
         "1\r2\r",  # lines ended by CR alone
-        "12345678901234567 1\n2 3\n",  # more digits than float64 holds exactly
-        "1.00000000000000000000001 1\n2 3\n",  # 23 decimals
+        "1\x0c2\n3 4\n",  # a form feed
+        "1\x00 2\n3 4\n",
+        "1,5 2\n3 4\n",
+        "1_0 2\n3 4\n",  # float() reads this, BVH readers do not
+        "1 2\xc2\xa0\n3 4\n",  # a no-break space
+        "0x10 2\n3 4\n",
+        "1." + "0" * 40 + " 2\n3 4\n",  # longer than MAX_WIDTH
         "1 2\n3\n",  # a short line
+        "1 2 3\n4\n",  # a long line, and a short one making up the count
         "1 2\n3 4\n5 6\n",  # an extra line
         "1 2\n",  # a missing line
-        "1,5 2\n3 4\n",
     ],
 )
-def test_not_plain_gives_none(text: str) -> None:
+def test_not_readable_gives_none(text: str) -> None:
     assert fixed_point_values(text.encode(), 0, 2, 2) is None
 
 
 def test_mixed_decimals_next_to_the_common_count() -> None:
     """A point inside a token counts as that token's: "66" ends 5 bytes after the point of "3.5"."""
     rows = [["1.2345", "3.5", "66"], ["-2.0000", "7", "0.25"]]
-    got = fixed_point_values(_block(rows), 0, 3, 2)
-    assert got is not None and _same_bits(got, _expected(rows))
+    assert _same_bits(fixed_point_values(_block(rows), 0, 3, 2), _expected(rows))
 
 
 def test_blank_lines_and_no_final_newline() -> None:
     got = fixed_point_values(b"\n1 2.5\n\n  \n-3 4\n\n-5.25 6", 0, 2, 3)
-    assert got is not None and _same_bits(got, np.array([[1, 2.5], [-3, 4], [-5.25, 6]]))
+    assert _same_bits(got, np.array([[1, 2.5], [-3, 4], [-5.25, 6]]))
+
+
+def test_many_blank_lines_between_rows() -> None:
+    """Gaps of more than 16 bytes between rows take the line-by-line count."""
+    text = b"1 2" + b"\n" * 20 + b"3 4\n" + b"  \t \n" * 9 + b" 5 6 \n"
+    assert _same_bits(fixed_point_values(text, 0, 2, 3), np.array([[1.0, 2], [3, 4], [5, 6]]))
+    assert fixed_point_values(b"1 2" + b"\n" * 20 + b"3 4 5\n" + b"\n" * 20 + b"6\n", 0, 2, 3) is None
 
 
 def test_load_falls_back_to_floats() -> None:
-    """A file the fast path refuses (an exponent in its last line) still loads, every value right."""
-    rows = [["1.5", "-2", "3.25"]] * 5 + [["1e-3", "2E2", "-0.5"]]
+    """A file the fast path refuses (a number longer than MAX_WIDTH in its last line) still loads, every value
+    right."""
+    rows = [["1.5", "-2", "3.25"]] * 5 + [["1e-3", "0." + "0" * 33 + "1", "-0.5"]]
     text = HEADER + "Frames: 6\nFrame Time: 0.04\n" + _block(rows).decode()
     assert fixed_point_values(text.encode(), text.index("1.5"), 3, 6) is None
     assert _same_bits(bvh.loads(text).values, _expected(rows))
 
 
+@pytest.mark.parametrize(
+    ("last_line", "message"),
+    [("1 2 x", "bad number 'x' in frame 5"), ("1 2 1e999", "is not a finite number"), ("1 2", "frame 5 has 2 values")],
+)
+def test_refused_blocks_keep_their_errors(last_line: str, message: str) -> None:
+    """Where the fast path gives None, the float reader's error, with its line and column, is the same as
+    before."""
+    text = HEADER + "Frames: 6\nFrame Time: 0.04\n" + "1.5 -2 3.25\n" * 5 + last_line + "\n"
+    with pytest.raises(bvh.BVHError, match=message) as err:
+        bvh.loads(text)
+    assert err.value.line == text.count("\n")
+
+
+def test_declared_frames_warn_and_error_as_before() -> None:
+    body = HEADER + "Frames: 2\nFrame Time: 0.04\n1 2 3\n4 5 6\n"
+    with pytest.warns(bvh.BVHWarning, match="1 data lines after the 2 declared frames"):
+        assert bvh.loads(body + "7 8 9\n").num_frames == 2
+    with pytest.raises(bvh.BVHError, match="declares 3 frames but has 2"):
+        bvh.loads(body.replace("Frames: 2", "Frames: 3"))
+
+
 def test_cmu_takes_the_fast_path() -> None:
-    """CMU's ``%.4f`` with bare integers (the benchmark's file) is plain decimals: no detour through floats."""
+    """CMU's ``%.4f`` with bare integers (the benchmark's file) is read here: no detour through floats."""
     path = next((p for p in shared_bvh_files() if p.name == "01_01.bvh"), None)
     if path is None:
         pytest.skip("../shared/data/bvh/cmu_cgspeed/01_01.bvh is not here")
@@ -132,7 +242,8 @@ def test_cmu_takes_the_fast_path() -> None:
 
 @pytest.mark.parametrize("path", shared_bvh_files(), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shared_files_match_float_reader(path) -> None:
-    """On every real file the fast path reads, it gives numpy's float reader's bits."""
+    """Every real file is read here (the one with a data line more than it declares aside) with numpy's float
+    reader's bits, which are ``float()``'s."""
     raw = path.read_bytes()
     _, frames, data_at, _, _ = _split_header(raw)
     if frames == 0:
@@ -140,17 +251,19 @@ def test_shared_files_match_float_reader(path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", bvh.BVHWarning)  # Boxing_Toes has a data line more than it declares
         channels = bvh.load(path).skeleton.num_channels
-    got = fixed_point_values(raw, data_at, channels, frames)
-    if got is None:
-        pytest.skip("not plain decimals (read as floats)")
     stream = io.BytesIO(raw)
     stream.seek(data_at)
-    want = np.loadtxt(stream, comments=None, ndmin=2, max_rows=frames)
-    assert _same_bits(got, want)
+    lines = np.loadtxt(stream, comments=None, ndmin=2).shape[0]
+    got = fixed_point_values(raw, data_at, channels, frames)
+    if lines != frames:
+        assert got is None  # the float reader then counts the extra lines and warns
+        return
+    stream.seek(data_at)
+    assert _same_bits(got, np.loadtxt(stream, comments=None, ndmin=2, max_rows=frames))
 
 
 def test_written_files_take_the_fast_path() -> None:
-    """What `bvh.dumps` writes (``%.6f``) is plain decimals, tiny and large values included, within 5e-7."""
+    """What `bvh.dumps` writes (``%.6f``) is read here, tiny and large values included, within 5e-7."""
     rng = np.random.default_rng(7)
     values = rng.uniform(-180, 180, (40, 3)) * np.array([1e-9, 1.0, 1e4])  # tiny, degrees, millimetres
     values[:, 1] = 90.0  # a constant channel (written once per block, without trailing zeros)
