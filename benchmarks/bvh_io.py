@@ -1,34 +1,61 @@
 """Time BVH load and dump: monocap's `bvh` against bvhio and pybvh (the `bench` extra), and a load's peak memory.
 
-Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-frames 5000]
+Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-frames 5000] [--quick]
 
-Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels), a file generated here
-with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept as the original writes it: plain
-decimals, which `bvh.load` parses as integers, `bvh.fixed_point`), and 01_01 with every value in scientific notation
-(``%.9e``, as some exporters write: parsed as floats, as pybvh parses every file: its worst case). Each timing is
+Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels: CMU's ``%.4f`` with bare
+integers), a file generated here with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept
+as the original writes it), and 01_01's values written again as other writers print them: ``%.9e`` (scientific
+notation), Blender's ``%.6f``, C's ``%g`` (a varying count of decimals, exponents for small values), ``%.6f`` in
+millimetres (x1000) with tabs and CRLF, and ``%.17g`` (17 significant digits: past the exact range of
+`bvh.fixed_point`, so each such number is read by ``float()``). Dumps are timed on the first three. Each timing is
 the best of ``--repeats`` runs (wall time), the libraries' runs interleaved. bvhio reads and writes frame by frame
 in Python; on the big file it is timed on its first ``--bvhio-frames`` frames and extrapolated per frame (marked
 ``*``). Peak memory of a load is measured with tracemalloc (numpy reports its buffers to it), the file's bytes
 included, as a multiple of the size of the float64 values array.
+
+It also prints what the ratios depend on: pybvh (like ``np.loadtxt`` and every reader that converts text with
+CPython's ``float()``) spends most of a load in that conversion, whose speed differs about threefold between
+CPython builds and versions (``float("-17.3198")``'s time is printed); and where our load's time goes, stage by
+stage (`bvh.fixed_point`'s functions timed inside the loads).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import sys
 import tempfile
 import time
+import timeit
 import tracemalloc
 import warnings
 from collections.abc import Callable
+from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_cgspeed" / "01_01.bvh"
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 import bvh  # noqa: E402
+from bvh import fixed_point, parser  # noqa: E402
+
+# our load's stages: (label, owner, function name); a stage's time includes the stages it calls
+STAGES = [
+    ("header and hierarchy", parser, "_split_header"),
+    ("header and hierarchy", parser._Header, "__init__"),
+    ("header and hierarchy", parser._HierarchyParser, "parse"),
+    ("tokens (byte masks, edges)", fixed_point, "_tokens"),
+    ("digits to integers (words, SWAR)", fixed_point, "_integers"),
+    ("integers to floats (division)", fixed_point, "_scaled"),
+    ("integers to floats (division)", fixed_point, "_scaled_exponents"),
+    ("line check", fixed_point, "_rows_ok"),
+    ("motion block, all of it", parser, "fixed_point_values"),
+    ("float reader (np.loadtxt)", parser, "_fast_values"),
+]
 
 
 def best_of(runs: dict[str, tuple[int, Callable[[], object]]]) -> dict[str, float]:
@@ -57,17 +84,18 @@ def tiled_file(source: Path, frames: int, folder: str) -> Path:
     return path
 
 
-def formatted_file(source: Path, folder: str, fmt: str) -> Path:
-    """``source`` with every value printed as ``fmt`` (``%.9e``: scientific notation, which `bvh.fixed_point`
-    does not take as integers, so the block is parsed as floats, as pybvh parses every file)."""
+def formatted_file(
+    source: Path, folder: str, fmt: str, scale: float = 1.0, sep: str = " ", newline: str = "\n"
+) -> Path:
+    """``source`` with every value times ``scale`` printed as ``fmt``, joined by ``sep`` and ``newline``."""
     text = source.read_text(encoding="utf-8")
-    head = text[: text.index("MOTION")]
+    head = text[: text.index("MOTION")].replace("\n", newline)
     motion = bvh.load(source)
-    rows = "".join(" ".join(fmt % v for v in row) + "\n" for row in motion.values)
-    path = Path(folder) / f"values_{fmt[1:].replace('.', '_')}.bvh"
-    path.write_text(
-        head + f"MOTION\nFrames: {motion.num_frames}\nFrame Time: {motion.frame_time!r}\n" + rows, encoding="utf-8"
-    )
+    rows = "".join(sep.join(fmt % (v * scale) for v in row) + newline for row in motion.values)
+    name = f"values_{fmt[1:].replace('.', '_')}_{scale:g}_{len(sep)}{len(newline)}.bvh"
+    path = Path(folder) / name
+    lines = f"MOTION{newline}Frames: {motion.num_frames}{newline}Frame Time: {motion.frame_time!r}{newline}"
+    path.write_bytes((head + lines + rows).encode())
     return path
 
 
@@ -78,6 +106,47 @@ def peak_load_memory(path: Path) -> tuple[int, int]:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak, motion.values.nbytes
+
+
+def stage_times(path: Path, repeats: int) -> tuple[float, dict[str, float]]:
+    """(best whole `bvh.load` of ``path`` in seconds, the seconds per load of each of `STAGES`, summed over the
+    calls, from ``repeats`` loads with the stages' functions wrapped in timers)."""
+    whole = best_of({"load": (repeats, lambda: bvh.load(path))})["load"]
+    spent: dict[str, float] = {}
+    originals = []
+    for label, owner, name in STAGES:
+        fn = getattr(owner, name)
+        originals.append((owner, name, fn))
+
+        def timed(*args, _fn=fn, _label=label, **kwargs):
+            start = time.perf_counter()
+            try:
+                return _fn(*args, **kwargs)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.perf_counter() - start
+
+        setattr(owner, name, timed)
+    try:
+        for _ in range(repeats):
+            bvh.load(path)
+    finally:
+        for owner, name, fn in originals:
+            setattr(owner, name, fn)
+    return whole, {label: t / repeats for label, t in spent.items()}
+
+
+def pybvh_share(path: Path, pybvh_load: Callable[[str], object], repeats: int) -> tuple[float, float]:
+    """(pybvh's best load of ``path``, the best ``np.loadtxt`` of its motion block alone), seconds."""
+    raw = path.read_bytes()
+    start = raw.index(b"Frame Time")
+    start = raw.index(b"\n", start) + 1
+    text = raw[start:].decode()
+
+    def loadtxt() -> object:
+        return np.loadtxt(io.StringIO(text), ndmin=2)
+
+    best = best_of({"pybvh": (repeats, lambda: pybvh_load(str(path))), "loadtxt": (repeats, loadtxt)})
+    return best["pybvh"], best["loadtxt"]
 
 
 def _libraries():
@@ -97,34 +166,71 @@ def _libraries():
 
 
 def _row(label: str, cells: list[str]) -> str:
-    return f"| {label:<34} | " + " | ".join(f"{c:>14}" for c in cells) + " |"
+    return f"| {label:<36} | " + " | ".join(f"{c:>14}" for c in cells) + " |"
+
+
+def _environment() -> str:
+    versions = ", ".join(f"{name} {metadata.version(name)}" for name in ("numpy", "pybvh", "bvhio"))
+    simd = ""
+    try:
+        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+
+        found = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+        simd = f"; numpy SIMD baseline {' '.join(__cpu_baseline__) or '-'}, dispatched {' '.join(found) or '-'}"
+    except ImportError:
+        pass
+    cpu = ""
+    if os.path.exists("/proc/cpuinfo"):
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    parse = min(timeit.repeat("float(s)", setup="s = '-17.3198'", number=100_000, repeat=5)) / 100_000
+    return (
+        f"{time.strftime('%Y-%m-%d %H:%M')}; python {sys.version.split()[0]}, {versions}; {os.cpu_count()} CPUs"
+        f" ({cpu or 'CPU unknown'}){simd}; load average {load} (1, 5, 15 min)\n"
+        f"float('-17.3198') in this python: {parse * 1e9:.0f} ns (CPython's own conversion, which np.loadtxt and "
+        "pybvh use: its speed, which differs about threefold between CPython builds, sets pybvh's)"
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=100_000, help="frames of the generated file")
-    parser.add_argument("--repeats", type=int, default=15, help="best of this many runs, interleaved")
-    parser.add_argument("--bvhio-frames", type=int, default=5000, help="frames bvhio is timed on for the big file")
-    args = parser.parse_args(argv)
+    parser_ = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser_.add_argument("--frames", type=int, default=100_000, help="frames of the generated file")
+    parser_.add_argument("--repeats", type=int, default=15, help="best of this many runs, interleaved")
+    parser_.add_argument("--bvhio-frames", type=int, default=5000, help="frames bvhio is timed on for the big file")
+    parser_.add_argument("--quick", action="store_true", help="no bvhio on the other formats (it takes a minute)")
+    args = parser_.parse_args(argv)
     if not SOURCE.exists():
         raise SystemExit(f"{SOURCE} is absent (the shared test material lives in ../shared beside the project)")
     libs = _libraries()
+    print(_environment())
     with tempfile.TemporaryDirectory() as folder:
         big = tiled_file(SOURCE, args.frames, folder)
         small_bvhio = tiled_file(SOURCE, min(args.bvhio_frames, args.frames), folder)
         sci = formatted_file(SOURCE, folder, "%.9e")
+        # (label, file, bvhio's file, ops)
         cases = [
-            ("01_01.bvh (2752 frames)", SOURCE, SOURCE),
-            (f"{args.frames} frames", big, small_bvhio),
-            ("01_01, values as %.9e", sci, sci),
+            ("01_01.bvh (2752 frames)", SOURCE, SOURCE, ("load", "dump")),
+            (f"{args.frames} frames", big, small_bvhio, ("load", "dump")),
+            ("01_01, values as %.9e", sci, sci, ("load", "dump")),
         ]
+        for label, fmt, scale, sep, newline in [
+            ("01_01 as %.6f (Blender)", "%.6f", 1.0, " ", "\n"),
+            ("01_01 as %g", "%g", 1.0, " ", "\n"),
+            ("01_01 as %.6f x1000, tabs, CRLF", "%.6f", 1000.0, "\t", "\r\n"),
+            ("01_01 as %.17g (float() each)", "%.17g", 1.0, " ", "\n"),
+        ]:
+            path = formatted_file(SOURCE, folder, fmt, scale, sep, newline)
+            cases.append((label, path, None if args.quick else path, ("load",)))
         results: list[tuple[str, dict[str, float], dict[str, str]]] = []
-        for name, path, bvhio_path in cases:
+        for name, path, bvhio_path, ops in cases:
             frames = bvh.load(path).num_frames
-            bvhio_frames = bvh.load(bvhio_path).num_frames
-            for op in ("load", "dump"):
+            bvhio_frames = bvh.load(bvhio_path).num_frames if bvhio_path else 0
+            for op in ops:
                 runs, scale, marks = {}, {}, {}
                 for lib, (load, dump) in libs.items():
+                    if lib == "bvhio" and bvhio_path is None:
+                        continue
                     p = bvhio_path if lib == "bvhio" else path
                     n = bvhio_frames if lib == "bvhio" else frames
                     repeats = 1 if (lib == "bvhio" and n > 3000) else args.repeats
@@ -138,20 +244,18 @@ def main(argv: list[str] | None = None) -> None:
                     marks[lib] = "*" if n < frames else ""
                 times = {lib: t * scale[lib] for lib, t in best_of(runs).items()}
                 results.append((f"{op} {name}", times, marks))
-        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-        print(
-            f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average {load:.1f}; best of {args.repeats};"
-        )
-        print("wall times in ms (bvhio: one run when timed on more than 3000 frames)")
+        print(f"best of {args.repeats}; wall times in ms (bvhio: one run when timed on more than 3000 frames)")
         print(_row("case", ["monocap bvh", "pybvh", "bvhio", "pybvh/ours", "bvhio/ours"]))
-        print("|" + "-" * 36 + ("|" + "-" * 16) * 5 + "|")
+        print("|" + "-" * 38 + ("|" + "-" * 16) * 5 + "|")
         for label, t, marks in results:
             ours = t["monocap bvh"]
-            cells = [f"{t[lib] * 1e3:.1f}{marks[lib]}" for lib in ("monocap bvh", "pybvh", "bvhio")]
-            cells += [f"{t['pybvh'] / ours:.1f}x", f"{t['bvhio'] / ours:.1f}x{marks['bvhio']}"]
+            libs_ = ("monocap bvh", "pybvh", "bvhio")
+            cells = [f"{t[lib] * 1e3:.1f}{marks[lib]}" if lib in t else "-" for lib in libs_]
+            cells.append(f"{t['pybvh'] / ours:.1f}x")
+            cells.append(f"{t['bvhio'] / ours:.1f}x{marks['bvhio']}" if "bvhio" in t else "-")
             print(_row(label, cells))
         print()
-        for name, path, _ in cases:
+        for name, path, _, _ in cases[:3]:
             peak, nbytes = peak_load_memory(path)
             size = path.stat().st_size
             print(
@@ -160,6 +264,17 @@ def main(argv: list[str] | None = None) -> None:
             )
         if args.bvhio_frames < args.frames:
             print(f"* bvhio timed on the first {args.bvhio_frames} frames and extrapolated per frame to {args.frames}.")
+        print()
+        print("where the time goes (ms per load; a stage includes those it calls; timers add a little):")
+        for name, path, _, _ in (cases[0], cases[2]):
+            whole, spent = stage_times(path, args.repeats)
+            parts = ", ".join(f"{label} {t * 1e3:.2f}" for label, t in spent.items())
+            print(f"  ours, {name}: load {whole * 1e3:.2f}; {parts}")
+            total, conversion = pybvh_share(path, libs["pybvh"][0], args.repeats)
+            print(
+                f"  pybvh, {name}: load {total * 1e3:.2f}, of which np.loadtxt of the motion block alone "
+                f"{conversion * 1e3:.2f} ({conversion / total:.0%}: CPython's float() on each number)"
+            )
 
 
 if __name__ == "__main__":

@@ -31,11 +31,12 @@ from functools import cache
 
 import numpy as np
 
-PIECE_BYTES = 1 << 16  # text per piece: its temporaries stay near 1 MB, and per-call overheads stay small
+PIECE_BYTES = 1 << 17  # text per piece: its temporaries (about 13 bytes a byte) stay small, its calls few
 MAX_WIDTH = 32  # the most characters of a number (its sign aside) read here
 _EXACT = 2**53  # integers below this are exact in float64
 _MAX_POW = 22  # 10^22 is the largest power of ten exact in float64
 _POW10 = 10.0 ** np.arange(_MAX_POW + 1)
+_SIGNED_POW10 = np.r_[_POW10, -_POW10]
 _DEN = np.r_[1.0, 10.0 ** np.arange(MAX_WIDTH)]  # by k1 (decimals + 1, 0 without a point): 10^(k1 - 1), 1 for 0
 _SIGNED_DEN = np.r_[_DEN, -_DEN]  # the same, negated from index MAX_WIDTH + 1 on
 _INT_POW10 = np.r_[10 ** np.arange(19, dtype=np.int64), np.full(MAX_WIDTH - 18, 10**18)]  # 10^k1 (k1 <= 18)
@@ -110,22 +111,12 @@ def _piece_values(
         scaled = _scaled_exponents(b, starts, stops, exp_mark, m, k1, minus, pointed, long)
         if scaled is None:
             return None
-        values, numbers, ends, long = scaled
-        starts = starts[numbers]
-        stops = stops[numbers]
+        values, starts, ends, long = scaled
     else:
         values, ends = _scaled(m, k1, minus, pointed, decimals), stops
-        numbers = None
-    if long is not None and long.any():  # outside the exact range: float() alone
-        which = np.flatnonzero(long[numbers] if numbers is not None else long)
-        try:
-            for i in which:
-                values[i] = float(raw[pos - 1 + starts[i] : pos - 1 + ends[i]])
-        except ValueError:
-            return None
-        if not np.isfinite(values[which]).all():
-            return None  # "1e999": the float reader reports it
-    if values.size % channels or not _rows_ok(b, starts, stops, channels, newlines):
+    if long is not None and not _read_long(raw, pos - 1, values, starts, ends, long):
+        return None
+    if values.size % channels or not _rows_ok(b, starts, ends, channels, newlines):
         return None
     return values.reshape(-1, channels)
 
@@ -177,6 +168,7 @@ def _integers(
     for i in range(1, n):
         k1 += (dots[i] * places[i]) >> _TOP
     k1 = k1.view(np.int64)
+    del dots
     pointed = k1 != 0
     npointed = np.count_nonzero(pointed)
     # every byte of a token is a digit, its sign or its point: a sign inside, a second point, a letter miss a digit
@@ -185,6 +177,7 @@ def _integers(
     some = is_digit.view(np.uint64)
     if not np.all(some[0] if n == 1 else np.bitwise_or.reduce(some, axis=0)):
         return None  # "-", ".", "-."
+    del is_digit, some, signed, lengths
     a, long = _eight_digit_sum(words)
     decimals: int | None = 0
     m = a
@@ -280,41 +273,63 @@ def _scaled_exponents(
     pointed: np.ndarray,
     long: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """Tokens split at ``e``: ``(values [numbers], numbers [tokens] bool, ends [numbers], long [tokens])``, a
-    mantissa's end being its exponent's, ``long`` (see `_integers`) with the numbers out of the exact range added.
-    None where an ``e`` does not join a mantissa to an exponent of digits right after it."""
+    """Tokens split at ``e`` made numbers again: ``(values, starts, ends, long)``, ``[numbers]`` each, a number
+    ending where its exponent ends, ``long`` (see `_integers`) with the numbers out of the exact range added. None
+    where an ``e`` does not join a mantissa to an exponent of digits right after it."""
     is_exp = exp_mark[starts - 1]
     has_exp = exp_mark[np.minimum(stops, b.size - 1)]
-    joined = np.flatnonzero(has_exp)
-    if (
-        joined.size != np.count_nonzero(exp_mark)
-        or has_exp[-1]
-        or is_exp[0]
-        or np.any(is_exp[1:] != has_exp[:-1])
-        or np.any(starts[joined + 1] != stops[joined] + 1)
-        or np.any(is_exp & (has_exp | pointed))
-    ):
+    joins = np.count_nonzero(has_exp)
+    if joins != np.count_nonzero(exp_mark) or joins != np.count_nonzero(is_exp) or has_exp[-1] or is_exp[0]:
         return None
-    exponent = m[is_exp]
-    exponent[minus[is_exp]] *= -1
-    j = np.where(pointed, 1 - k1, 0)  # the value is m * 10^j
-    j[joined] += exponent
-    long = (j > _MAX_POW) | (j < -_MAX_POW) if long is None else long | (j > _MAX_POW) | (j < -_MAX_POW)
-    long[joined] |= long[joined + 1]  # an exponent out of range
-    j = np.clip(j, -_MAX_POW, _MAX_POW)
-    mf = m.astype(np.float64)
-    values = mf / _POW10[np.maximum(-j, 0)]
-    up = np.flatnonzero(j > 0)
-    values[up] = mf[up] * _POW10[j[up]]
-    values[minus] *= -1.0
-    numbers = ~is_exp
+    numbers: slice | np.ndarray
+    if 2 * joins == starts.size and is_exp[1::2].all() and has_exp[::2].all():  # every number has one (%e)
+        numbers = joined = slice(0, None, 2)
+        exps: slice | np.ndarray = slice(1, None, 2)
+    else:
+        if np.any(is_exp[1:] != has_exp[:-1]) or np.any(is_exp & has_exp):
+            return None
+        numbers = ~is_exp
+        joined = np.flatnonzero(has_exp)
+        exps = joined + 1
+    if np.any(starts[exps] != stops[joined] + 1) or np.any(pointed[exps]):
+        return None  # "1 e5", "1e5.5"
+    exponent = np.where(minus[exps], -m[exps], m[exps])
+    j = pointed.astype(np.int64)
+    j -= k1  # minus the decimals
+    j[joined] += exponent  # the value is m * 10^j
+    if long is not None:
+        long = long.copy()
+        long[joined] |= long[exps]  # an exponent out of range
+    j, m, minus = j[numbers], m[numbers], minus[numbers]
+    out = (j > _MAX_POW) | (j < -_MAX_POW)
+    long = out if long is None else out | long[numbers]
+    np.clip(j, -_MAX_POW, _MAX_POW, out=j)
+    up = _POW10.take(np.maximum(j, 0))  # one of up and down is 1: a single rounding
+    down = _SIGNED_POW10.take(np.maximum(-j, 0) + minus * _POW10.size)
+    up *= m
+    up /= down
     ends = stops.copy()
-    ends[joined] = stops[joined + 1]
-    return values[numbers], numbers, ends[numbers], long
+    ends[joined] = stops[exps]
+    return up, starts[numbers], ends[numbers], long
+
+
+def _read_long(raw: bytes, lo: int, values: np.ndarray, starts: np.ndarray, ends: np.ndarray, long: np.ndarray) -> bool:
+    """Sets ``values [numbers]`` where ``long [numbers]`` to ``float()`` of their text (``raw[lo:]`` from
+    ``starts`` to ``ends``); False where that is infinite, or where most numbers are long (``%.17g``: then the
+    float reader, one C loop, is faster than ``float()`` one by one)."""
+    which = np.flatnonzero(long)
+    if which.size > values.size // 16 + 8:
+        return False
+    try:
+        for i, start, end in zip(which.tolist(), starts[which].tolist(), ends[which].tolist(), strict=True):
+            values[i] = float(raw[lo + start : lo + end])
+    except ValueError:
+        return False
+    return bool(np.isfinite(values[which]).all())  # "1e999": the float reader reports it
 
 
 def _rows_ok(b: np.ndarray, starts: np.ndarray, stops: np.ndarray, channels: int, newlines: int) -> bool:
-    """Whether the numbers at ``starts``, ``stops`` (``[numbers]``, a multiple of ``channels``) make lines of
+    """Whether the numbers from ``starts`` to ``stops`` (``[numbers]``, a multiple of ``channels``) make lines of
     ``channels``: every newline of ``b`` lies between one row's last number and the next row's first, and each such
     gap but the last holds one."""
     last = stops[channels - 1 :: channels]

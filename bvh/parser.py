@@ -9,10 +9,11 @@ Declared frame count vs data lines: the declared count is read; extra lines give
 a `BVHError` unless ``strict=False``, which reads the complete frames that are there.
 
 Errors carry ``path:line:column`` and say what was expected. The motion block is parsed straight from the file's
-bytes: as integers where every value is a plain decimal such as ``-17.3198`` (`bvh.fixed_point`: about three
-times as fast, the same float64 bits), else by numpy's float reader (``np.loadtxt``, which also checks that every
-line has the same number of values); only when that does not add up either is it re-read line by line to find the
-faulty place or count the extra lines.
+bytes: each number as an integer and a power of ten, in numpy passes (`bvh.fixed_point`: decimals and exponents,
+the same float64 bits as ``float()``, with no text parser whose speed varies between builds), else, where that
+finds anything it does not read, by numpy's float reader (``np.loadtxt``, which also checks that every line has the
+same number of values); only when that does not add up either is it re-read line by line to find the faulty place
+or count the extra lines.
 """
 
 from __future__ import annotations

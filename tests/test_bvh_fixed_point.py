@@ -71,18 +71,23 @@ def test_same_bits_as_float(seed: int, newline: str, sep: str, monkeypatch: pyte
     assert np.signbit(got[4, 0])
 
 
-@pytest.mark.parametrize("pieces", [1 << 16, 4096])
+@pytest.mark.parametrize("pieces", [1 << 17, 4096])
 @pytest.mark.parametrize("fmt", ["%.4f", "%.6f", "%.9e", "%.6E", "%g", "%.17g", "%.3f"])
 @pytest.mark.parametrize("scale", [1.0, 1e3, 1e-3, 1e6])
 def test_writers_formats(fmt: str, scale: float, pieces: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Formats writers use, at magnitudes from millimetres to kilometres, give ``float()``'s bits."""
+    """Formats writers use, at magnitudes from millimetres to kilometres, give ``float()``'s bits; ``%.17g``
+    (most numbers past the exact range) may go to the float reader, with the same bits."""
     monkeypatch.setattr(fixed_point, "PIECE_BYTES", pieces)
     rng = np.random.default_rng(3)
-    values = rng.normal(0.0, 60.0, (400, 12)) * scale
+    values = rng.normal(0.0, 60.0, (1200, 3)) * scale
     values[::7, 2] = 0.0
-    values[::11, 3] = -0.0
+    values[::11, 1] = -0.0
     rows = [[fmt % v for v in row] for row in values]
-    assert _same_bits(fixed_point_values(b"\n" + _block(rows), 1, 12, 400), _expected(rows))
+    got = fixed_point_values(b"\n" + _block(rows), 1, 3, 1200)
+    if fmt != "%.17g" or got is not None:
+        assert _same_bits(got, _expected(rows))
+    text = HEADER + "Frames: 1200\nFrame Time: 0.04\n" + _block(rows).decode()
+    assert _same_bits(bvh.loads(text).values, _expected(rows))
 
 
 @settings(max_examples=300, deadline=None)
