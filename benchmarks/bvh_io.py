@@ -52,6 +52,7 @@ STAGES = [
     ("digits to integers (words, SWAR)", fixed_point, "_integers"),
     ("integers to floats (division)", fixed_point, "_scaled"),
     ("integers to floats (division)", fixed_point, "_scaled_exponents"),
+    ("integers to floats (division)", fixed_point, "_times_exponents"),
     ("line check", fixed_point, "_rows_ok"),
     ("motion block, all of it", parser, "fixed_point_values"),
     ("float reader (np.loadtxt)", parser, "_fast_values"),
@@ -109,9 +110,8 @@ def peak_load_memory(path: Path) -> tuple[int, int]:
 
 
 def stage_times(path: Path, repeats: int) -> tuple[float, dict[str, float]]:
-    """(best whole `bvh.load` of ``path`` in seconds, the seconds per load of each of `STAGES`, summed over the
-    calls, from ``repeats`` loads with the stages' functions wrapped in timers)."""
-    whole = best_of({"load": (repeats, lambda: bvh.load(path))})["load"]
+    """(the best of ``repeats`` `bvh.load` of ``path``, seconds, and that load's seconds in each of `STAGES`,
+    summed over the calls: the stages' functions are wrapped in timers)."""
     spent: dict[str, float] = {}
     originals = []
     for label, owner, name in STAGES:
@@ -126,13 +126,18 @@ def stage_times(path: Path, repeats: int) -> tuple[float, dict[str, float]]:
                 spent[_label] = spent.get(_label, 0.0) + time.perf_counter() - start
 
         setattr(owner, name, timed)
+    best, best_spent = float("inf"), {}
     try:
         for _ in range(repeats):
+            spent.clear()
+            start = time.perf_counter()
             bvh.load(path)
+            if time.perf_counter() - start < best:
+                best, best_spent = time.perf_counter() - start, dict(spent)
     finally:
         for owner, name, fn in originals:
             setattr(owner, name, fn)
-    return whole, {label: t / repeats for label, t in spent.items()}
+    return best, best_spent
 
 
 def pybvh_share(path: Path, pybvh_load: Callable[[str], object], repeats: int) -> tuple[float, float]:
@@ -265,15 +270,15 @@ def main(argv: list[str] | None = None) -> None:
         if args.bvhio_frames < args.frames:
             print(f"* bvhio timed on the first {args.bvhio_frames} frames and extrapolated per frame to {args.frames}.")
         print()
-        print("where the time goes (ms per load; a stage includes those it calls; timers add a little):")
+        print("where the time goes (ms, the fastest load with its stages timed; a stage includes those it calls):")
         for name, path, _, _ in (cases[0], cases[2]):
             whole, spent = stage_times(path, args.repeats)
             parts = ", ".join(f"{label} {t * 1e3:.2f}" for label, t in spent.items())
-            print(f"  ours, {name}: load {whole * 1e3:.2f}; {parts}")
+            print(f"  ours, {name}: load {whole * 1e3:.2f} ({parts})")
             total, conversion = pybvh_share(path, libs["pybvh"][0], args.repeats)
             print(
-                f"  pybvh, {name}: load {total * 1e3:.2f}, of which np.loadtxt of the motion block alone "
-                f"{conversion * 1e3:.2f} ({conversion / total:.0%}: CPython's float() on each number)"
+                f"  pybvh, {name}: load {total * 1e3:.2f}; np.loadtxt of the motion block alone (CPython's float() "
+                f"on each number) {conversion * 1e3:.2f}"
             )
 
 

@@ -103,17 +103,27 @@ def _piece_values(
     starts, stops = _tokens(b, exp_mark)
     if not starts.size:
         return np.empty((0, channels))
-    found = _integers(raw, pos - 1, b, starts, stops, scratch)
-    if found is None:
-        return None
-    m, k1, minus, pointed, decimals, long = found
-    if sci:
-        scaled = _scaled_exponents(b, starts, stops, exp_mark, m, k1, minus, pointed, long)
+    if sci and _every_number_has_exponent(starts, stops, exp_mark):  # %e: mantissas and exponents apart
+        mantissas = _integers(raw, pos - 1, b, starts[::2], stops[::2], scratch)
+        exponents = _integers(raw, pos - 1, b, starts[1::2], stops[1::2], scratch)
+        if mantissas is None or exponents is None:
+            return None
+        scaled = _times_exponents(mantissas, exponents)
         if scaled is None:
             return None
-        values, starts, ends, long = scaled
+        (values, long), starts, ends = scaled, starts[::2], stops[1::2]
     else:
-        values, ends = _scaled(m, k1, minus, pointed, decimals), stops
+        found = _integers(raw, pos - 1, b, starts, stops, scratch)
+        if found is None:
+            return None
+        m, k1, minus, pointed, decimals, long = found
+        if sci:
+            scaled = _scaled_exponents(b, starts, stops, exp_mark, m, k1, minus, pointed, long)
+            if scaled is None:
+                return None
+            values, starts, ends, long = scaled
+        else:
+            values, ends = _scaled(m, k1, minus, pointed, decimals), stops
     if long is not None and not _read_long(raw, pos - 1, values, starts, ends, long):
         return None
     if values.size % channels or not _rows_ok(b, starts, ends, channels, newlines):
@@ -260,6 +270,42 @@ def _scaled(m: np.ndarray, k1: np.ndarray, minus: np.ndarray, pointed: np.ndarra
         which += pointed.view(np.uint8)
         return m / np.array([1.0, den, -1.0, -den]).take(which)
     return m / _SIGNED_DEN.take(k1 + minus * _DEN.size)
+
+
+def _every_number_has_exponent(starts: np.ndarray, stops: np.ndarray, exp_mark: np.ndarray) -> bool:
+    """Whether the tokens (``[tokens]`` each) alternate mantissa, ``e``, exponent: every even token followed by an
+    ``e``, every odd one after one, and no other ``e`` (``exp_mark [bytes]``), so each ``e`` joins a pair."""
+    return (
+        starts.size % 2 == 0
+        and np.count_nonzero(exp_mark) * 2 == starts.size
+        and bool(exp_mark[stops[::2]].all())
+        and bool(exp_mark[starts[1::2] - 1].all())
+    )
+
+
+def _times_exponents(
+    mantissas: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None, np.ndarray | None],
+    exponents: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None, np.ndarray | None],
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(values, long)``, ``[numbers]`` each, from `_integers` of the mantissas and of their exponents; None where
+    an exponent has a point."""
+    m, k1, minus, pointed, _, long = mantissas
+    x, _, x_minus, x_pointed, _, x_long = exponents
+    if x_pointed.any():
+        return None  # "1e5.5"
+    j = np.where(x_minus, -x, x)
+    j += pointed
+    j -= k1  # the value is m * 10^j
+    out = (j > _MAX_POW) | (j < -_MAX_POW)
+    for more in (long, x_long):
+        if more is not None:
+            out |= more
+    np.clip(j, -_MAX_POW, _MAX_POW, out=j)
+    up = _POW10.take(np.maximum(j, 0))  # one of up and down is 1: a single rounding
+    down = _SIGNED_POW10.take(np.maximum(-j, 0) + minus * _POW10.size)
+    up *= m
+    up /= down
+    return up, out
 
 
 def _scaled_exponents(
