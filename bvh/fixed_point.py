@@ -5,13 +5,15 @@ exponent less its count of decimals. When ``|m| < 2^53`` and ``|j| <= 22``, ``m`
 float64 and IEEE multiplication or division rounds the exact result once, so the value is bit for bit what
 ``float(token)`` gives (Clinger's fast path), negative zero included. Every writer seen (CMU's ``%.4f`` with bare
 integers, Blender's ``%.6f``, C's ``%g``, ``%.9e``) stays in that range; a number outside it (17 significant
-digits, ``1e-30``) is read by ``float()`` alone. A block with anything else (``nan``, ``1,5``, a lone sign, two
+digits, ``1e-30``) is read by ``float()`` alone (a block made mostly of them, ``%.17g``, goes to the float
+reader, whose one C loop is then faster). A block with anything else (``nan``, ``1,5``, a lone sign, two
 points in a number, a sign inside one, a line with another count, more than `MAX_WIDTH` characters in a number)
 gives None, and the caller's float reader and its errors take over.
 
-No text parser is involved (numpy's and libc's differ in speed from one build to the next): the block is cut into
-pieces of about `PIECE_BYTES` at line ends (temporaries stay small: a load's peak memory is near the file's bytes
-plus the values) and each piece takes a fixed number of numpy passes:
+No text parser is involved (CPython's ``float()``, which ``np.loadtxt`` calls, differs threefold in speed between
+builds, and so does every reader built on it): the block is cut into pieces of about `PIECE_BYTES` at line ends
+(temporaries stay small: a load's peak memory is near the file's bytes plus the values) and each piece takes a
+fixed number of numpy passes:
 
 1. tokens (`_tokens`): the edges of the runs of non-separators, one ``np.flatnonzero`` over a byte mask; an ``e``
    separates a mantissa from its exponent.
@@ -20,7 +22,9 @@ plus the values) and each piece takes a fixed number of numpy passes:
    bytes before the token and its non-digits cleared; the point's place found by one multiplication of a word,
    eight digits made an integer by three (SWAR, as simdjson and fast_float parse eight digits); the point's zero
    digit taken out of ``m`` by one division by ``10^k1``.
-3. values (`_scaled`): ``m / 10^k``, or ``m * 10^j`` after an exponent, signs applied by the divisor.
+3. values (`_scaled`): ``m / 10^k``, signs applied by the divisor; with exponents ``m * 10^j`` or ``m / 10^-j``
+   (`_times_exponents` where every number has one, ``%e``: mantissas and exponents read apart; else
+   `_scaled_exponents`).
 4. checks: only space, tab, LF and CR LF between numbers; every byte of a number a digit, its sign (first) or its
    point (one); a digit in each; every line ``channels`` numbers (`_rows_ok`).
 """
