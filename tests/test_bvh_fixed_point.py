@@ -100,6 +100,44 @@ def test_correctly_rounded(m: int, k: int, negative: bool) -> None:
     assert _same_bits(got, np.array([[float(token)]]))
 
 
+@settings(max_examples=500, deadline=None)
+@given(st.integers(2**53, 10**18 - 1), st.integers(0, 22), st.booleans())
+@example(2**53 + 1, 0, False)  # halfway between two doubles: a tie, to even
+@example(2**54 + 2, 0, True)
+@example(9007199254740993, 16, False)
+@example(4503599627370497 * 2**5, 5, False)
+def test_long_mantissas_correctly_rounded(m: int, k: int, negative: bool) -> None:
+    """17 and 18 significant digits (past 2^53, where ``m / 10^k`` alone can round twice): the value certified by
+    integer arithmetic, or else ``float()``'s, is ``float()``'s."""
+    digits = str(m).rjust(k + 1, "0")
+    token = ("-" if negative else "") + digits[: len(digits) - k] + "." + digits[len(digits) - k :]
+    got = fixed_point_values(token.encode() + b"\n", 0, 1, 1)
+    assert _same_bits(got, np.array([[float(token)]]))
+
+
+@pytest.mark.parametrize(
+    "token",
+    ["9007199254740991.3", "9007199254740991.7", "-9007199254740991.3", "18014398509481983.4", "0.1250000000000000069"],
+)
+def test_just_below_a_power_of_two(token: str) -> None:
+    """Below 2^53 the doubles are twice as dense as above it: ``x = 2^53 - 0.7`` rounds down to ``2^53 - 1``,
+    though ``2^53`` is within half of its own spacing (the certified path must not take it)."""
+    assert _same_bits(fixed_point_values(token.encode() + b"\n", 0, 1, 1), np.array([[float(token)]]))
+
+
+def test_seventeen_digits_certified_not_parsed(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``%.17g`` of random values (Python's repr writes as many digits): read by the certified path, ``float()``
+    for at most a few in a thousand."""
+    rng = np.random.default_rng(11)
+    values = rng.normal(0.0, 60.0, (2000, 4))
+    rows = [[f"{v:.17g}" for v in row] for row in values]
+    calls: list[bytes] = []
+    monkeypatch.setattr(fixed_point, "float", lambda text: calls.append(text) or float(text), raising=False)
+    got = fixed_point_values(_block(rows), 0, 4, 2000)
+    assert _same_bits(got, _expected(rows))
+    assert len(calls) <= values.size // 200
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 10**17), st.integers(0, 17), st.integers(-40, 40), st.sampled_from(["e", "E"]))
 def test_exponents_correctly_rounded(m: int, k: int, exponent: int, e: str) -> None:
