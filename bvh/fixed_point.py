@@ -18,10 +18,9 @@ fixed number of numpy passes:
 1. tokens (`_tokens`): the edges of the runs of non-separators, one ``np.flatnonzero`` over a byte mask; an ``e``
    separates a mantissa from its exponent.
 2. digits (`_integers`): each token's last 8, 16, 24 or 32 bytes (its sign may fall outside) as 64-bit words,
-   each made of two aligned words of the piece (`_windows`: two gathers and shifts, no unaligned access); the
-   bytes before the token and its non-digits cleared; the point's place found by one multiplication of a word,
-   eight digits made an integer by three (SWAR, as simdjson and fast_float parse eight digits); the point's zero
-   digit taken out of ``m`` by one division by ``10^k1``.
+   gathered through an unaligned view (`_windows`); the bytes before the token and its non-digits cleared; the
+   point's place found by one multiplication of a word, eight digits made an integer by three (SWAR, as simdjson
+   and fast_float parse eight digits); the point's zero digit taken out of ``m`` by one division by ``10^k1``.
 3. values (`_scaled`): ``m / 10^k``, signs applied by the divisor; with exponents ``m * 10^j`` or ``m / 10^-j``
    (`_times_exponents` where every number has one, ``%e``: mantissas and exponents read apart; else
    `_scaled_exponents`).
@@ -74,13 +73,12 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
         raw, start = b"\n" * (MAX_WIDTH + 1) + raw[start:], MAX_WIDTH + 1  # windows reach back MAX_WIDTH bytes
     whole = np.frombuffer(raw, dtype=np.uint8)
     out = np.empty((frames, channels))
-    scratch = np.empty((PIECE_BYTES + 2 * MAX_WIDTH) // 8 + 8, dtype=np.uint64)
     row = 0
     pos, end = start, len(raw)
     while pos < end:
         cut = raw.find(b"\n", min(pos + PIECE_BYTES, end))
         stop = end if cut < 0 else cut + 1
-        values = _piece_values(raw, whole, pos, stop, channels, scratch)
+        values = _piece_values(raw, whole, pos, stop, channels)
         pos = stop
         if values is None or row + values.shape[0] > frames:
             return None
@@ -89,11 +87,9 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
     return out if row == frames else None
 
 
-def _piece_values(
-    raw: bytes, whole: np.ndarray, pos: int, stop: int, channels: int, scratch: np.ndarray
-) -> np.ndarray | None:
+def _piece_values(raw: bytes, whole: np.ndarray, pos: int, stop: int, channels: int) -> np.ndarray | None:
     """``[rows, channels]`` values of the whole lines ``raw[pos:stop]`` (None if they do not add up).
-    ``whole``: ``raw`` as uint8; ``scratch``: words for `_integers`."""
+    ``whole``: ``raw`` as uint8."""
     cr = 0
     if raw.find(b"\r", pos, stop) >= 0:
         cr = raw.count(b"\r", pos, stop)
@@ -110,8 +106,8 @@ def _piece_values(
     if not starts.size:
         return np.empty((0, channels))
     if sci and _every_number_has_exponent(starts, stops, exp_mark):  # %e: mantissas and exponents apart
-        mantissas = _integers(raw, pos - 1, b, starts[::2], stops[::2], scratch)
-        exponents = _integers(raw, pos - 1, b, starts[1::2], stops[1::2], scratch)
+        mantissas = _integers(raw, pos - 1, b, starts[::2], stops[::2])
+        exponents = _integers(raw, pos - 1, b, starts[1::2], stops[1::2])
         if mantissas is None or exponents is None:
             return None
         scaled = _times_exponents(mantissas, exponents)
@@ -119,7 +115,7 @@ def _piece_values(
             return None
         (values, m, j, hard), starts, ends = scaled, starts[::2], stops[1::2]
     else:
-        found = _integers(raw, pos - 1, b, starts, stops, scratch)
+        found = _integers(raw, pos - 1, b, starts, stops)
         if found is None:
             return None
         m, k1, minus, pointed, decimals, hard = found
@@ -144,27 +140,32 @@ def _piece_values(
 
 def _tokens(b: np.ndarray, exp_mark: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """The runs of non-separators of ``b [bytes]`` (whose first byte is a separator): ``(starts, stops)``,
-    ``[tokens]`` each. Separators: bytes <= 32 and, where ``exp_mark [bytes]`` is given, its bytes (``e``, ``E``)."""
+    ``[tokens]`` each. Separators: bytes <= 32 and, where ``exp_mark [bytes]`` is given, its bytes (``e``, ``E``).
+    A token lies between two separators (one ``np.flatnonzero``, about six times as fast as finding the edges of
+    the runs); the empty ones, between two adjacent separators (CR LF, blank lines, runs of spaces), are dropped."""
     separator = b <= 32
     if exp_mark is not None:
         separator |= exp_mark
-    edges = np.flatnonzero(separator[1:] != separator[:-1])
-    edges += 1
-    if not separator[-1]:
-        edges = np.r_[edges, b.size]
-    starts, stops = edges.reshape(-1, 2).T.copy()
+    at = np.flatnonzero(separator)
+    if not separator[-1]:  # the file's last number, with no newline after it
+        at = np.append(at, b.size)
+    starts = at[:-1] + 1
+    stops = at[1:]
+    if int((stops - starts).min()) == 0:
+        kept = stops != starts
+        starts, stops = starts[kept], stops[kept]
     return starts, stops
 
 
 def _integers(
-    raw: bytes, lo: int, b: np.ndarray, starts: np.ndarray, stops: np.ndarray, scratch: np.ndarray
+    raw: bytes, lo: int, b: np.ndarray, starts: np.ndarray, stops: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None, np.ndarray | None] | None:
     """Each token's ``m`` (its digits as an integer), ``k1`` (decimals + 1, 0 without a point), ``minus`` and
     ``pointed``, ``[tokens]`` each; the one ``k1`` of every pointed token if they share it (0 without points, else
     None); where ``m`` is not exact (``[tokens]`` bool, or None if nowhere: past 18 digits), to be read by
     float(). ``m`` may pass 2^53 (see `_certified`).
     None where a byte of a token is not a digit, its leading sign or its one point, or a token has no digit.
-    ``b`` is ``raw[lo:]``; ``starts``, ``stops`` index it; ``scratch``: words to copy the piece into."""
+    ``b`` is ``raw[lo:]``; ``starts``, ``stops`` index it."""
     lengths = stops - starts
     first = b[starts]
     minus = first == _MINUS
@@ -177,7 +178,7 @@ def _integers(
     width = max(-(-longest // 8) * 8, 8)  # a lone sign: longest 0
     n = width // 8
     keep, places = _word_tables(width)
-    words = _windows(raw, lo, b.size, stops + (MAX_WIDTH - width), n, scratch)
+    words = _windows(raw, stops + (lo - width), n)
     for i in range(n):
         words[i] &= keep[i].take(lengths)
     digits = words.view(np.uint8)
@@ -220,27 +221,13 @@ def _integers(
     return m, k1, minus, pointed, decimals, long
 
 
-def _windows(raw: bytes, lo: int, size: int, at: np.ndarray, n: int, scratch: np.ndarray) -> np.ndarray:
-    """``[n, tokens]`` uint64: the ``8 n`` bytes of ``raw`` from ``lo - MAX_WIDTH + at`` (``[tokens]``), as words
-    (little-endian). The piece ``raw[lo : lo + size]`` with ``MAX_WIDTH`` bytes before it is copied into aligned
-    ``scratch`` words; a window's word i is then the high bytes of one of them and the low bytes of the next."""
-    base = lo - MAX_WIDTH
-    size = min(len(raw), lo + size + 16) - base
-    if scratch.size * 8 < size + 16:  # a piece's last line ran far past PIECE_BYTES
-        scratch = np.empty(size // 8 + 3, dtype=np.uint64)
-    scratch.view(np.uint8)[:size] = np.frombuffer(raw, dtype=np.uint8, count=size, offset=base)
-    q = at >> 3
-    shift = at.view(np.uint64)  # reused: (at & 7) * 8
-    shift <<= np.uint64(3)
-    shift &= np.uint64(63)
-    back = np.uint64(64) - shift  # a shift by 64 gives 0
+def _windows(raw: bytes, at: np.ndarray, n: int) -> np.ndarray:
+    """``[n, tokens]`` uint64: the ``8 n`` bytes of ``raw`` from ``at`` (``[tokens]``) as little-endian words,
+    gathered through an unaligned 8-byte view (numpy copies unaligned items safely on every platform)."""
+    view = np.ndarray((len(raw) - 7,), dtype="<u8", buffer=raw, strides=(1,))
     words = np.empty((n, at.size), dtype=np.uint64)
-    high = scratch.take(q)
     for i in range(n):
-        q += 1
-        low, high = high, scratch.take(q)
-        np.right_shift(low, shift, out=words[i])
-        words[i] |= high << back
+        words[i] = view[at + 8 * i if i else at]
     return words
 
 
