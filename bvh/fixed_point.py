@@ -447,16 +447,17 @@ def _rows_ok(b: np.ndarray, starts: np.ndarray, stops: np.ndarray, channels: int
     ``channels``: every newline of ``b`` lies between one row's last number and the next row's first, and each such
     gap but the last holds one."""
     last = stops[channels - 1 :: channels]
-    gap = np.empty_like(last)
-    np.subtract(starts[channels::channels], last[:-1], out=gap[:-1])
-    gap[-1] = b.size - last[-1]
-    widest = int(gap.max())
+    gap = np.subtract(starts[channels::channels], last[:-1])  # but the last row's, which runs to the piece's end
+    widest = int(gap.max()) if gap.size else 0
+    leading = np.count_nonzero(b[: starts[0]] == _NEWLINE)
+    trailing = np.count_nonzero(b[last[-1] :] == _NEWLINE)
+    if widest <= 1:  # one byte between rows (LF): the newline
+        return bool(np.all(b[last[:-1]] == _NEWLINE)) and leading + gap.size + trailing == newlines
     if widest > 16:  # many blank lines or spaces between rows: count the numbers on each line instead
         ends = np.flatnonzero(b == _NEWLINE)
         per_line = np.diff(np.searchsorted(starts, ends), prepend=0, append=starts.size)
         return bool(np.all(per_line[per_line > 0] == channels))
     offsets = np.arange(widest)
-    at = np.minimum(last[:, None] + offsets, b.size - 1)
+    at = np.minimum(last[:-1, None] + offsets, b.size - 1)
     per_gap = np.count_nonzero((b[at] == _NEWLINE) & (offsets < gap[:, None]), axis=1)
-    leading = np.count_nonzero(b[: starts[0]] == _NEWLINE)
-    return bool(per_gap.sum() + leading == newlines and np.all(per_gap[:-1] > 0))
+    return bool(np.all(per_gap > 0)) and int(per_gap.sum()) + leading + trailing == newlines

@@ -241,6 +241,9 @@ def test_many_blank_lines_between_rows() -> None:
     text = b"1 2" + b"\n" * 20 + b"3 4\n" + b"  \t \n" * 9 + b" 5 6 \n"
     assert _same_bits(fixed_point_values(text, 0, 2, 3), np.array([[1.0, 2], [3, 4], [5, 6]]))
     assert fixed_point_values(b"1 2" + b"\n" * 20 + b"3 4 5\n" + b"\n" * 20 + b"6\n", 0, 2, 3) is None
+    # gaps of 2 to 16 bytes, the last row short and at the very end
+    got = fixed_point_values(b"1 2\n\n\n\n\n\n\n\n\n\n\n\n3 4\r\n \t\n5 6", 0, 2, 3)
+    assert _same_bits(got, np.array([[1.0, 2], [3, 4], [5, 6]]))
 
 
 def test_load_falls_back_to_floats() -> None:
