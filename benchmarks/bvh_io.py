@@ -6,12 +6,12 @@ Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 chan
 integers), a file generated here with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept
 as the original writes it), and 01_01's values written again as other writers print them: ``%.9e`` (scientific
 notation), Blender's ``%.6f``, C's ``%g`` (a varying count of decimals, exponents for small values), ``%.6f`` in
-millimetres (x1000) with tabs and CRLF, and ``%.17g`` (17 significant digits: past the exact range of
-`bvh.fixed_point`, so each such number is read by ``float()``). Dumps are timed on the first three. Each timing is
-the best of ``--repeats`` runs (wall time), the libraries' runs interleaved. bvhio reads and writes frame by frame
-in Python; on the big file it is timed on its first ``--bvhio-frames`` frames and extrapolated per frame (marked
-``*``). Peak memory of a load is measured with tracemalloc (numpy reports its buffers to it), the file's bytes
-included, as a multiple of the size of the float64 values array.
+millimetres (x1000) with tabs and CRLF, and ``%.17g`` (17 significant digits, as Python's repr writes: past 2^53,
+where `bvh.fixed_point` certifies each value by integer arithmetic). Dumps are timed on the first three. Each
+timing is the best of ``--repeats`` runs (wall time), the libraries' runs interleaved. bvhio reads and writes frame
+by frame in Python; on the big file it is timed on its first ``--bvhio-frames`` frames and extrapolated per frame
+(marked ``*``). Peak memory of a load is measured with tracemalloc (numpy reports its buffers to it), the file's
+bytes included, as a multiple of the size of the float64 values array.
 
 It also prints what the ratios depend on: pybvh (like ``np.loadtxt`` and every reader that converts text with
 CPython's ``float()``) spends most of a load in that conversion, whose speed differs about threefold between
@@ -223,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
             ("01_01 as %.6f (Blender)", "%.6f", 1.0, " ", "\n"),
             ("01_01 as %g", "%g", 1.0, " ", "\n"),
             ("01_01 as %.6f x1000, tabs, CRLF", "%.6f", 1000.0, "\t", "\r\n"),
-            ("01_01 as %.17g (float() each)", "%.17g", 1.0, " ", "\n"),
+            ("01_01 as %.17g (17 digits)", "%.17g", 1.0, " ", "\n"),
         ]:
             path = formatted_file(SOURCE, folder, fmt, scale, sep, newline)
             cases.append((label, path, None if args.quick else path, ("load",)))
