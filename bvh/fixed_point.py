@@ -34,13 +34,12 @@ from functools import cache
 
 import numpy as np
 
+from .long_numbers import EXACT, MAX_POW, read_long
+
 PIECE_BYTES = 1 << 17  # text per piece: its temporaries (about 13 bytes a byte) stay small, its calls few
 MAX_WIDTH = 32  # the most characters of a number (its sign aside) read here
-_EXACT = 2**53  # integers below this are exact in float64
-_MAX_POW = 22  # 10^22 is the largest power of ten exact in float64
-_POW10 = 10.0 ** np.arange(_MAX_POW + 1)
+_POW10 = 10.0 ** np.arange(MAX_POW + 1)
 _SIGNED_POW10 = np.r_[_POW10, -_POW10]
-_POW5 = 5 ** np.arange(_MAX_POW + 1, dtype=np.uint64)  # exact: 5^22 < 2^52
 _DEN = np.r_[1.0, 10.0 ** np.arange(MAX_WIDTH)]  # by k1 (decimals + 1, 0 without a point): 10^(k1 - 1), 1 for 0
 _SIGNED_DEN = np.r_[_DEN, -_DEN]  # the same, negated from index MAX_WIDTH + 1 on
 # 10^k1, past int64 its largest value (m < 9.1e18: a point 19 or more digits from the end has zeros before it)
@@ -126,12 +125,12 @@ def _piece_values(raw: bytes, whole: np.ndarray, pos: int, stop: int, channels: 
             values, starts, ends, m, j, hard = scaled
         else:
             values, ends, j = _scaled(m, k1, minus, pointed, decimals), stops, None
-    past = hard is not None or int(m.max()) >= _EXACT
-    if past or (j is not None and not -_MAX_POW <= int(j.min()) <= int(j.max()) <= _MAX_POW):  # past the exact range
+    past = hard is not None or int(m.max()) >= EXACT
+    if past or (j is not None and not -MAX_POW <= int(j.min()) <= int(j.max()) <= MAX_POW):  # past the exact range
         if j is None:
             j = pointed.astype(np.int64)
             j -= k1
-        if not _read_long(raw, pos - 1, values, starts, ends, m, j, hard):
+        if not read_long(raw, pos - 1, values, starts, ends, m, j, hard):
             return None
     if values.size % channels or not _rows_ok(b, starts, ends, channels, newlines):
         return None
@@ -163,7 +162,7 @@ def _integers(
     """Each token's ``m`` (its digits as an integer), ``k1`` (decimals + 1, 0 without a point), ``minus`` and
     ``pointed``, ``[tokens]`` each; the one ``k1`` of every pointed token if they share it (0 without points, else
     None); where ``m`` is not exact (``[tokens]`` bool, or None if nowhere: past 18 digits), to be read by
-    float(). ``m`` may pass 2^53 (see `_certified`).
+    float(). ``m`` may pass 2^53 (see `bvh.long_numbers`).
     None where a byte of a token is not a digit, its leading sign or its one point, or a token has no digit.
     ``b`` is ``raw[lo:]``; ``starts``, ``stops`` index it."""
     lengths = stops - starts
@@ -300,8 +299,8 @@ def _times_exponents(
 
 def _powers(m: np.ndarray, j: np.ndarray, minus: np.ndarray) -> np.ndarray:
     """``+-m * 10^j``, ``[numbers]`` float64: one correctly rounded multiplication or division where ``|j| <= 22``
-    and ``m < 2^53`` (elsewhere an approximation, for `_read_long` to replace)."""
-    j = np.clip(j, -_MAX_POW, _MAX_POW)
+    and ``m < 2^53`` (elsewhere an approximation, for `bvh.long_numbers.read_long` to replace)."""
+    j = np.clip(j, -MAX_POW, MAX_POW)
     up = _POW10.take(np.maximum(j, 0))  # one of up and down is 1: a single rounding
     down = _SIGNED_POW10.take(np.maximum(-j, 0) + minus * _POW10.size)
     up *= m
@@ -352,94 +351,6 @@ def _scaled_exponents(
     ends = stops.copy()
     ends[joined] = stops[exps]
     return _powers(m, j, minus), starts[numbers], ends[numbers], m, j, hard
-
-
-def _read_long(
-    raw: bytes,
-    lo: int,
-    values: np.ndarray,
-    starts: np.ndarray,
-    ends: np.ndarray,
-    m: np.ndarray,
-    j: np.ndarray,
-    hard: np.ndarray | None,
-) -> bool:
-    """Makes ``values`` right where ``m * 10^j`` (``[numbers]`` each) is past the exact range: certified by exact
-    integer arithmetic where ``m`` is exact and ``-22 <= j <= 0`` (`_certified`), else ``float()`` of the text
-    (``raw[lo:]`` from ``starts`` to ``ends``). False where that is infinite, or where most numbers need
-    ``float()`` (then the float reader, one C loop, is faster)."""
-    outside = (j > _MAX_POW) | (j < -_MAX_POW)
-    if hard is not None:
-        outside |= hard
-    big = m >= _EXACT
-    big &= ~outside
-    candidates = np.flatnonzero(big & (j <= 0))
-    failed = _certified(values, m, j, candidates) if candidates.size else candidates
-    which = np.union1d(np.flatnonzero(outside | (big & (j > 0))), failed)
-    if which.size > values.size // 16 + 8:
-        return False
-    try:
-        for i, start, end in zip(which.tolist(), starts[which].tolist(), ends[which].tolist(), strict=True):
-            values[i] = float(raw[lo + start : lo + end])
-    except ValueError:
-        return False
-    return bool(np.isfinite(values[which]).all())  # "1e999": the float reader reports it
-
-
-def _certified(values: np.ndarray, m: np.ndarray, j: np.ndarray, which: np.ndarray) -> np.ndarray:
-    """Corrects ``values [numbers]`` at ``which`` (indices) to the double nearest ``m / 10^-j`` (``2^53 <= m <
-    2^63``, ``-22 <= j <= 0``), where exact 128-bit integer comparisons certify it; returns the indices left
-    uncertain (a tie, a power of two, more than one step off), for ``float()``.
-
-    ``values`` holds ``+-fl(fl(m) / 10^k)``, within an ulp or so. A candidate ``q = M 2^E`` (``M`` 53 bits) is
-    the nearest double iff ``x = m / (5^k 2^k)`` lies strictly between its midpoints ``(2M +- 1) 2^(E-1)``, that is
-    iff ``(2M - 1) 5^k 2^t < m < (2M + 1) 5^k 2^t`` with ``t = E - 1 + k``, compared as integers of up to 106 bits
-    (both sides scaled by ``2^max(-t, 0)``)."""
-    sign = np.copysign(1.0, values[which])
-    q = np.abs(values[which])
-    mi = m[which].view(np.uint64)
-    five = _POW5.take(-j[which])
-    k = -j[which]
-    unsure = np.zeros(which.size, dtype=bool)
-    for _ in range(2):
-        f, e = np.frexp(q)
-        mq = (f * 2.0**53).astype(np.uint64)
-        t = e.astype(np.int64) - 54 + k
-        right = np.maximum(-t, 0).view(np.uint64)
-        left = np.maximum(t, 0).view(np.uint64)
-        rh, rl = _shifted(np.zeros_like(mi), mi, right)
-        uh, ul = _shifted(*_product(2 * mq + np.uint64(1), five), left)
-        dh, dl = _shifted(*_product(2 * mq - np.uint64(1), five), left)
-        above = (rh > uh) | ((rh == uh) & (rl >= ul))  # at or past the midpoint above
-        below = (rh < dh) | ((rh == dh) & (rl <= dl))
-        tie = ((rh == uh) & (rl == ul)) | ((rh == dh) & (rl == dl))
-        # below a power of two the spacing halves; a tie would also end unsure after two steps, not at once
-        unsure |= tie | (mq == np.uint64(1 << 52))
-        q = np.where(above, np.nextafter(q, np.inf), np.where(below, np.nextafter(q, 0.0), q))
-        if not (above | below).any():
-            break
-    else:
-        unsure |= above | below
-    values[which] = sign * q
-    return which[unsure]
-
-
-def _product(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``a * b`` (uint64, ``a < 2^56``, ``b < 2^52``) as 128 bits: ``(high, low)`` uint64 words."""
-    low32 = np.uint64(0xFFFFFFFF)
-    a0, a1, b0, b1 = a & low32, a >> np.uint64(32), b & low32, b >> np.uint64(32)
-    p00 = a0 * b0
-    middle = a0 * b1 + a1 * b0  # < 2^57
-    low = p00 + (middle << np.uint64(32))
-    high = a1 * b1 + (middle >> np.uint64(32)) + (low < p00)
-    return high, low
-
-
-def _shifted(high: np.ndarray, low: np.ndarray, by: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The 128 bits ``(high, low)`` shifted left by ``by`` (uint64, 0-127; numpy's shifts by 64 or more give 0)."""
-    back = np.uint64(64) - by  # wraps past 64: a shift that gives 0
-    over = by - np.uint64(64)
-    return (high << by) | (low >> back) | (low << over), low << by
 
 
 def _rows_ok(b: np.ndarray, starts: np.ndarray, stops: np.ndarray, channels: int, newlines: int) -> bool:

@@ -19,7 +19,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import bvh
-from bvh import fixed_point
+from bvh import fixed_point, long_numbers
 from bvh.fixed_point import fixed_point_values
 from bvh.parser import _split_header
 
@@ -132,7 +132,7 @@ def test_seventeen_digits_certified_not_parsed(monkeypatch: pytest.MonkeyPatch) 
     values = rng.normal(0.0, 60.0, (2000, 4))
     rows = [[f"{v:.17g}" for v in row] for row in values]
     calls: list[bytes] = []
-    monkeypatch.setattr(fixed_point, "float", lambda text: calls.append(text) or float(text), raising=False)
+    monkeypatch.setattr(long_numbers, "float", lambda text: calls.append(text) or float(text), raising=False)
     got = fixed_point_values(_block(rows), 0, 4, 2000)
     assert _same_bits(got, _expected(rows))
     assert len(calls) <= values.size // 200
