@@ -48,7 +48,7 @@ STAGES = [
     ("header and hierarchy", parser, "_split_header"),
     ("header and hierarchy", parser._Header, "__init__"),
     ("header and hierarchy", parser._HierarchyParser, "parse"),
-    ("tokens (byte masks, edges)", fixed_point, "_tokens"),
+    ("tokens (the separators)", fixed_point, "_tokens"),
     ("digits to integers (words, SWAR)", fixed_point, "_integers"),
     ("integers to floats (division)", fixed_point, "_scaled"),
     ("integers to floats (division)", fixed_point, "_scaled_exponents"),
