@@ -30,6 +30,7 @@ fixed number of numpy passes:
 
 from __future__ import annotations
 
+import sys
 from functools import cache
 
 import numpy as np
@@ -68,6 +69,8 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
     """The ``[frames, channels]`` float64 values of ``raw[start:]``, or None unless the block is exactly
     ``frames`` lines (blank lines aside) of ``channels`` numbers each (then the caller reads it as floats and
     reports what is wrong). Bit for bit ``float(token)`` for every token."""
+    if sys.byteorder != "little":
+        return None  # the point's place is read from a bool mask viewed as little-endian words
     if start <= MAX_WIDTH or raw[start - 1] not in b" \t\r\n":
         raw, start = b"\n" * (MAX_WIDTH + 1) + raw[start:], MAX_WIDTH + 1  # windows reach back MAX_WIDTH bytes
     whole = np.frombuffer(raw, dtype=np.uint8)

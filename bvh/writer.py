@@ -5,7 +5,8 @@ their order (``CHANNELS 0`` for a joint without channels), End Sites with their 
 Python's shortest exact repr of the float. Channel values are written with 6 decimals (``%.6f``, as Blender
 writes them; a channel constant over a block of frames without its trailing zeros), so load -> dump -> load
 reproduces every value within 5e-7 absolute (1e-6 degrees, a micrometre in metres) and the reader takes its
-integer fast path (`bvh.fixed_point`) on every file this writer makes, values beyond 9e9 aside.
+fast path (`bvh.fixed_point`) on every file this writer makes (values beyond 9e9, past 2^53 as integers, through
+`bvh.long_numbers`).
 Tabs indent, LF ends lines. (End Sites of a joint follow its child joints.)
 """
 
