@@ -36,6 +36,7 @@ from .errors import MonocapError
 from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import Lens, apply_filter, check_camera_choice, check_filter, model_path
 from .outputs import Named, atomic_output, check_outputs
+from .runtime import configure_solver, warm_up
 
 Progress = Callable[[int], None]
 MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
@@ -175,6 +176,7 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
     target = load_target(setup)
     joint_map = check_mappable(target, setup, track.layout)
     camera = camera_for(setup.camera, track.width, track.height)
+    configure_solver()
     return solver.fit(
         track,
         target,
@@ -419,7 +421,6 @@ def planted_joints(result: Any) -> np.ndarray:
 
 def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
     """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
-    import solver
     from capture import detect_video, open_video, write_keypoints, write_sidecar
     from capture.tracking import parse_person
 
@@ -445,7 +446,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
     cancel = threading.Event()
     warming = threading.Thread(
-        target=solver.warm_up,
+        target=warm_up,
         args=(target, model.layout, joint_map, fit_config(job.setup)),
         kwargs={"cancel": cancel},
         name="solver warm-up",

@@ -65,17 +65,13 @@ def exported_dir() -> Path:
 
 
 def enable_compilation_cache() -> None:
-    """Point JAX at the persistent cache (once per process; a read-only home just disables it), and ask it for the
-    solver's CPU devices (`solver.devices.configure`: before JAX's first computation, which is why it is here, in
-    what every fit and `solver.warm_up` call first)."""
+    """Point JAX at the persistent cache (once per process; a read-only home just disables it). Called by
+    `solver.configure`."""
     global _done
     if _done:
         return
     import jax
 
-    from . import devices
-
-    devices.configure()
     path = cache_dir()
     try:
         path.mkdir(parents=True, exist_ok=True)

@@ -15,8 +15,10 @@ The objective per frame is a sum of squared residuals (Levenberg-Marquardt minim
 - temporal smoothness: while tracking, ``velocity_weight`` pulls each frame toward the prediction from the previous
   two frames (constant velocity); the whole-sequence solve then penalises every joint's acceleration
   (``accel_scale``, robust beyond ``accel_robust`` times it, weighed by the measured noise, then per unknown by
-  how much it moves: ``accel_adapt``) over all frames at once (or, with ``accel_scale = 0``, a refinement pulls
-  each frame toward a zero-phase low-passed trajectory with ``smooth_weight``);
+  how much it moves: ``accel_adapt``) over all frames at once;
+- the learned prior: the directions of the limb bones, pelvis, shoulders, torso and head are pulled toward what the
+  prior (`solver.prior`) predicts from the keypoints, each weighed by its predicted uncertainty
+  (``learned_prior_weight``);
 - noise: the reprojection term is weighed by the noise level measured on the track (``noise_weighting``), so that
   clean tracks lean on the data and noisy ones on the priors.
 
@@ -38,7 +40,6 @@ HOST_SIDE = (
     "smoothing",
     "contact_speed",
     "contact_robust",
-    "spike_repair",
     "learned_prior_weight",
 )
 
@@ -57,15 +58,12 @@ class FitConfig:
         max_flexion_deg: largest knee/elbow flexion allowed without penalty, degrees.
         velocity_weight: tracking: pull toward the constant-velocity prediction, per radian (or per skeleton unit /
             ``bone_scale`` for the root translation).
-        smooth_cutoff_hz: refinement: cutoff of the zero-phase Butterworth low-pass applied to the trajectory;
-            0 disables the refinement. The whole-sequence solve low-passes its root-rotation anchors with it too
-            (their residual acceleration is part of the penalty, so the cutoff only sets how small the increments
-            are).
-        smooth_weight: refinement: pull toward the low-passed trajectory, per radian.
-        final_smoothing: low-pass the refined trajectory once more (same cutoff), so the output carries no jitter.
+        smooth_cutoff_hz: the whole-sequence solve low-passes its root-rotation anchors with a zero-phase
+            Butterworth filter of this cutoff (their residual acceleration is part of the penalty, so the cutoff only
+            sets how small the root's increments are).
         accel_scale: the whole-sequence solve (`solver.sequence`): the joint acceleration, rad/s^2 (bone lengths/s^2
             for the root), that weighs as much as a 1-pixel reprojection error on a track with 2 px of noise;
-            smaller is smoother. 0 turns it off (the per-frame refinement toward a low-pass runs instead).
+            smaller is smoother.
         accel_robust: the acceleration penalty is Cauchy's robust loss of this scale (in units of ``accel_scale``):
             quadratic for the small accelerations noise makes, growing only logarithmically beyond about
             ``accel_robust * accel_scale``, so that sudden moves are kept sharp while the noise is smoothed; 0 makes
@@ -74,8 +72,7 @@ class FitConfig:
             (clipped to [1/256, 9]): the penalty weighs 8 times as much on a track with 4 px of noise as on one with
             2 px, a tenth at 0.9 px, and on a clean track as little as a 256th (an acceleration scale 16 times as
             large); 0 turns it off. With the data's ``noise_weighting`` the maximum a posteriori weighting would be
-            1.5 (the two summing to 2); 3 measured better (the round trip's hard setting 53.8 -> 52.8 mm, a
-            marker-detected walk with 0.44 px of noise 41.9 -> 32.1 mm, clean and realistic within 0.1 mm).
+            1.5 (the two summing to 2); the default smooths clean tracks less than that and noisy ones more.
         accel_adapt: solve the whole sequence a second time with each unknown's acceleration weight scaled by how
             little it moved in the first solve, measured over a moving window of 2 s (`solver.sequence.
             adapted_weights` with this spread: unknowns at the median level get ``accel_adapt^2`` times the weight,
@@ -84,20 +81,16 @@ class FitConfig:
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic
             limb swings such as walking (`benchmarks/smoothing.py`); 0 skips the temporal solve (the per-frame
-            solves as tracked: every keypoint's noise shows; no foot contacts or spike repair either). It weighs the
+            solves as tracked: every keypoint's noise shows; no foot contacts either). It weighs the
             small accelerations (noise) more; a large one (a sudden move, beyond the robust threshold, which moves
             down as the weight grows) pulls as before.
         contact_speed: the whole-sequence solve holds a foot still where its keypoints (the ankle, or the heel and
             toes) stand still in the image (`solver.contacts`): their speed there, in bone lengths
-            (`BodyModel.bone_scale`) per second,
-            that weighs as much as a 1-pixel reprojection error; 0 turns the contact term off, and the flip pass's
-            reach starts with it (`solver.flips.reach_starts`: legs brought back to a foot that stands still).
+            (`BodyModel.bone_scale`) per second, that weighs as much as a 1-pixel reprojection error; 0 turns the
+            contact term off.
         contact_robust: the contact term is Cauchy's robust loss of this scale (in those units) on each held
             frame pair's weighted displacement: a foot that truly moves while its image stands still (swung
             straight toward the camera) is pulled with bounded force; 0 makes it quadratic.
-        spike_repair: after the whole-sequence solves, put back the short runs of frames (up to 5 at 30 fps) where
-            a limb (or the body) jumped to another solution and back (`solver.spikes`: kept where the sequence
-            objective drops).
         noise_weighting: weigh the reprojection term by ``(2 px / measured noise) ** noise_weighting`` (clipped to
             [1/9, 16]; 0 turns it off, 2 is the maximum a posteriori weighting): the noise level is measured on the
             track (what the 2D prefilter removes), so that the priors, limits and the whole-sequence smoothing
@@ -107,17 +100,7 @@ class FitConfig:
             kept); without it the independent per-frame solves go straight to the temporal solve.
         bidirectional: track twice, from the first keyframe and (backward) from the last one: a limb that tracking
             carried into a wrong depth in one direction is usually right in the other; per frame the better is kept.
-        flip_proposals: before the temporal solve, try each limb bone (upper arm, forearm, thigh, shank) mirrored in
-            depth in every frame where it points out of the image plane (`solver.flips`) and choose its side over
-            time by cost (the share of frames where a side was changed is `FitDiagnostics.flipped_share`).
-        keyframe_flips: after the multi-start, try each keyframe's limb bones mirrored in depth, one at a time, and
-            take a mirror whose solution costs less than a fifth of the kept one (`solver.fit.KEY_FLIP_GAIN`; two
-            rounds): the tracking starts from the keyframes, and a keyframe with a limb on the wrong side misleads
-            it. On the corpus benchmark (clean / realistic median 52.7 / 57.2 -> 49.7 / 57.3 mm) it mends the
-            Mixamo test file (101 -> 21 mm clean) and a Bandai Namco bow (14 -> 3) and costs the Rokoko dance 7 mm
-            and the Xia walk 5 (clean).
         tracking_steps: Levenberg-Marquardt steps per frame while tracking (warm-started, so few are needed).
-        refine_steps: Levenberg-Marquardt steps per frame in the refinement.
         init_steps: steps for each start of the multi-start initialisation.
         height: target stature in metres (scales the skeleton's bone lengths); None keeps the skeleton's own.
         fix_swaps: detect and undo left/right swaps of the detector before fitting.
@@ -130,7 +113,7 @@ class FitConfig:
         start_damping: Levenberg-Marquardt's damping at the first step of the solves that start from a hypothesis
             to keep: each facing of the multi-start and each tracking prediction (the trust region adapts it from
             there; `solver.descent.DampedTrustRegion`). The other per-frame solves (independent frames, focal
-            candidates, flip proposals) start at optimistix's default of 1, free to move.
+            candidates) start at optimistix's default of 1, free to move.
         chunk: frames per compiled tracking call (sequences are padded to a multiple, and the padding is solved too:
             small chunks waste little on short clips; the scan compiles once whatever the count of calls).
     """
@@ -139,13 +122,11 @@ class FitConfig:
     min_keypoints: int = 6
     robust_scale_px: float = 30.0
     prior_weight: float = 10.0
-    hinge_weight: float = 60.0
+    hinge_weight: float = 10.0
     limit_weight: float = 2000.0
     max_flexion_deg: float = 150.0
     velocity_weight: float = 8.0
     smooth_cutoff_hz: float = 6.0
-    smooth_weight: float = 100.0
-    final_smoothing: bool = True
     accel_scale: float = 1.75
     accel_robust: float = 4.0
     accel_noise_weighting: float = 3.0
@@ -153,18 +134,14 @@ class FitConfig:
     smoothing: float = 1.0
     contact_speed: float = 0.0625
     contact_robust: float = 3.0
-    spike_repair: bool = True
     noise_weighting: float = 0.5
     tracking: bool = True
     bidirectional: bool = True
-    flip_proposals: bool = True
-    keyframe_flips: bool = True
     tracking_steps: int = 20
-    refine_steps: int = 6
     init_steps: int = 40
     height: float | None = None
     fix_swaps: bool = True
-    learned_prior_weight: float = 0.0
+    learned_prior_weight: float = 1.0
     prefilter_hz: float = 8.0
     start_damping: float = 1e4
     chunk: int = 16

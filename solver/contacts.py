@@ -28,8 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import median_filter, uniform_filter1d
 
-from .diagnostics import frame_runs
-
 WINDOW_S = 0.2  # seconds an ankle must stay within the radius to count as planted
 # the radius, in torso lengths in the image. 0.06 rather than 0.03 (the round trip, same environment, clean /
 # realistic / hard: MPJPE 25.0 / 35.6 / 47.9 -> 24.8 / 36.5 / 47.4 mm, the fit's ankle slide where the truth's
@@ -129,26 +127,3 @@ def detect_contacts(
         if speed is not None and speed.shape[0] >= 1:
             held[:, i] &= median_filter(speed[:, i], size=window, mode="nearest") < MAX_SPEED
     return Contacts(points=np.asarray(feet), held=held)
-
-
-def densest(points: np.ndarray, radius: float, candidates: int = 200) -> np.ndarray:
-    """Where most of ``points [k, 3]`` lie: the median of those within ``radius`` of the point (among about
-    ``candidates`` of them, evenly spread) that has the most neighbours within it (a mode, where a median would
-    fall between two clusters: the frontal squat's foot, right in 39 frames and wrong in 66 spread ones)."""
-    picks = points[:: max(1, points.shape[0] // candidates)]
-    near = np.linalg.norm(picks[:, None] - points[None], axis=-1) <= radius  # [picks, k]
-    best = int(np.argmax(near.sum(axis=1)))
-    return np.median(points[near[best]], axis=0)
-
-
-def stance_targets(held: np.ndarray, p: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Where each held point stands over each of its runs of held pairs ``held [frames - 1, m]``, from its
-    positions ``p [frames, m, 3]`` (`densest` of the run's frames): ``(targets [frames, m, 3], in_run [frames, m])``
-    (targets are 0 outside the runs)."""
-    targets = np.zeros_like(p)
-    in_run = np.zeros(p.shape[:2], dtype=bool)
-    for i in range(held.shape[1]):
-        for a, b in frame_runs(held[:, i]):  # pairs a .. b: frames a .. b + 1
-            targets[a : b + 2, i] = densest(p[a : b + 2, i], radius)
-            in_run[a : b + 2, i] = True
-    return targets, in_run

@@ -17,11 +17,10 @@ before, see `solver.fit`). The solves therefore factorise one matrix
 at a time on CPU (no batch to spread), which costs the single-device batched solve nothing measurable (120-144 ms
 against 125).
 
-BLAS (OpenBLAS, under numpy, scipy and jaxlib's LAPACK calls) runs one thread during a fit (`one_blas_thread`):
-its default on this 2-core machine is two, and two threads made the sequence solve's banded Cholesky twice as slow
-(a 1,000-frame fit 5.08 -> 3.9-4.0 s with one, its sequence solve 2.47 -> 1.43-1.48 s; the bands are a few hundred
-wide, too narrow to pay for the threads' hand-offs), the fit's cores being the devices' already. The solver
-benchmark had hidden it: it sets ``OPENBLAS_NUM_THREADS=1`` for its scipy peer, which a user's process does not.
+BLAS (OpenBLAS, under numpy, scipy and jaxlib's LAPACK calls) is best on one thread for a fit (`limit_blas`, which
+`solver.configure` applies): its default on this 2-core machine is two, and two threads made the sequence solve's
+banded Cholesky twice as slow (the bands are a few hundred wide, too narrow to pay for the threads' hand-offs), the
+fit's cores being the devices' already.
 
 ``MONOCAP_CPU_DEVICES`` (1 to `MAX_DEVICES`) overrides the count, for comparisons; a process whose JAX backend
 started before the solver configured it (a library user who ran JAX first) keeps the devices it has.
@@ -99,6 +98,12 @@ def _threadpools() -> ThreadpoolController:
     import scipy.linalg  # noqa: F401 - loads SciPy's OpenBLAS, a library of its own beside numpy's
 
     return ThreadpoolController()
+
+
+def limit_blas(threads: int) -> Any:
+    """Every BLAS library loaded in the process (numpy's, scipy's) limited to ``threads`` threads for as long as the
+    returned object lives (`solver.configure` keeps it)."""
+    return _threadpools().limit(limits=threads, user_api="blas")
 
 
 def one_blas_thread() -> contextlib.AbstractContextManager[Any]:

@@ -13,27 +13,18 @@ frames spread over the sequence:
    (root position scaled by f / f_middle, the camera sitting at the origin), all (candidate, frame) pairs in one
    batch with a camera per frame;
 3. a parabola (in log field of view) through the cheapest candidate and its two neighbours gives the estimate.
-   When the cheapest is one of the range's ends, the keypoints do not fix the focal length (the cost still falls
-   toward the end of the range: on the real pose2sim clip it falls all the way to the longest focal length, 2.6x
-   the calibrated one) and the camera gets `TYPICAL_FOV_DEG` instead (there 1663 px; the calibration says 1679),
-   flagged (`FocalEstimate.typical`).
+   When the cheapest is one of the range's ends, the keypoints do not fix the focal length and the camera gets
+   `TYPICAL_FOV_DEG` instead, flagged (`FocalEstimate.typical`).
 
-Two solves per sample frame instead of eight starts per candidate: this costs about a quarter of a grid search with
-the full multi-start at every candidate. A second, finer grid around the cheapest candidate (an earlier version)
-changed the error on 50 synthetic captures (6 motions, fields of view of 35/50/70 degrees, 3 azimuths, realistic
-noise) from a mean of 17.1% to 16.5% and not its median (8.5%), for half again the search's time. (Taking the
-grid's solutions at the candidate nearest the estimate as the fit's keyframes, instead of solving those frames from
-eight facings again, saved 0.17 s on the real clip but raised its reprojection RMSE from 8.2 to 8.7 px.) The
-samples are keyframes of the fit (the fit passes its keyframes as ``candidates``), and the fit solves them once more
-at the estimate from the facing kept in step 1 (`FocalEstimate.x`), one solve each instead of eight: 0.13 -> 0.02 s
-on the real clip, its RMSE 8.15 -> 8.11 px; on the 6 synthetic walks and turns below the same focal lengths and a
-summed MPJPE of 154.3 -> 152.2 mm.
+Two solves per sample frame instead of eight starts per candidate: about a quarter of a grid search with the full
+multi-start at every candidate. The samples are keyframes of the fit (the fit passes its keyframes as
+``candidates``), and the fit solves them once more at the estimate from the facing kept in step 1
+(`FocalEstimate.x`), one solve each instead of eight.
 
 How well it works depends on the motion: perspective shows in the relative image scale of body parts at different
-depths, so motion toward and away from the camera (walking, turning) fixes the focal length (within 10% in 15 of
-18 such synthetic captures; the misses: walking filmed at 35 degrees, 15-24% short), and motion in the image
-plane (jumping jacks, arm raises, a golf swing seen from the front) barely does (errors up to 50%): pass ``--fov``
-or ``--focal`` when the camera is known.
+depths, so motion toward and away from the camera (walking, turning) fixes the focal length, and motion in the
+image plane (jumping jacks, arm raises, a golf swing seen from the front) barely does (`benchmarks/accuracy/focal.py`
+measures it): pass ``--fov`` or ``--focal`` when the camera is known.
 """
 
 from __future__ import annotations
@@ -96,7 +87,7 @@ def _grid_costs(
     per_lane = np.repeat(focals, SAMPLES).astype(np.float32)  # [n]: the candidate of each (candidate, frame) pair
     cams = replace(tile_camera(camera_arrays(camera), n), f=jnp.asarray(np.stack([per_lane, per_lane], axis=1)))
     lanes = np.tile(np.arange(SAMPLES), focals.size)
-    _, costs = solves.independent(
+    _, costs, _ = solves.independent(
         jnp.asarray(x0.reshape(n, -1), jnp.float32),
         jnp.asarray(np.tile(r, (focals.size, 1, 1)), jnp.float32),
         jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), obs[lanes]),
@@ -128,7 +119,7 @@ def estimate_focal(
     long_side = max(camera.width, camera.height)
     middle = replace(camera, fx=float(_focal_for_fov(long_side, MIDDLE_FOV_DEG)))
     middle = replace(middle, fy=middle.fx)
-    from .fit import best_of_starts
+    from .keyframes import best_of_starts
 
     x, r = best_of_starts(solves, model, middle, sample, torso_xy[frames], dim)
 

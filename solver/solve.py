@@ -176,13 +176,14 @@ class Solves:
         `objective.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
         inputs, ``pull [dim]`` toward ``x0``, ``damping`` (a scalar) Levenberg-Marquardt's damping at the first step
         (1 for a free solve; `FitConfig.start_damping` for the multi-start's facings, one per lane). Returns the
-        solutions ``[batch, dim]`` and their costs ``[batch]`` (`Objective.data_cost`)."""
+        solutions ``[batch, dim]``, their costs ``[batch]`` (`Objective.data_cost`) and whether each converged
+        ``[batch]`` (1.0 or 0.0)."""
         obj = self.obj
 
-        def one(x0_t: Any, anchor: Any, obs_t: Observed, cam: CameraArrays) -> tuple[Any, Any]:
+        def one(x0_t: Any, anchor: Any, obs_t: Observed, cam: CameraArrays) -> tuple[Any, Any, Any]:
             d = FrameData(obs_t, anchor, x0_t, pull)
-            x, _, _ = _solve(obj, x0_t, d, cam, steps, damping)
-            return x, obj.data_cost(x, d, cam)
+            x, ok, _ = _solve(obj, x0_t, d, cam, steps, damping)
+            return x, obj.data_cost(x, d, cam), ok.astype(x.dtype)
 
         return jax.vmap(one)(x0, anchors, obs, cams)
 

@@ -28,22 +28,23 @@ def warm_up(
     default ``FitConfig()``). Returns how many programs were made ready. Safe to call from any thread and more than
     once; never raises (a missing dependency or a bad skeleton is reported by the fit itself).
 
+    Their compiled code comes from JAX's persistent cache where `solver.configure` enabled it.
+
     ``cancel``: set it to stop at the next step (each step is an import or one program, well under a second), then
     join the thread: a process must not exit while this thread is inside JAX's native code (that aborts it)."""
     try:
         import scipy.signal  # noqa: F401  (the track's low-pass; 1.4 s to import with SciPy 1.17)
 
         from . import descent, focal, objective, sequence, solve  # noqa: F401  (JAX, optimistix, equinox, lineax)
-        from .cache import enable_compilation_cache
 
-        enable_compilation_cache()
         if skeleton is None or layout is None or (cancel is not None and cancel.is_set()):
             return 0
         from .config import FitConfig
-        from .fit import _solves, _target
+        from .fit import solves_for
+        from .target import target
 
         config = config if config is not None else FitConfig()
-        _, model = _target(skeleton, layout, joint_map, config)
-        return _solves(model, config, layout.name)[1].prepare(cancel)
+        _, model = target(skeleton, layout, joint_map, config)
+        return solves_for(model, config, layout.name)[1].prepare(cancel)
     except Exception:  # the fit imports these again and reports what is wrong
         return 0

@@ -89,7 +89,6 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
         "keypoints",
     ):
         assert key in data, key
-    assert 0.0 <= data["repaired_share"] <= 1.0
     assert data["inputs"]["keypoints"] == str(capture_dir / "keypoints.csv")
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
     assert data["options"]["smooth"] == 1.0

@@ -243,17 +243,8 @@ def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, sta
     """The contact term (`solver.contacts`) on a capture whose feet never move: almost every frame pair of both
     ankles is held, and the fitted ankles move less than half as far per frame as without the term, with the
     joints as close to the truth."""
-    import importlib
-
-    fit_module = importlib.import_module("solver.fit")
-    calls = []
-    real = fit_module._reach_starts
-    monkeypatch.setattr(fit_module, "_reach_starts", lambda *a: calls.append(1) or real(*a))
     cap, noisy = standing
     free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(contact_speed=0.0))
-    assert calls == []  # without contacts no foot is taken to stand: no reach starts either
-    solver.fit(noisy, cap.motion.skeleton, camera=cap.camera)
-    assert calls  # the flip pass asks for them with the contacts on
     assert standing_fit.diagnostics.contact_share > 0.9 and free.diagnostics.contact_share == 0.0
     planted = standing_fit.diagnostics.planted
     assert set(planted) == {"left_ankle", "right_ankle"} and all(v.mean() > 0.9 for v in planted.values())
@@ -330,16 +321,19 @@ def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
         np.testing.assert_allclose(res.motion.values, fitted.motion.values, atol=1e-6)
 
 
-def test_the_fit_runs_blas_on_one_thread_and_gives_the_count_back(
+def test_a_fit_leaves_blas_alone_and_configure_runs_it_on_one_thread(
     capture: synthetic.SyntheticCapture, fitted: solver.FitResult, monkeypatch
 ) -> None:
-    """Inside a fit every BLAS library of the process (numpy's and SciPy's) runs one thread, as seen from within the
-    sequence solve's banded Cholesky (twice as slow on two threads on this machine), and the counts the process had
-    come back afterwards; the motion is the one fitted before."""
+    """A library call changes no process-wide setting: inside a fit every BLAS library runs the threads it had (as
+    seen from within the sequence solve's banded Cholesky); after `solver.configure` every one of them, SciPy's
+    included, runs one thread there (twice as fast as two on this machine), and the motion is the one fitted
+    before."""
     import importlib
 
     import scipy.linalg  # noqa: F401 - SciPy's BLAS loaded, as in any fit
     from threadpoolctl import threadpool_info
+
+    from solver import runtime
 
     def counts() -> dict[str, int]:
         return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
@@ -354,7 +348,16 @@ def test_the_fit_runs_blas_on_one_thread_and_gives_the_count_back(
 
     monkeypatch.setattr(sequence, "solveh_banded", spy)
     before = counts()
-    result = solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    assert seen and all(inside == before for inside in seen)
+    seen.clear()
+    try:
+        runtime.configure(cache=False, blas_threads=1)
+        result = solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    finally:
+        for limit in runtime._BLAS_LIMIT:
+            limit.restore_original_limits()
+        runtime._BLAS_LIMIT.clear()
     assert seen, "the sequence solve ran no banded solve"
     for inside in seen:
         assert set(inside) == set(before)  # every BLAS library, SciPy's included
@@ -421,10 +424,10 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
 @pytest.mark.parametrize(("usable", "count"), [(100, 16), (1000, 176), (40, 16), (5, 5), (130, 16), (150, 32)])
 def test_keyframes_fill_whole_batches_and_span_the_clip(usable: int, count: int) -> None:
     """About one keyframe every KEY_STEP frames, rounded to whole multi-start batches, first and last included."""
-    from solver.fit import KEY_BATCH, KEY_STEP, _keyframes
+    from solver.keyframes import KEY_BATCH, KEY_STEP, keyframes
 
     frames = np.arange(usable) * 2 + 3  # usable frame indices need not be contiguous
-    keys = _keyframes(frames)
+    keys = keyframes(frames)
     assert keys.size == count
     assert keys[0] == frames[0] and keys[-1] == frames[-1] and np.all(np.diff(keys) > 0)
     assert np.isin(keys, frames).all()
@@ -443,25 +446,28 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
     truth."""
     from dataclasses import replace
 
-    from solver.fit import _PROVISIONAL_R, _keyframes, _observed, _resolve_facings, _solves, _target, best_of_starts
+    from solver.batches import observed
+    from solver.fit import PROVISIONAL_R, solves_for
     from solver.focal import FocalEstimate
+    from solver.keyframes import best_of_starts, keyframes, resolve_facings
+    from solver.target import target
 
     config = solver.FitConfig()
-    _, model = _target(capture.motion.skeleton, capture.layout, None, config)
-    obj, solves = _solves(model, config, capture.layout.name)
+    _, model = target(capture.motion.skeleton, capture.layout, None, config)
+    obj, solves = solves_for(model, config, capture.layout.name)
     track = capture.clean
     kp, torso = (
         model.kp_index,
         [track.layout.index(k) for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")],
     )
     xy, w = np.nan_to_num(track.xy[:, kp]), np.clip(np.nan_to_num(track.score[:, kp]), 0.0, 1.0)
-    obs = _observed(obj, xy, w)
-    keys = _keyframes(np.arange(track.num_frames))
-    camera = replace(capture.camera, R_cam_world=_PROVISIONAL_R, t_cam_world=np.zeros(3))
+    obs = observed(xy, w, obj.num_bones)
+    keys = keyframes(np.arange(track.num_frames))
+    camera = replace(capture.camera, R_cam_world=PROVISIONAL_R, t_cam_world=np.zeros(3))
     middle = replace(camera, fx=0.7 * camera.fx, fy=0.7 * camera.fy)  # the search's middle: not the estimate
     x_mid, r_mid = best_of_starts(solves, model, middle, obs[keys], track.xy[keys][:, torso], obj.dim)
     estimate = FocalEstimate(camera, False, keys, x_mid, r_mid, middle.fx)
-    x_once, r_once = _resolve_facings(solves, estimate, camera, obs, obj.dim)
+    x_once, r_once = resolve_facings(solves, estimate, camera, obs, obj.dim)
     x_all, r_all = best_of_starts(solves, model, camera, obs[keys], track.xy[keys][:, torso], obj.dim)
 
     def points(x: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -475,5 +481,5 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
     # and near the truth, compared in the camera's frame (the fit's provisional world is the camera's, turned)
     cam = capture.camera
     truth = capture.points_world[keys] @ cam.R_cam_world.T + cam.t_cam_world
-    error_mm = 1750.0 * np.linalg.norm(once @ _PROVISIONAL_R.T - truth, axis=-1).mean() / height
+    error_mm = 1750.0 * np.linalg.norm(once @ PROVISIONAL_R.T - truth, axis=-1).mean() / height
     assert error_mm < 20.0, error_mm

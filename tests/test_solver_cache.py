@@ -161,6 +161,7 @@ def test_solves_of_a_fit_are_ready_after_warm_up_in_a_new_process(cache, tmp_pat
 
     code = (
         "import bvh, solver, synthetic\n"
+        "solver.configure()\n"
         "m = synthetic.builtin_motion('walk', duration=0.5, fps=30.0)\n"
         "cap = synthetic.make_capture(m, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))\n"
         "import sys\n"

@@ -130,19 +130,3 @@ def test_the_heel_and_toes_are_held_where_the_layout_has_them() -> None:
     assert held(HALPE26) == ["left_heel", "left_big_toe", "right_heel", "right_big_toe"]
     assert held(BLAZEPOSE33) == ["left_heel", "left_foot_index", "right_heel", "right_foot_index"]
     assert held(HALPE26, drop=("right_heel",)) == ["left_heel", "left_big_toe", "right_ankle"]  # per side
-
-
-def test_stance_targets_are_where_each_run_of_held_pairs_stands() -> None:
-    from solver.contacts import stance_targets
-
-    held = np.zeros((9, 1), dtype=bool)
-    held[1:4, 0] = True  # pairs 1-3: frames 1-4
-    held[6:8, 0] = True  # pairs 6-7: frames 6-8
-    p = np.zeros((10, 1, 3))
-    p[1:5, 0] = [1.0, 0.0, 0.0]
-    p[4, 0] = [5.0, 0.0, 0.0]  # one frame of the first run drifted away
-    p[6:9, 0] = [0.0, 2.0, 0.0]
-    targets, in_run = stance_targets(held, p, radius=0.1)
-    np.testing.assert_array_equal(in_run[:, 0], [False, True, True, True, True, False, True, True, True, False])
-    np.testing.assert_allclose(targets[1:5, 0], [[1.0, 0.0, 0.0]] * 4)  # the drifted frame is not the target
-    np.testing.assert_allclose(targets[6:9, 0], [[0.0, 2.0, 0.0]] * 3)

@@ -44,13 +44,13 @@ def test_wanted_device_count_from_the_environment(monkeypatch, value: str, expec
 def walk():
     """Solves of the built-in walk (40 frames, azimuth 30, realistic noise, camera known) with its model, keypoints
     and true root pose per frame."""
-    from solver.fit import _solves
+    from solver.fit import solves_for
 
     motion = synthetic.builtin_motion("walk", duration=40 / 30.0, fps=30.0)
     capture = synthetic.make_capture(motion, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))
     config = solver.FitConfig()
     model = solver.build_model(motion.skeleton, capture.layout)
-    _, solves = _solves(model, config, capture.layout.name)
+    _, solves = solves_for(model, config, capture.layout.name)
     pos, rot = motion.world_transforms()
     return solves, model, capture, pos[:, model.root], rot[:, model.root]
 
@@ -60,7 +60,7 @@ def _frame_inputs(walk, n: int):
     prior's mean pose), anchors (true root rotation) and the observations (keypoints and weights; no prior)."""
     import jax
 
-    from solver.fit import _observed
+    from solver.batches import observed
 
     solves, model, capture, root_pos, root_rot = walk
     frames = np.resize(np.arange(capture.noisy.num_frames), n)
@@ -69,7 +69,7 @@ def _frame_inputs(walk, n: int):
     x0[:, 6:] = model.prior_mean.reshape(-1)
     xy = np.nan_to_num(capture.noisy.xy[frames][:, model.kp_index]).astype(np.float32)
     w = capture.noisy.score[frames][:, model.kp_index].astype(np.float32)
-    obs = jax.tree.map(lambda a: np.asarray(a, np.float32), _observed(solves.obj, xy, w))
+    obs = jax.tree.map(lambda a: np.asarray(a, np.float32), observed(xy, w, solves.obj.num_bones))
     return x0, root_rot[frames].astype(np.float32), obs
 
 
@@ -93,11 +93,11 @@ def test_batched_solve_split_over_two_devices_matches_one_device(walk) -> None:
         tile_camera(camera_arrays(capture.camera), REFINE_BATCH),
         jnp.asarray(1.0, jnp.float32),
     )
-    x_split, cost_split = solves.independent(*args)
+    x_split, cost_split, _ = solves.independent(*args)
     assert any(sig[3] == 2 for sig in solves.independent.signatures), "the call was not split"
     assert len(x_split.sharding.device_set) == 2
     one = jit(partial(solves._independent, steps=solves.obj.config.init_steps // 2))
-    x_one, cost_one = one(*jax.device_put(args, jax.devices("cpu")[0]))
+    x_one, cost_one, _ = one(*jax.device_put(args, jax.devices("cpu")[0]))
     cost_split, cost_one = np.asarray(cost_split), np.asarray(cost_one)
     same = np.all(np.abs(np.asarray(x_split) - np.asarray(x_one)) < 2e-3, axis=1)
     same &= np.abs(cost_split - cost_one) < 1e-3 * (1 + cost_one)
