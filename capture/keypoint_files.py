@@ -95,15 +95,26 @@ def read_keypoints(
         if any(cell.strip() for cell in row):
             header, header_line = [cell.strip() for cell in row], i
             break
-    cols = {c.lower() for c in header}
-    if {"frame", "keypoint", "x", "y"} <= cols:
+    form = csv_form(header)
+    if form == "long":
         return _read_long(p, text, header, header_line, meta)
-    if "frame" in cols and any(c.endswith("_x") for c in cols):
+    if form == "wide":
         return _read_wide(p, text, header, header_line, meta)
     raise CaptureError(
         f"{p}:{header_line}: header {','.join(header)!r} matches no keypoint file form; valid: long "
         "'frame,keypoint,x,y,score' or wide 'frame,<name>_x,<name>_y,<name>_score'"
     )
+
+
+def csv_form(header: list[str]) -> str | None:
+    """The keypoint CSV form a header row (its cells) belongs to: ``"long"``, ``"wide"`` or None (neither), by the
+    rule `read_keypoints` applies (column names, any order and case)."""
+    cols = {c.strip().lower() for c in header}
+    if {"frame", "keypoint", "x", "y"} <= cols:
+        return "long"
+    if "frame" in cols and any(c.endswith("_x") for c in cols):
+        return "wide"
+    return None
 
 
 def write_keypoints(

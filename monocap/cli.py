@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import typer
 
 from . import __version__
-from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USER, user_errors
+from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USER, Interrupted, user_errors
 
 app = typer.Typer(
     name="monocap",
@@ -79,6 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = EXIT_USER
     except KeyboardInterrupt:
         error("interrupted; no output was written")
+        code, told = EXIT_INTERRUPTED, True
+    except Interrupted as exc:  # a command that keeps what it finished says what it kept
+        error(str(exc))
         code, told = EXIT_INTERRUPTED, True
     except user_errors() as exc:
         error(str(exc))

@@ -19,6 +19,11 @@ class MonocapError(Exception):
     """A user error found by the app itself: a bad option, a path conflict, a missing file."""
 
 
+class Interrupted(Exception):
+    """Ctrl-C, after a command that keeps the part of its work it finished (`monocap batch`) stopped cleanly; the
+    message says what was kept (the CLI prints it instead of "no output was written" and exits 130)."""
+
+
 def user_errors() -> tuple[type[BaseException], ...]:
     """Every exception class that means bad input: the app's own and each package's."""
     from bvh.errors import BVHError

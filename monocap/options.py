@@ -7,6 +7,7 @@ help) the same way. Parsers turn option text into values and raise `MonocapError
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -130,6 +131,27 @@ def check_camera_choice(camera: Path | None, lens: Lens) -> None:
             f"--focal-35mm {lens.focal_35mm:g}: expected a 35 mm-equivalent focal length in mm, 2 to 2000 (a "
             "phone's main camera is about 24-28)"
         )
+
+
+def fit_setup(values: Mapping[str, Any]) -> Any:
+    """The `pipeline.FitSetup` of a command's option values, by the parameter names of the ``*_option()``
+    declarations below (``skeleton``, ``map_file``, ``camera``, ``fov``, ``fov_h``, ``fov_v``, ``focal``,
+    ``focal_35mm``, ``height``, ``smooth``, ``contacts``)."""
+    from .pipeline import FitSetup
+
+    return FitSetup(
+        skeleton=values["skeleton"],
+        joint_map=values["map_file"],
+        camera=values["camera"],
+        fov_deg=values["fov"],
+        focal_px=values["focal"],
+        height_m=values["height"],
+        smooth=values["smooth"],
+        contacts=values["contacts"],
+        fov_h_deg=values["fov_h"],
+        fov_v_deg=values["fov_v"],
+        focal_35mm=values["focal_35mm"],
+    )
 
 
 def model_path(model: str) -> Path | None:

@@ -340,7 +340,8 @@ def _output_paths(job: VideoJob) -> list[Path | None]:
     return [None if p is None else Path(p) for _, p in _outputs(job)]
 
 
-def _check_video_job(job: VideoJob) -> None:
+def check_video_job(job: VideoJob) -> None:
+    """MonocapError (one line) for a bad option, input or output path of ``job``, before any frame is decoded."""
     check_filter(job.filter)
     job.setup.check()
     if job.output.suffix.lower() != ".bvh":
@@ -417,13 +418,22 @@ def planted_joints(result: Any) -> np.ndarray:
     return out
 
 
-def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
-    """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
+def run_video(
+    job: VideoJob,
+    bars: Bars = quiet_bars,
+    warn: Callable[[str], None] | None = None,
+    *,
+    load_model: Callable[..., Any] | None = None,
+) -> VideoOutcome:
+    """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end.
+
+    ``load_model``: called as `model_choice.load_pose_model` is (the default), for a caller that keeps models loaded
+    across videos (`monocap batch`'s workers)."""
     import solver
     from capture import detect_video, open_video, write_keypoints, write_sidecar
     from capture.tracking import parse_person
 
-    _check_video_job(job)  # every option, input and output path before any frame is decoded
+    check_video_job(job)  # every option, input and output path before any frame is decoded
     person = parse_person(job.person)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -433,7 +443,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
     camera_for(job.setup.camera, reader.width, reader.height, what="the video's frames")
     choice = choose_model(job.model, job.input, reader)
-    model = load_pose_model(
+    model = (load_model or load_pose_model)(
         choice,
         model_type=job.model_type,
         detector=None if job.detector is None else str(job.detector),

@@ -128,3 +128,53 @@ def download_bar(description: str, note: str = "") -> Iterator[DownloadCallback]
         elapsed = time.perf_counter() - state.start
         got = (state.done - state.first) / 1e6
         console.print(f"{description}: {got:.1f} MB in {elapsed:.1f} s", highlight=False)
+
+
+class _FramesRateColumn(ProgressColumn):
+    """Frames per second over the whole of a batch's bar (its ``frames`` field over the elapsed time)."""
+
+    def render(self, task: Task) -> Text:
+        elapsed = task.elapsed or 0.0
+        frames = task.fields.get("frames", 0)
+        return Text(f"{frames / elapsed:6.1f} frames/s" if elapsed > 0 and frames else "     - frames/s")
+
+
+class BatchBar:
+    """The callbacks of a `batch_bar`: ``advance(frames)`` when a clip is done (converted, failed or skipped, with
+    the frames it fitted), ``note(text)`` for a line above the bar (a failure as it happens)."""
+
+    def __init__(self, bar: Progress, task: TaskID, console: Console) -> None:
+        self._bar, self._task, self._console = bar, task, console
+        self.frames = 0
+        self.clips = 0
+
+    def advance(self, frames: int = 0) -> None:
+        self.frames += frames
+        self.clips += 1
+        self._bar.update(self._task, advance=1, frames=self.frames)
+
+    def note(self, text: str) -> None:
+        self._console.print(text, highlight=False, markup=False, soft_wrap=True)
+
+
+@contextlib.contextmanager
+def batch_bar(total: int, description: str = "batch") -> Iterator[BatchBar]:
+    """One bar for a whole batch of ``total`` clips: clips done, frames/s over the batch, elapsed time and ETA (by
+    the clips' rate); notes print above it. Hidden as `progress_bar` is; the notes are printed either way."""
+    console = Console(stderr=True)
+    bar = Progress(
+        TextColumn("{task.description:>10}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("clips"),
+        _FramesRateColumn(),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+        disable=not _enabled(),
+    )
+    with bar:
+        task = bar.add_task(description, total=total, frames=0)
+        yield BatchBar(bar, task, console)
