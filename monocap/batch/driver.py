@@ -20,7 +20,7 @@ from ..progress import BatchBar, batch_bar
 from .engine import EngineSettings, run_clips
 from .plan import Clip, Plan, remove_empty_folders, remove_partial
 from .summary import Summary
-from .worker import ClipResult
+from .worker import ClipResult, WorkerInfo
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,9 @@ class _Record:
                 "before monocap batch could ask for its local mode)"
             )
         self.summary.write(**self.info)
+
+    def ready(self, worker: WorkerInfo) -> None:
+        self.info.setdefault("worker_processes", []).append(vars(worker))
 
     def finished(self, clip: Clip, result: ClipResult, attempts: int, overhead_s: float) -> None:
         self.summary.finished(clip, result, attempts, overhead_s)

@@ -4,7 +4,8 @@ Without an address, Ray starts a local instance on this machine, loopback only: 
 macOS and Windows, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), in which every Ray server listens on 127.0.0.1 and
 nothing is reachable from other machines. With ``--address auto|HOST:PORT`` the batch joins a running cluster
 (`ray start`); its workers run wherever Ray places them, reading the inputs and writing the outputs at the same
-paths (a shared folder), and this process only schedules.
+paths (a shared folder), and this process only schedules. A cluster on this machine's loopback (``127.0.0.1:PORT``,
+started in that local mode) is joined in the same mode.
 
 Scheduling: each worker is sent its next clip when it returns the last (`ray.wait` over the clips in flight), so
 long and short clips spread evenly. A worker that dies (its process killed, out of memory, its node lost) is
@@ -28,7 +29,7 @@ from typing import Any, Protocol
 
 from ..errors import MonocapError
 from .plan import Clip
-from .worker import BatchWorker, ClipResult, one_line
+from .worker import BatchWorker, ClipResult, WorkerInfo, one_line
 
 LOCAL_ONLY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's local mode, every server on 127.0.0.1
 MAX_RESTARTS = 3  # times Ray restarts one worker that died
@@ -57,6 +58,8 @@ class Events(Protocol):
     """What the engine tells its caller as the batch goes."""
 
     def started(self, workers: int, cluster: dict[str, Any]) -> None: ...
+
+    def ready(self, worker: WorkerInfo) -> None: ...
 
     def finished(self, clip: Clip, result: ClipResult, attempts: int, overhead_s: float) -> None: ...
 
@@ -109,6 +112,13 @@ def _check_reachable(address: str) -> None:
         ) from None
 
 
+def _is_loopback(address: str | None) -> bool:
+    """Whether ``HOST:PORT`` names this machine's loopback (a cluster of this machine only, started in Ray's local
+    mode: joined in the same mode, or Ray would look for it at this machine's network address instead)."""
+    host = (address or "").rpartition(":")[0].strip("[]").lower()
+    return host == "localhost" or host == "::1" or host.startswith("127.")
+
+
 def worker_env(cpus: int) -> dict[str, str]:
     """The settings a worker process starts with: the solver's CPU devices (this process's
     ``MONOCAP_CPU_DEVICES``, else the worker's CPUs) and the compilation cache (``MONOCAP_CACHE_DIR``, when set
@@ -126,12 +136,18 @@ def ray_session(settings: EngineSettings, wanted: int) -> Iterator[tuple[Any, di
     local = settings.address is None
     if not local and settings.address != "auto":
         _check_reachable(settings.address)
-    ray = _import_ray(local)
+    ray = _import_ray(local or _is_loopback(settings.address))
     common = {"log_to_driver": False, "logging_level": logging.WARNING, "namespace": "monocap-batch"}
     try:
         if local:
             cpus = max(_cores(), wanted * settings.cpus_per_worker)
-            ray.init(num_cpus=cpus, include_dashboard=False, object_store_memory=OBJECT_STORE_BYTES, **common)
+            ray.init(  # "local": a new instance even where RAY_ADDRESS names a cluster (--address joins one)
+                address="local",
+                num_cpus=cpus,
+                include_dashboard=False,
+                object_store_memory=OBJECT_STORE_BYTES,
+                **common,
+            )
         else:
             ray.init(address=settings.address, **common)
     except ConnectionError as err:
@@ -211,7 +227,7 @@ def _schedule(ray: Any, clips: Sequence[Clip], settings: EngineSettings, n: int,
                 if ref in starting:
                     actor = starting.pop(ref)
                     try:
-                        ray.get(ref)
+                        events.ready(ray.get(ref))
                         idle.append(actor)
                     except RayError as err:  # could not start (or died again while starting): Ray gave up on it
                         last_start_error = _short(err)

@@ -10,7 +10,8 @@ focal length used, pixels) and ``error`` (a failure's one-line message). summary
 ``warnings``, ``worker`` (host, Ray node, process id), ``worker_rss_mb`` (the worker's memory after the clip),
 ``overhead_s`` (the engine's share of the clip's time: scheduling and transfer, the time from sending the clip to
 receiving its result less the worker's own time) and ``traceback`` (internal failures), and at the top: the
-version, the start and end times, the command's options, the Ray cluster (address, nodes) and the workers.
+version, the start and end times, the command's options, the Ray cluster (address, nodes), the number of workers
+and each worker process as it started (``worker_processes``: a restarted worker appears again).
 """
 
 from __future__ import annotations

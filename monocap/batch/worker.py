@@ -27,10 +27,12 @@ from .plan import Clip
 
 @dataclass(frozen=True)
 class WorkerInfo:
-    """Where a worker runs: ``host`` (name), ``node`` (the Ray node's address), ``pid`` (its process)."""
+    """Where a worker runs: ``host`` (name), ``node`` (the Ray node's address), ``node_id`` (Ray's id of the node:
+    several nodes may share an address), ``pid`` (its process)."""
 
     host: str
     node: str
+    node_id: str
     pid: int
 
 
@@ -97,7 +99,7 @@ class BatchWorker:
 
         solver.warm_up()  # JAX, optimistix, SciPy: once per worker
         self._models: dict[tuple, Any] = {}
-        self._info = WorkerInfo(socket.gethostname(), _node_address(), os.getpid())
+        self._info = WorkerInfo(socket.gethostname(), *_node(), os.getpid())
 
     def ready(self) -> WorkerInfo:
         """Where this worker runs (returns once it has started)."""
@@ -124,9 +126,9 @@ class BatchWorker:
             else:
                 outcome = run_fit(clip.job)
         except user_errors() as err:
-            return self._failed(clip, one_line(str(err)), t0, warnings, user=True)
+            return self._failed(clip, _as_named(clip, str(err)), t0, warnings, user=True)
         except Exception as err:
-            text = one_line(f"internal failure ({type(err).__name__}: {err}); please report it")
+            text = _as_named(clip, f"internal failure ({type(err).__name__}: {err}); please report it")
             return self._failed(clip, text, t0, warnings, user=False, detail=traceback.format_exc())
         d = outcome.result.diagnostics
         return ClipResult(
@@ -137,7 +139,7 @@ class BatchWorker:
             rmse_px=_number(d.rmse_px),
             flagged_share=_number(d.flagged_share),
             focal_px=_number(d.focal_px),
-            warnings=tuple(one_line(w) for w in warnings),
+            warnings=tuple(_as_named(clip, w) for w in warnings),
             worker=self._info,
             rss_mb=resident_mb(),
         )
@@ -151,11 +153,16 @@ class BatchWorker:
             seconds=time.perf_counter() - t0,
             error=error,
             user_error=user,
-            warnings=tuple(one_line(w) for w in warnings),
+            warnings=tuple(_as_named(clip, w) for w in warnings),
             worker=self._info,
             rss_mb=resident_mb(),
             detail=detail,
         )
+
+
+def _as_named(clip: Clip, text: str) -> str:
+    """A message about ``clip`` on one line, naming its input as the user did (the job's path is absolute)."""
+    return one_line(text.replace(str(clip.job.input), clip.input))
 
 
 def _number(value: Any) -> float | None:
@@ -166,10 +173,11 @@ def _number(value: Any) -> float | None:
     return number if number == number and abs(number) != float("inf") else None
 
 
-def _node_address() -> str:
+def _node() -> tuple[str, str]:
+    """The Ray node's address and id ("" outside Ray)."""
     try:
         import ray
 
-        return str(ray.util.get_node_ip_address())
-    except Exception:  # not inside Ray (a test calling the worker directly)
-        return ""
+        return str(ray.util.get_node_ip_address()), str(ray.get_runtime_context().get_node_id())
+    except Exception:  # not inside Ray (the worker called directly)
+        return "", ""

@@ -9,6 +9,7 @@ read by the same declarations' types (`_row_values`). See `monocap.batch` for th
 
 from __future__ import annotations
 
+import functools
 import inspect
 import os
 import typing
@@ -97,14 +98,15 @@ def _own_parameters() -> list[inspect.Parameter]:
     ]
 
 
-def _taken_parameters() -> list[inspect.Parameter]:
+@functools.cache
+def _taken_parameters() -> tuple[inspect.Parameter, ...]:
     """`video`'s options, then those of `fit` that `video` lacks, as declared there (less `NOT_TAKEN`)."""
     taken: dict[str, inspect.Parameter] = {}
     for command in (video, fit):
         for name, p in inspect.signature(command, eval_str=True).parameters.items():
             if name not in NOT_TAKEN and name not in taken:
                 taken[name] = p.replace(kind=inspect.Parameter.KEYWORD_ONLY)
-    return list(taken.values())
+    return tuple(taken.values())
 
 
 def _parameters() -> list[inspect.Parameter]:
@@ -133,33 +135,31 @@ def _with_absolute_paths(values: Mapping[str, Any], folder: Path | None = None) 
 
 
 def _columns(ctx: typer.Context) -> dict[str, Any]:
-    """The batch's options a manifest column may give, by column name (each long option without its dashes, ``-``
-    as ``_``; and the parameter's own name)."""
+    """The batch's options a manifest column may give, by column name: each option's first long name without
+    its dashes (``-`` read as ``_``: ``focal_35mm``, ``map``, ``contacts``)."""
     taken = {p.name for p in _taken_parameters()}
     columns: dict[str, Any] = {}
     for param in ctx.command.params:
-        if param.name not in taken:
-            continue
-        columns[str(param.name)] = param
-        for name in param.opts:
-            if name.startswith("--"):
-                columns[name[2:].replace("-", "_")] = param
+        if param.name in taken:
+            long = next(name for name in param.opts if name.startswith("--"))
+            columns[long[2:].replace("-", "_")] = param
     return columns
 
 
 def _row_values(source: Any, ctx: typer.Context) -> dict[str, Any]:
     """A manifest row's options, converted by the declarations' own types; MonocapError naming the row."""
+    if not source.options:
+        return {}
     columns = _columns(ctx)
     values: dict[str, Any] = {}
     for column, text in source.options:
         param = columns.get(column)
         if param is None:
-            valid = sorted({c for c in columns if c == columns[c].name or c not in {p.name for p in columns.values()}})
             raise MonocapError(
-                f"{source.origin}: unknown column {column!r}; valid: input, output, {', '.join(sorted(valid))}"
+                f"{source.origin}: unknown column {column!r}; valid: input, output, {', '.join(sorted(columns))}"
             )
         try:
-            values[str(param.name)] = param.type.convert(text, param, ctx)
+            values[str(param.name)] = param.process_value(ctx, text)
         except typer.BadParameter as err:
             raise MonocapError(f"{source.origin}: column {column}: {err.format_message()}") from None
     return _with_absolute_paths(values, source.folder)
@@ -224,7 +224,8 @@ def batch(**values: Any) -> int:
         f"{rate:.1f} frames/s); summary in {plan.outdir / 'summary.csv'}"
     )
     if outcome.exit_code != EXIT_OK:
-        names = ", ".join(row["input"] for row in outcome.rows if row["status"] == "failed")
+        failed = [row["input"] for row in outcome.rows if row["status"] == "failed"]
+        names = ", ".join(failed[:5]) + (f" and {len(failed) - 5} more" if len(failed) > 5 else "")
         typer.echo(
             f"monocap: error: {outcome.failed} of {plural(len(plan.clips), 'clip')} failed: {names} "
             f"(see {plan.outdir / 'summary.csv'})",
