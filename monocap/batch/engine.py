@@ -138,7 +138,7 @@ def ray_session(settings: EngineSettings, wanted: int) -> Iterator[tuple[Any, di
         _check_reachable(settings.address)
     ray = _import_ray(local or _is_loopback(settings.address))
     common = {"log_to_driver": False, "logging_level": logging.WARNING, "namespace": "monocap-batch"}
-    try:
+    try:  # shut down on any way out, Ctrl-C while Ray starts included (a local instance would outlive this process)
         if local:
             cpus = max(_cores(), wanted * settings.cpus_per_worker)
             ray.init(  # "local": a new instance even where RAY_ADDRESS names a cluster (--address joins one)
@@ -151,7 +151,11 @@ def ray_session(settings: EngineSettings, wanted: int) -> Iterator[tuple[Any, di
         else:
             ray.init(address=settings.address, **common)
     except ConnectionError as err:
+        ray.shutdown()
         raise MonocapError(f"--address {settings.address}: cannot join a Ray cluster ({one_line(err)})") from None
+    except BaseException:
+        ray.shutdown()
+        raise
     try:
         nodes = [
             {"address": n.get("NodeManagerAddress"), "cpus": n.get("Resources", {}).get("CPU", 0)}
@@ -193,7 +197,7 @@ def run_clips(clips: Sequence[Clip], settings: EngineSettings, events: Events, c
 
 
 def _schedule(ray: Any, clips: Sequence[Clip], settings: EngineSettings, n: int, events: Events, cleanup: Any) -> None:
-    from ray.exceptions import RayActorError, RayError, RayTaskError
+    from ray.exceptions import RayError, RayTaskError
 
     actor_class = ray.remote(BatchWorker).options(num_cpus=settings.cpus_per_worker, max_restarts=MAX_RESTARTS)
     env = worker_env(settings.cpus_per_worker)
@@ -237,7 +241,7 @@ def _schedule(ray: Any, clips: Sequence[Clip], settings: EngineSettings, n: int,
                     result = ray.get(ref)
                 except RayTaskError as err:  # the worker's method itself raised: a bug, not the clip's input
                     result = ClipResult(job.clip.index, False, error=f"internal failure ({_short(err)})")
-                except (RayActorError, RayError) as err:  # the worker died while converting the clip
+                except RayError as err:  # the worker died while converting the clip (Ray's other errors)
                     cleanup(job.clip)
                     again = job.attempt < ATTEMPTS
                     events.lost(job.clip, job.attempt, _died(err, job.attempt), again=again)
