@@ -39,13 +39,14 @@ GOALS = {"clean": 15.0, "realistic": 25.0, "detector": 45.0}
 ROOT_GOAL = 0.05
 
 
-def motions(seconds: float, quick: bool) -> list[tuple[str, bvh.Motion]]:
-    """The held-out motions that can be filmed: (name, motion) each."""
+def motions(seconds: float, quick: bool, split: str = "test") -> list[tuple[str, bvh.Motion]]:
+    """The motions of ``split`` (held out: "test"; for choosing settings: "validation") that can be filmed: (name,
+    motion) each."""
     import synthetic
     from solver.prior.data import split_files
 
     out = []
-    for path in split_files(DATA)["test"]:
+    for path in split_files(DATA)[split]:
         try:
             motion = bvh.load(path)
             synthetic.default_joint_map(motion)
@@ -67,15 +68,29 @@ def main() -> None:
     parser.add_argument("--views", default="0,60,135")
     parser.add_argument("--settings", default="clean,realistic,detector")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument(
+        "--split",
+        choices=("test", "validation"),
+        default="test",
+        help="test: the held-out files (results); validation: CMU subject 6 (for choosing settings)",
+    )
+    parser.add_argument(
+        "--prior-weights",
+        default="default,0",
+        help="the learned prior's weights to compare (default: the FitConfig default; 0: off)",
+    )
     add_set_option(parser)
     args = parser.parse_args()
     set_config(args.set)
     views = [float(v) for v in args.views.split(",")][: 1 if args.quick else None]
-    cases = motions(args.seconds, args.quick)
-    print(f"{len(cases)} held-out motions x {len(views)} views; {time.strftime('%Y-%m-%d %H:%M')}, "
+    cases = motions(args.seconds, args.quick, args.split)
+    print(f"{len(cases)} {args.split} motions x {len(views)} views; {time.strftime('%Y-%m-%d %H:%M')}, "
           f"load {os.getloadavg()[0]:.2f}", flush=True)  # fmt: skip
     base = fit_config()
-    variants = {"prior": base, "no prior": replace(base, learned_prior_weight=0.0)}
+    variants = {}
+    for w in args.prior_weights.split(","):
+        weight = base.learned_prior_weight if w == "default" else float(w)
+        variants["no prior" if weight == 0 else f"prior {weight:g}"] = replace(base, learned_prior_weight=weight)
     results: dict[str, Any] = {}
     for name, motion in cases:
         for s in args.settings.split(","):

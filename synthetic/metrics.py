@@ -36,7 +36,6 @@ from capture import COCO17, HALPE26, Camera, CaptureError, JointMap, Layout, joi
 from .errors import SyntheticError
 from .projection import keypoint_positions
 
-STILL_M_S = 0.1  # a truth ankle slower than this (m/s) stands: `MotionComparison.foot_slide` is measured there
 SLIDE_STILL_M = 0.01  # WHAM's and GVHMR's foot sliding: on frame pairs where the truth's foot moves less than this
 
 
@@ -237,9 +236,12 @@ class MotionComparison:
             names when the skeletons were compared through keypoints).
         accel_error: mean acceleration error, ``units`` per frame^2.
         result_accel, truth_accel: each motion's own mean acceleration, ``units`` per frame^2.
-        foot_slide: how far the result's ankles move per frame where the truth's stand still (below
-            `STILL_M_S`), ``units`` per frame (`contact_slide`; NaN when the ankles are not among the compared points
-            or the units are unknown); truth_foot_slide: the truth's own figure there.
+        foot_slide: how far the result's ankles move per frame where the truth's stand still (move less than
+            `SLIDE_STILL_M` from one frame to the next: WHAM's and GVHMR's foot sliding, `foot_sliding`), mm per
+            frame (NaN when the ankles are not among the compared points or the units are unknown);
+            truth_foot_slide: the truth's own figure there.
+        jitter, truth_jitter: each motion's mean jerk over the compared points, in 10 m/s^3 (WHAM's and GVHMR's
+            jitter, `jitter`; NaN when the units are unknown).
         frames: number of frames compared.
         joints: the compared points, in order.
         units: ``"mm"`` when both files' units are known (guessed), else ``"file units"``.
@@ -260,6 +262,8 @@ class MotionComparison:
     notes: tuple[str, ...] = field(default=())
     foot_slide: float = float("nan")
     truth_foot_slide: float = float("nan")
+    jitter: float = float("nan")
+    truth_jitter: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (NaN becomes None)."""
@@ -275,6 +279,8 @@ class MotionComparison:
             "truth_accel": num(self.truth_accel),
             "foot_slide": num(self.foot_slide),
             "truth_foot_slide": num(self.truth_foot_slide),
+            "jitter": num(self.jitter),
+            "truth_jitter": num(self.truth_jitter),
             "per_joint": {k: num(v) for k, v in self.per_joint.items()},
             "frames": self.frames,
             "joints": list(self.joints),
@@ -381,9 +387,11 @@ def compare_motions(
     slide = truth_slide = float("nan")
     feet = _ankle_points(result, names, method)
     if feet and units == "mm":
-        still = 1000.0 * STILL_M_S * truth.frame_time
-        slide = contact_slide(p[:, feet], t[:, feet], still)
-        truth_slide = contact_slide(t[:, feet], t[:, feet], still)
+        slide = foot_sliding(p[:, feet], t[:, feet])
+        truth_slide = foot_sliding(t[:, feet], t[:, feet])
+    jit = truth_jit = float("nan")
+    if units == "mm":
+        jit, truth_jit = jitter(p / 1000.0, truth.fps), jitter(t / 1000.0, truth.fps)
     return MotionComparison(
         mpjpe=mpjpe(p, t),
         pa_mpjpe=pa_mpjpe(p, t),
@@ -398,6 +406,8 @@ def compare_motions(
         notes=tuple(notes),
         foot_slide=slide,
         truth_foot_slide=truth_slide,
+        jitter=jit,
+        truth_jitter=truth_jit,
     )
 
 

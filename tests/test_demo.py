@@ -77,11 +77,14 @@ def test_printed_accuracy_matches_a_recomputation(demo):
     assert _figure(text, "acceleration, truth") == pytest.approx(np.linalg.norm(_accel(t), axis=-1).mean(), abs=1e-3)
     err = np.linalg.norm(_accel(p) - _accel(t), axis=-1).mean()
     assert _figure(text, "acceleration error") == pytest.approx(err, abs=1e-3)
-    # foot slide: the ankles' (LeftFoot / RightFoot) steps where the truth's are under 0.1 m/s
+    # foot slide (WHAM's): the ankles' (LeftFoot / RightFoot) steps where the truth's are under 1 cm
     feet = [result.skeleton.index(j) for j in ("LeftFoot", "RightFoot")]
     step_p, step_t = (np.linalg.norm(np.diff(x[:, feet], axis=0), axis=-1) for x in (p, t))
-    still = step_t < 100.0 * truth.frame_time
+    still = step_t < 10.0
     assert _figure(text, "foot slide") == pytest.approx(step_p[still].mean(), abs=0.01)
+    # jitter (WHAM's): the mean norm of the third difference, in m, times fps^3, in 10 m/s^3
+    jerk = np.diff(p / 1000.0, n=3, axis=0)
+    assert _figure(text, "jitter") == pytest.approx(np.linalg.norm(jerk, axis=-1).mean() * result.fps**3 / 10, abs=0.01)
 
 
 def test_printed_reprojection_error_matches_a_recomputation(demo):
@@ -137,20 +140,19 @@ def test_the_table_says_what_a_good_value_is(demo):
     _, text = demo
     table = text.split("wrote:")[0]
     hints = {
-        "MPJPE": "lower is better (goals: 10 mm clean, 30 mm noisy)",
+        "MPJPE": "lower is better (goals: 15 mm clean, 25 mm realistic)",
         "PA-MPJPE": "the pose alone",
         "reprojection RMSE": "under 2 px matches the image",
         "acceleration, result": "near the truth's figure is right",
         "acceleration error": "lower is better",
         "foot slide": "at or below the truth's own figure: no foot skating",
+        "jitter": "WHAM's mean jerk; the truth's",
     }
     for label, hint in hints.items():
         line = next(line for line in table.splitlines() if line.strip().startswith(label + " "))
         assert hint in line, line
     truth = re.search(r"foot slide .*\(truth ([0-9.]+)\)", table).group(1)
-    assert (
-        f"the truth's own still\n    creep there, {truth} on average, while the fit holds a planted foot still" in table
-    )
+    assert f"the\n    truth's own creep there, {truth} on average, while the fit holds a planted foot still" in table
 
 
 def test_never_writes_into_another_commands_folder(demo, cli, tmp_path):

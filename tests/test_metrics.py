@@ -181,6 +181,20 @@ def test_contact_slide_is_the_predictions_speed_where_the_truth_stands():
     assert np.isnan(contact_slide(truth[:, :1] + 1.0, truth[:, :1] + 9.0 * np.arange(20)[:, None, None], still=1.0))
 
 
+def test_compare_reports_each_motions_jitter_as_wham_defines_it():
+    """A body held still (arm raises' first frame, repeated) has no jitter; the same body carried along x(t) = a t^3
+    (metres, as the built-in skeleton's file unit) has the path's constant jerk 6a at every point: 0.6 a in
+    10 m/s^3."""
+    arm = builtin_motion("arm_raises", duration=1.0, fps=30.0)
+    still = bvh.Motion(arm.skeleton, arm.frame_time, np.repeat(np.asarray(arm.values)[:1], arm.num_frames, axis=0))
+    a = 2.0
+    t = np.arange(arm.num_frames)[:, None] * arm.frame_time
+    moving = translated(still, np.array([a, 0.0, 0.0]) * t**3)
+    c = compare_motions(moving, still)
+    assert c.units == "mm"
+    assert c.jitter == pytest.approx(0.6 * a, rel=1e-6) and c.truth_jitter == pytest.approx(0.0, abs=1e-9)
+
+
 def test_compare_reports_how_far_the_feet_slide_where_the_truths_stand():
     """Arm raises (`builtin_motion`: the feet never move) against the same motion drifting 3 mm a frame sideways:
     the feet slide exactly 3 mm a frame where the truth's stand, compared by joint names or, for renamed joints,

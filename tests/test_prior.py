@@ -227,4 +227,6 @@ def test_the_shipped_model_lifts_a_held_out_subject_within_its_bound() -> None:
     assert np.all(out.sigma > 0) and np.all(np.isfinite(out.sigma))
 
 
-HELD_OUT_BOUND_MM = 80.0
+# the shipped weights (validation 70.1 mm with the training's noise) give 43.5 mm here (depth sides 99.2%): the bound
+# leaves a quarter for other CPUs and library versions, and fails weights that lost more than that
+HELD_OUT_BOUND_MM = 55.0

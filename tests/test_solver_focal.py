@@ -34,7 +34,8 @@ class _Solves:
         self.calls += 1
         fx = np.asarray(cams.f)[:, 0].astype(np.float64)
         fov = 2 * np.degrees(np.arctan(0.5 * max(WIDTH, HEIGHT) / fx))
-        return np.asarray(x0), self.cost(fov)
+        cost = self.cost(fov)
+        return np.asarray(x0), cost, np.ones(cost.shape, bool)  # (solutions, costs, converged)
 
 
 def _estimate(cost):

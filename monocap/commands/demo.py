@@ -113,13 +113,15 @@ def format_demo(result: DemoResult) -> list[str]:
     u = c.units
     per = f"{u}/frame"
     rows = [
-        ("MPJPE", f"{c.mpjpe:9.2f} {u}", "mean 3D joint error, lower is better (goals: 10 mm clean, 30 mm noisy)"),
+        ("MPJPE", f"{c.mpjpe:9.2f} {u}", "mean 3D joint error, lower is better (goals: 15 mm clean, 25 mm realistic)"),
         ("PA-MPJPE", f"{c.pa_mpjpe:9.2f} {u}", "the same, each frame aligned first: the pose alone"),
         ("reprojection RMSE", f"{result.rmse_px:9.2f} px", "fit vs detected keypoints: under 2 px matches the image"),
         ("acceleration, result", f"{c.result_accel:9.3f} {per}^2", "jitter: near the truth's figure is right"),
         ("acceleration, truth", f"{c.truth_accel:9.3f} {per}^2", "the truth's own"),
         ("acceleration error", f"{c.accel_error:9.3f} {per}^2", "lower is better; 0: the truth's motion exactly"),
     ]
+    if math.isfinite(c.jitter):
+        rows.append(("jitter", f"{c.jitter:9.2f} x10 m/s^3", f"WHAM's mean jerk; the truth's {c.truth_jitter:.2f}"))
     lines = [
         f"monocap demo: a synthetic {MOTION} ({c.frames} frames, {SIZE[0]}x{SIZE[1]}) filmed, detected with the "
         f"colour-marker model and fitted (camera known), against the truth ({len(c.joints)} joints):",
@@ -129,9 +131,9 @@ def format_demo(result: DemoResult) -> list[str]:
         value = f"{c.foot_slide:9.2f} {per} (truth {c.truth_foot_slide:.2f})"
         lines += [
             f"  {'foot slide':<22} {value}  at or below the truth's own figure: no foot skating",
-            "    (how far the ankles move per frame where the truth's ankles move under 0.1 m/s: the truth's own still",
-            f"    creep there, {c.truth_foot_slide:.2f} on average, while the fit holds a planted foot still, so it "
-            "can score less)",
+            "    (WHAM's foot sliding: how far the ankles move per frame where the truth's move under 1 cm: the",
+            f"    truth's own creep there, {c.truth_foot_slide:.2f} on average, while the fit holds a planted foot "
+            "still, so it can score less)",
         ]
     lines.append("wrote:")
     width = max(len(k) for k in result.files)

@@ -1,14 +1,15 @@
 """`monocap eval RESULT.bvh TRUTH.bvh [--camera camera.json --keypoints K.csv] [--joints A,B] [--map M] [--json]`.
 
-Accuracy of a result against the truth (see `synthetic.metrics` for the definitions): MPJPE, PA-MPJPE, per-joint
-errors, acceleration error and each motion's own mean acceleration, in millimetres when the files' units can be
-guessed. Points compared: the joints when both skeletons have the same joint names; the pairs of a ``--map`` TOML
-file (``"ResultJoint" = "TruthJoint"``); else the keypoints both skeletons observe by name rules. With a camera and a
-keypoint file, the 2D reprojection RMSE (pixels) of the result's keypoints, found by name rules on the result's
-skeleton for the keypoint file's layout; the result must then be in the camera's world frame and units (as
-`monocap fit --camera` writes it), and the camera of the keypoints' image size (a camera of another size with the
-same aspect ratio is rescaled, as `monocap fit` does; another aspect ratio is an error). ``--joints`` takes the
-names of the points compared, or anatomical names (``LeftKnee``, ``right_elbow``) as `monocap plot` does.
+Accuracy of a result against the truth (see `synthetic.metrics` for the definitions): MPJPE, PA-MPJPE, per-joint errors,
+acceleration error and each motion's own mean acceleration, jitter and foot sliding as WHAM and GVHMR define them (mean
+jerk in 10 m/s^3; mm per frame where the truth's feet move under 1 cm), in millimetres when the files' units can be
+guessed. Points compared: the joints when both skeletons have the same joint names; the pairs of a ``--map`` TOML file
+(``"ResultJoint" = "TruthJoint"``); else the keypoints both skeletons observe by name rules. With a camera and a
+keypoint file, the 2D reprojection RMSE (pixels) of the result's keypoints, found by name rules on the result's skeleton
+for the keypoint file's layout; the result must then be in the camera's world frame and units (as `monocap fit --camera`
+writes it), and the camera of the keypoints' image size (a camera of another size with the same aspect ratio is
+rescaled, as `monocap fit` does; another aspect ratio is an error). ``--joints`` takes the names of the points compared,
+or anatomical names (``LeftKnee``, ``right_elbow``) as `monocap plot` does.
 """
 
 from __future__ import annotations
@@ -152,6 +153,11 @@ def format_report(report: dict[str, Any]) -> list[str]:
         f"  mean acceleration  {_num(report['result_accel'], 3):>10} {u}/frame^2 (truth "
         f"{_num(report['truth_accel'], 3)})",
     ]
+    if report.get("jitter") is not None:
+        lines.append(
+            f"  jitter             {_num(report['jitter']):>10} x 10 m/s^3 (truth {_num(report['truth_jitter'])}; "
+            "WHAM's and GVHMR's: mean jerk)"
+        )
     if report.get("foot_slide") is not None:
         lines.append(
             f"  foot slide         {_num(report['foot_slide']):>10} {u}/frame where the truth's feet stand (truth "
@@ -182,7 +188,7 @@ def register(app: typer.Typer) -> None:
         map_file: Path | None = typer.Option(None, "--map", help='TOML of ResultJoint = "TruthJoint" pairs.'),
         as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     ) -> None:
-        """Accuracy of a BVH against the truth: MPJPE, PA-MPJPE, per-joint errors, acceleration, reprojection."""
+        """Accuracy of a BVH against the truth: MPJPE, PA-MPJPE, per-joint errors, jitter, foot slide, reprojection."""
         names = [j.strip() for j in joints.split(",") if j.strip()] if joints else None
         report = evaluate(result, truth, camera_path=camera, keypoints_path=keypoints, joints=names, map_path=map_file)
         for note in report["notes"]:

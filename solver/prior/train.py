@@ -121,6 +121,42 @@ def _prefetch(sampler: Sampler, rng: np.random.Generator, batch: int, steps: int
     return q
 
 
+def validation_sets(
+    data: Path, splits: dict[str, list[Path]], samples: SampleConfig, seed: int, count: int
+) -> tuple[list[Any], tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The validation subject's sequences and its fixed samples: ``count`` with the training's noise and a quarter as
+    many clean ones, drawn from ``seed + 1`` (the same on every run)."""
+    val_seqs = [load_sequence(p, data) for p in splits["validation"]]
+    val = Sampler(val_seqs, samples).sample(np.random.default_rng(seed + 1), count)
+    clean = Sampler(val_seqs, replace(samples, noise=NoiseRanges(clean=1.0)))
+    return val_seqs, val, clean.sample(np.random.default_rng(seed + 1), count // 4)
+
+
+def write_card(args: argparse.Namespace) -> dict[str, Any]:
+    """Score the weights at ``args.out`` on the validation samples of their own training seed and write their model
+    card beside them (for weights whose card is missing or out of date); returns the updated record."""
+    from . import weights
+
+    data = Path(args.data)
+    model, meta = weights.load(Path(args.out))
+    record = meta["record"]
+    samples = SampleConfig(frames=record["samples"]["frames"])  # the training's ranges are the defaults
+    _, val, val_clean = validation_sets(data, split_files(data), samples, record["training"]["seed"], args.val_samples)
+    scores = {"step": record["training"]["steps"], **evaluate(model, val)}
+    scores["clean_mpjpe_mm"] = evaluate(model, val_clean)["mpjpe_mm"]
+    record["validation"] = scores
+    card = _card_path(Path(args.out))
+    card.write_text(model_card(record))
+    print(f"wrote {card}: validation {scores['mpjpe_mm']:.1f} mm (clean {scores['clean_mpjpe_mm']:.1f})")
+    return record
+
+
+def _card_path(out: Path) -> Path:
+    from . import weights
+
+    return out.parent / "MODEL_CARD.md" if out.resolve() == weights.DEFAULT else out.with_suffix(".md")
+
+
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Train and write the weights; returns the model card's record."""
     import equinox as eqx
@@ -142,13 +178,10 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         train_seqs.append(load_sequence(path, data))
         for _ in range(args.variants):
             train_seqs.append(load_sequence(path, data, random_proportions(rng, PROPORTION_SPREAD)))
-    val_seqs = [load_sequence(p, data) for p in splits["validation"]]
     net = NetworkConfig(levels=args.levels, channels=args.channels, dropout=args.dropout)
     samples = SampleConfig(frames=net.frames)
     sampler = Sampler(train_seqs, samples)
-    val = Sampler(val_seqs, samples).sample(np.random.default_rng(args.seed + 1), args.val_samples)
-    clean = Sampler(val_seqs, replace(samples, noise=NoiseRanges(clean=1.0)))
-    val_clean = clean.sample(np.random.default_rng(args.seed + 1), args.val_samples // 4)
+    val_seqs, val, val_clean = validation_sets(data, splits, samples, args.seed, args.val_samples)
     frames = int(sum(s.points.shape[0] for s in train_seqs[:: args.variants + 1]))
     print(
         f"data: {len(splits['train'])} training files ({frames} frames, {args.variants} proportion variants each), "
@@ -229,7 +262,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     }
     out = Path(args.out)
     weights.save(model, net, record, out)
-    card = out.parent / "MODEL_CARD.md" if out.resolve() == weights.DEFAULT else out.with_suffix(".md")
+    card = _card_path(out)
     card.write_text(model_card(record))
     print(f"wrote {out} and {card} ({seconds / 60:.1f} min)")
     return record
@@ -269,6 +302,9 @@ def model_card(record: dict[str, Any]) -> str:
         f"(warm-up, cosine decay), seed {tr['seed']}: {tr['seconds'] / 60:.0f} minutes on {tr['machine']} "
         f"({tr['date']}).",
         "- Versions: " + ", ".join(f"{k} {v}" for k, v in tr["versions"].items()) + ".",
+        f"- Retrain: `python -m solver.prior.train --steps {tr['steps']} --seed {tr['seed']}` from the project root "
+        "with `../shared/data` present (`pip install -e '.[train]'`); the same seed gives the same samples and "
+        "initial weights.",
         "",
         "## What it reached (validation subject, the training noise)",
     ]
@@ -296,7 +332,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--data", default=str(Path(__file__).resolve().parents[2].parent / "shared" / "data"))
     p.add_argument("--out", default=str(DEFAULT))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument("--steps", type=int, default=10000)
     p.add_argument("--batch", type=int, default=512)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--levels", type=int, default=3)
@@ -305,11 +341,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--val-samples", type=int, default=8192)
+    p.add_argument(
+        "--card-only",
+        action="store_true",
+        help="no training: score the weights at --out on the validation samples and write their card",
+    )
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    train(parser().parse_args(argv))
+    args = parser().parse_args(argv)
+    (write_card if args.card_only else train)(args)
     return 0
 
 
