@@ -208,17 +208,15 @@ def run_case(
     out["lateral_error_mm"] = float(np.nanmean(np.linalg.norm(diff[..., :2], axis=-1)))
     names = cap.layout.keypoints
     per_kp = synthetic.mpjpe_per_joint(pred, truth)
-    # foot sliding: how far the fit's ankles move per frame where the truth's stand still (as `monocap eval` does)
+    # as WHAM and GVHMR report them (and `monocap eval`): jitter (10 m/s^3) and foot sliding (mm per frame where the
+    # truth's feet move under 1 cm), the truth's own figures beside them
     feet = [cap.layout.index(k) for k in ("left_ankle", "right_ankle")]
-    still = 1000.0 * synthetic.metrics.STILL_M_S / cap.noisy.fps
-    out["slide_mm"] = synthetic.contact_slide(pred[:, feet], truth[:, feet], still)
-    out["truth_slide_mm"] = synthetic.contact_slide(truth[:, feet], truth[:, feet], still)
-    # as WHAM and GVHMR report them: jitter (10 m/s^3) and foot sliding (mm per frame where the truth's feet move
-    # under 1 cm)
     fps = cap.noisy.fps
     out["jitter"] = synthetic.jitter(pred / 1000.0, fps)
     out["truth_jitter"] = synthetic.jitter(truth / 1000.0, fps)
     out["foot_sliding_mm"] = synthetic.foot_sliding(pred[:, feet], truth[:, feet])
+    out["truth_foot_sliding_mm"] = synthetic.foot_sliding(truth[:, feet], truth[:, feet])
+    out["slide_mm"], out["truth_slide_mm"] = out["foot_sliding_mm"], out["truth_foot_sliding_mm"]
     # the root (mid-hip) against the truth's, as a share of the camera's distance, at the worst frame
     hips = [cap.layout.index(k) for k in ("left_hip", "right_hip")]
     root_p, root_t = pred[:, hips].mean(axis=1), truth[:, hips].mean(axis=1)
