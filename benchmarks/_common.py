@@ -74,6 +74,14 @@ def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:
     return motion.slice(skip, stop, step)
 
 
+def named_motion(name: str, seconds: float) -> bvh.Motion:
+    """A built-in motion (`synthetic.BUILTIN_MOTIONS`, 30 fps, ``seconds`` long) or ``seconds`` of a shared BVH
+    file (a path relative to ../shared/data/bvh, as `file_motion` takes it)."""
+    if name in synthetic.BUILTIN_MOTIONS:
+        return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
+    return file_motion(name, seconds)
+
+
 def film(motion: bvh.Motion, name: str, azimuth: float, noise: synthetic.NoiseConfig) -> synthetic.SyntheticCapture:
     """``motion`` filmed at 1280x720 from ``azimuth`` degrees with ``noise`` (`synthetic.make_capture`, its
     placement warnings silenced): the capture every solver benchmark fits."""

@@ -18,7 +18,7 @@ clip's calibrated camera given), with the learned prior and without it (``learne
 
 No setting of the solver or the prior was chosen by these figures (the clip and its reference are held out).
 
-Run: ``python benchmarks/real_clip.py [--work DIR] [--set FIELD=VALUE] [--json out.json]``.
+Run: ``python benchmarks/accuracy/real_clip.py [--work DIR] [--set FIELD=VALUE] [--json out.json]``.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -34,6 +35,9 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import add_set_option, fit_config, fmt, jsonable, set_config, table
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"

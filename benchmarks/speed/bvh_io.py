@@ -1,6 +1,6 @@
 """Time BVH load and dump: monocap's `bvh` against bvhio and pybvh (the `bench` extra), and a load's peak memory.
 
-Usage: python benchmarks/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-frames 5000] [--quick]
+Usage: python benchmarks/speed/bvh_io.py [--frames 100000] [--repeats 15] [--bvhio-frames 5000] [--quick]
 
 Files: ../shared/data/bvh/cmu_cgspeed/01_01.bvh (2752 frames, 31 joints, 96 channels: CMU's ``%.4f`` with bare
 integers), a file generated here with 01_01's hierarchy and its data lines tiled to ``--frames`` frames (text kept
@@ -22,8 +22,10 @@ stage (`bvh.fixed_point`'s functions timed inside the loads).
 from __future__ import annotations
 
 import argparse
+import cProfile
 import io
 import os
+import pstats
 import sys
 import tempfile
 import time
@@ -34,28 +36,29 @@ from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_cgspeed" / "01_01.bvh"
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # the shared helpers
 
+import _report  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bvh  # noqa: E402
-from bvh import fixed_point, parser  # noqa: E402
 
-# our load's stages: (label, owner, function name); a stage's time includes the stages it calls
+# our load's stages, as the profiler names their functions: (label, file in the project, function name); a stage's
+# time includes the stages it calls (cumulative time). Read from a profile of the public `bvh.load`, so that no
+# private name of `bvh` is imported here.
 STAGES = [
-    ("header and hierarchy", parser, "_split_header"),
-    ("header and hierarchy", parser._Header, "__init__"),
-    ("header and hierarchy", parser._HierarchyParser, "parse"),
-    ("tokens (the separators)", fixed_point, "_tokens"),
-    ("digits to integers (words, SWAR)", fixed_point, "_integers"),
-    ("integers to floats (division)", fixed_point, "_scaled"),
-    ("integers to floats (division)", fixed_point, "_scaled_exponents"),
-    ("integers to floats (division)", fixed_point, "_times_exponents"),
-    ("line check", fixed_point, "_rows_ok"),
-    ("motion block, all of it", parser, "fixed_point_values"),
-    ("float reader (np.loadtxt)", parser, "_fast_values"),
+    ("header and hierarchy", "bvh/parser.py", "_split_header"),
+    ("header and hierarchy", "bvh/parser.py", "parse"),
+    ("tokens (the separators)", "bvh/fixed_point.py", "_tokens"),
+    ("digits to integers (words, SWAR)", "bvh/fixed_point.py", "_integers"),
+    ("integers to floats (division)", "bvh/fixed_point.py", "_scaled"),
+    ("integers to floats (division)", "bvh/fixed_point.py", "_scaled_exponents"),
+    ("integers to floats (division)", "bvh/fixed_point.py", "_times_exponents"),
+    ("line check", "bvh/fixed_point.py", "_rows_ok"),
+    ("motion block, all of it", "bvh/fixed_point.py", "fixed_point_values"),
+    ("float reader (np.loadtxt)", "bvh/parser.py", "_fast_values"),
 ]
 
 
@@ -110,33 +113,22 @@ def peak_load_memory(path: Path) -> tuple[int, int]:
 
 
 def stage_times(path: Path, repeats: int) -> tuple[float, dict[str, float]]:
-    """(the best of ``repeats`` `bvh.load` of ``path``, seconds, and that load's seconds in each of `STAGES`,
-    summed over the calls: the stages' functions are wrapped in timers)."""
-    spent: dict[str, float] = {}
-    originals = []
-    for label, owner, name in STAGES:
-        fn = getattr(owner, name)
-        originals.append((owner, name, fn))
-
-        def timed(*args, _fn=fn, _label=label, **kwargs):
-            start = time.perf_counter()
-            try:
-                return _fn(*args, **kwargs)
-            finally:
-                spent[_label] = spent.get(_label, 0.0) + time.perf_counter() - start
-
-        setattr(owner, name, timed)
-    best, best_spent = float("inf"), {}
-    try:
-        for _ in range(repeats):
-            spent.clear()
-            start = time.perf_counter()
-            bvh.load(path)
-            if time.perf_counter() - start < best:
-                best, best_spent = time.perf_counter() - start, dict(spent)
-    finally:
-        for owner, name, fn in originals:
-            setattr(owner, name, fn)
+    """(the best of ``repeats`` plain `bvh.load` of ``path``, seconds, and the seconds in each of `STAGES` of the
+    fastest of ``repeats`` profiled loads: each stage's cumulative time, summed over its functions)."""
+    best = min(timeit.repeat(lambda: bvh.load(path), number=1, repeat=repeats))
+    best_total, best_spent = float("inf"), {}
+    for _ in range(repeats):
+        prof = cProfile.Profile()
+        start = time.perf_counter()
+        prof.runcall(bvh.load, path)
+        total = time.perf_counter() - start
+        if total >= best_total:
+            continue
+        best_total, best_spent = total, {}
+        for (filename, _, func), row in pstats.Stats(prof).stats.items():  # type: ignore[attr-defined]
+            for label, file, name in STAGES:
+                if func == name and Path(filename).as_posix().endswith(file):
+                    best_spent[label] = best_spent.get(label, 0.0) + row[3]  # cumulative seconds
     return best, best_spent
 
 
@@ -204,7 +196,9 @@ def main(argv: list[str] | None = None) -> None:
     parser_.add_argument("--repeats", type=int, default=15, help="best of this many runs, interleaved")
     parser_.add_argument("--bvhio-frames", type=int, default=5000, help="frames bvhio is timed on for the big file")
     parser_.add_argument("--quick", action="store_true", help="no bvhio on the other formats (it takes a minute)")
+    _report.add_publish_option(parser_)
     args = parser_.parse_args(argv)
+    run = _report.Run(__file__, argv)
     if not SOURCE.exists():
         raise SystemExit(f"{SOURCE} is absent (the shared test material lives in ../shared beside the project)")
     libs = _libraries()
@@ -249,6 +243,7 @@ def main(argv: list[str] | None = None) -> None:
                     marks[lib] = "*" if n < frames else ""
                 times = {lib: t * scale[lib] for lib, t in best_of(runs).items()}
                 results.append((f"{op} {name}", times, marks))
+        md_rows, json_rows, notes = [], [], []
         print(f"best of {args.repeats}; wall times in ms (bvhio: one run when timed on more than 3000 frames)")
         print(_row("case", ["monocap bvh", "pybvh", "bvhio", "pybvh/ours", "bvhio/ours"]))
         print("|" + "-" * 38 + ("|" + "-" * 16) * 5 + "|")
@@ -259,27 +254,42 @@ def main(argv: list[str] | None = None) -> None:
             cells.append(f"{t['pybvh'] / ours:.1f}x")
             cells.append(f"{t['bvhio'] / ours:.1f}x{marks['bvhio']}" if "bvhio" in t else "-")
             print(_row(label, cells))
+            md_rows.append([label, *(c.replace("*", "\\*") for c in cells)])
+            json_rows.append({"case": label, "ms": {k: v * 1e3 for k, v in t.items()}, "extrapolated": marks})
         print()
         for name, path, _, _ in cases[:3]:
             peak, nbytes = peak_load_memory(path)
             size = path.stat().st_size
-            print(
+            line = (
                 f"peak memory of a load, {name}: {peak / 2**20:.1f} MiB = {peak / nbytes:.2f}x the float64 values "
                 f"({nbytes / 2**20:.1f} MiB; the file is {size / 2**20:.1f} MiB)"
             )
+            print(line)
+            notes.append(line)
         if args.bvhio_frames < args.frames:
-            print(f"* bvhio timed on the first {args.bvhio_frames} frames and extrapolated per frame to {args.frames}.")
+            line = f"\\* bvhio timed on the first {args.bvhio_frames} frames, extrapolated per frame to {args.frames}."
+            print(line)
+            notes.insert(0, line)
         print()
         print("where the time goes (ms, the fastest load with its stages timed; a stage includes those it calls):")
         for name, path, _, _ in (cases[0], cases[2]):
             whole, spent = stage_times(path, args.repeats)
             parts = ", ".join(f"{label} {t * 1e3:.2f}" for label, t in spent.items())
-            print(f"  ours, {name}: load {whole * 1e3:.2f} ({parts})")
+            line = f"ours, {name}: load {whole * 1e3:.2f} ms ({parts}; profiled)"
+            print("  " + line)
+            notes.append(line)
             total, conversion = pybvh_share(path, libs["pybvh"][0], args.repeats)
-            print(
-                f"  pybvh, {name}: load {total * 1e3:.2f}; np.loadtxt of the motion block alone (CPython's float() "
+            line = (
+                f"pybvh, {name}: load {total * 1e3:.2f} ms; np.loadtxt of the motion block alone (CPython's float() "
                 f"on each number) {conversion * 1e3:.2f}"
             )
+            print("  " + line)
+            notes.append(line)
+    if args.publish:
+        headers = [f"case (ms, best of {args.repeats})", "monocap bvh", "pybvh", "bvhio", "pybvh/ours", "bvhio/ours"]
+        note = "\n".join(f"- {n}" for n in [*notes, _environment().splitlines()[1]])
+        results = {"cases": json_rows, "notes": notes, "environment": _environment()}
+        run.publish("bvh_io", "docs/performance.md", _report.markdown_table(headers, md_rows), results, note)
 
 
 if __name__ == "__main__":

@@ -8,12 +8,12 @@ dropout, torso occlusion), camera known.
 - ``solver.fit``: the first call runs in a fresh, empty persistent cache (a temporary ``MONOCAP_CACHE_DIR``), so
   it compiles; then two more calls; steady = the faster of those two; compile = first call - steady.
 - Baseline (BLAS held to one thread while it runs: with JAX's thread pool alive, two OpenBLAS threads made scipy's
-  small SVDs, its trf steps, about 20x slower on this 2-core machine, 0.5 ms -> 20-80 ms for 100x60; `solver.fit`
-  holds BLAS to one thread itself, `solver.devices.one_blas_thread`, so it runs as in a user's process): per frame,
+  small SVDs, its trf steps, about 20x slower on this 2-core machine, 0.5 ms -> 20-80 ms for 100x60): per frame,
   ``scipy.optimize.least_squares`` (trf) on ``solver.objective.Objective(model, FitConfig()).residuals`` of that
-  frame, with a jitted ``jax.jacfwd`` Jacobian, the same weights (the fit's track cleaning), warm-started from the
-  previous frame's solution and pulled toward it with the tracking weight (``velocity_weight``); the root rotation
-  is re-anchored after each frame as the solver does. Its first frame starts at the TRUE pose (an advantage the
+  frame, with a jitted ``jax.jacfwd`` Jacobian, the same observations (`solver.observations.prepare`: the fit's
+  cleaned, low-passed, noise-weighed keypoints; the learned prior's directions, `solver.prior_term`), warm-started
+  from the previous frame's solution and pulled toward it with the tracking weight (``velocity_weight``); the root
+  rotation is re-anchored after each frame as the solver does. Its first frame starts at the TRUE pose (an advantage the
   solver does not get). It runs on the first ``--baseline-frames`` frames (frames/s is per frame); both MPJPEs are
   also given on that subset.
 - Second process: this script is run twice as a child (``--child``: import, make a short capture, fit it) with one
@@ -22,8 +22,13 @@ dropout, torso occlusion), camera known.
 Goals: >= 500 frames/s steady, >= 10x the baseline's frames/s at equal or better MPJPE, cold compile < 20 s,
 second process < 5 s to its first fitted frame. MPJPE: mm on the keypoints' 3D points, no alignment.
 
-Run: ``python benchmarks/solver_speed.py [--frames 1000] [--baseline-frames 200] [--set FIELD=VALUE] [--markdown]
-[--json out.json]`` (``--set``: a `solver.FitConfig` field for every fit, the children's too; repeatable).
+Both this process and the children call `solver.configure()` first, as the `monocap` command line does (the
+persistent cache, the CPU as two JAX devices, BLAS on one thread), so that the fits run as in a user's process.
+
+Run: ``python benchmarks/speed/solver_speed.py [--frames 1000] [--baseline-frames 200] [--set FIELD=VALUE]
+[--markdown] [--json out.json]`` (``--set``: a `solver.FitConfig` field for every fit, the children's too;
+repeatable). A full run without ``--set`` writes ``benchmarks/results/solver_speed.json`` and its tables in
+docs/performance.md (``--no-publish``: neither).
 """
 
 from __future__ import annotations
@@ -36,10 +41,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")  # before JAX is imported (below, through bvh)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 import numpy as np
 from _common import add_set_option, fit_config, fmt, jsonable, set_config, setting, table
 
@@ -85,17 +93,20 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
 
     import solver
     from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-    from solver.objective import FrameData, Objective, camera_arrays
-    from solver.preprocess import clean_for_fit
+    from solver.objective import FrameData, Objective, Observed, camera_arrays
+    from solver.observations import prepare
+    from solver.prior_term import prior_directions
 
     config = solver.FitConfig()
     track, truth = cap.noisy.slice(0, frames), cap.motion.slice(0, frames)
     skeleton = truth.skeleton
     model = solver.build_model(skeleton, track.layout)
     obj = Objective(model, config)
-    cleaned = clean_for_fit(track, config)
-    xy = np.nan_to_num(cleaned.xy[:, model.kp_index]).astype(np.float32)
-    w = cleaned.weight[:, model.kp_index].astype(np.float32)
+    prep = prepare(track, model, config)  # what the fit fits: the track cleaned, low-passed, weighed
+    xy = prep.xy.astype(np.float32)
+    w = prep.w_track.astype(np.float32)
+    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, cap.camera, config)
+    dirs, dir_w = dirs.astype(np.float32), np.where(prep.usable[:, None], dir_w, 0.0).astype(np.float32)
     cam = camera_arrays(cap.camera)
     pull = jnp.full(obj.dim, np.sqrt(config.velocity_weight), jnp.float32)
 
@@ -112,8 +123,7 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
 
     def frame_data(t: int, target: np.ndarray, anchor: np.ndarray) -> FrameData:
         return FrameData(
-            jnp.asarray(xy[t]),
-            jnp.asarray(w[t]),
+            Observed(jnp.asarray(xy[t]), jnp.asarray(w[t]), jnp.asarray(dirs[t]), jnp.asarray(dir_w[t])),
             jnp.asarray(anchor, jnp.float32),
             jnp.asarray(target, jnp.float32),
             pull,
@@ -162,6 +172,7 @@ def _child(frames: int, started: float) -> None:
 
     import solver
 
+    solver.configure()  # as the command line does: the persistent cache, two CPU devices, one BLAS thread
     imported = time.perf_counter()
     cap = _capture(frames)
     t0 = time.perf_counter()
@@ -199,12 +210,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--json", help="also write the numbers to this JSON file")
     add_set_option(parser)
+    _report.add_publish_option(parser)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     set_config(args.set)
     if args.child:
         _child(args.frames, _STARTED)
         return 0
+    run = _report.Run(__file__, argv)
 
     try:
         with open("/proc/loadavg", encoding="ascii") as fh:
@@ -218,13 +231,17 @@ def main(argv: list[str] | None = None) -> int:
     cache = tempfile.mkdtemp(prefix="monocap-cache-")
     os.environ["MONOCAP_CACHE_DIR"] = cache  # read by the first fit: an empty cache, so it compiles
     try:
-        return _measure(args, cap, n_base, load)
+        return _measure(args, cap, n_base, load, run)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
 
 
-def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: int, load: list[str]) -> int:
+def _measure(
+    args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: int, load: list[str], run: _report.Run
+) -> int:
     import solver
+
+    solver.configure()  # as the command line does (after MONOCAP_CACHE_DIR is set: the first fit compiles)
 
     runs, results = [], []
     for _ in range(3):
@@ -299,10 +316,22 @@ def _measure(args: argparse.Namespace, cap: synthetic.SyntheticCapture, n_base: 
     for label, run in zip(("first (cold) process", "second (warm) process"), second, strict=True):
         parts = ", ".join(f"{k} {v:.2f}" for k, v in run.items() if k != "wall")
         print(f"{label}: {run['wall']:.2f} s wall = interpreter start + {parts} (s)")
+    data = {"fit": fit_row, "baseline": base, "processes": second, "speedup": speedup, "load": load}
     if args.json:
-        data = {"fit": fit_row, "baseline": base, "processes": second, "speedup": speedup, "load": load}
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(jsonable(data), fh, indent=1)
+    if args.publish and not args.set:
+        lines = [
+            f"Steady `solver.fit` stages: {stages}.",
+            f"The baseline: {base['mean_evaluations']:.1f} residual evaluations per frame on average.",
+        ]
+        for label, child in zip(("First (cold) process", "Second (warm) process"), second, strict=True):
+            parts = ", ".join(f"{k} {v:.2f}" for k, v in child.items() if k != "wall")
+            lines.append(f"{label}: {child['wall']:.2f} s wall = interpreter start + {parts} (s).")
+        body = table(headers, rows, True) + "\n\n" + table(["measure", "value", "goal", "met"], goals, True)
+        run.publish("solver_speed", "docs/performance.md", body, data, "\n".join(f"- {x}" for x in lines))
+    elif args.publish:
+        print("--set given: the docs' table and benchmarks/results/ are left as they are")
     return 0
 
 

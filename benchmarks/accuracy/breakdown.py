@@ -15,7 +15,7 @@ skeleton) this fits the capture with `solver.fit` and breaks the error down:
   higher: a better optimum exists near the truth) or an objective that cannot tell (the fit's cost is as low or
   lower: the data do not decide the depth).
 
-Run: ``python benchmarks/breakdown.py [--quick] [--cases walk:0:clean,squat:45:realistic] [--markdown]
+Run: ``python benchmarks/accuracy/breakdown.py [--quick] [--cases walk:0:clean,squat:45:realistic] [--markdown]
 [--set FIELD=VALUE]`` (``--set``: a `solver.FitConfig` field for every fit; repeatable).
 """
 
@@ -25,12 +25,16 @@ import argparse
 import os
 import sys
 import warnings
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
-from _common import ALL_SETTINGS, add_set_option, file_motion, fit_config, fmt, mm_per_unit, set_config, setting, table
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+from _common import ALL_SETTINGS, add_set_option, fit_config, fmt, mm_per_unit, named_motion, set_config, setting, table
 
 import bvh
 import synthetic
@@ -71,12 +75,6 @@ CLEAR_DEPTH = 0.25  # a bone counts for flips where |its depth component| > this
 SEARCH_MARGIN = 1.05  # the fit's cost above this multiple of the truth-started optimum's: a failed search
 
 
-def _motion(name: str, seconds: float) -> bvh.Motion:
-    if name in synthetic.BUILTIN_MOTIONS:
-        return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
-    return file_motion(name, seconds)
-
-
 def parameters_from_motion(model: Any, motion: bvh.Motion) -> tuple[np.ndarray, np.ndarray]:
     """The solver's unknowns of every frame of ``motion`` (on the model's skeleton): ``x [frames, dim]`` with a
     zero root increment, and the root rotations ``[frames, 3, 3]`` as anchors."""
@@ -91,25 +89,18 @@ def parameters_from_motion(model: Any, motion: bvh.Motion) -> tuple[np.ndarray, 
     return x, local[:, model.root]
 
 
-def _costs(solves: Any, x: np.ndarray, anchors: np.ndarray, xy: np.ndarray, w: np.ndarray, cam: Any) -> np.ndarray:
-    from solver.fit import _in_batches
-    from solver.solve import REFINE_BATCH
-
-    return _in_batches(lambda a, b, c, d: solves.costs(a, b, c, d, cam), [x, anchors, xy, w], REFINE_BATCH)[0]
-
-
 def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> dict[str, Any]:
     """Fit one case and break its error down (see the module docstring); a dict of figures."""
-    import jax.numpy as jnp
-
     import solver
-    from solver.fit import _in_batches
-    from solver.model import build_model, local_rotations
-    from solver.objective import Objective, camera_arrays, tile_camera
-    from solver.preprocess import clean_for_fit
-    from solver.solve import REFINE_BATCH, solves_for_model
+    from solver.batches import frame_costs, independent_frames, observed
+    from solver.fit import solves_for
+    from solver.model import local_rotations
+    from solver.objective import camera_arrays
+    from solver.observations import prepare
+    from solver.prior_term import prior_directions
+    from solver.target import target
 
-    motion = _motion(name, seconds)
+    motion = named_motion(name, seconds)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
         cap = synthetic.make_capture(motion, azimuth_deg=azimuth, noise=setting(setting_name).noise, name=name)
@@ -144,29 +135,19 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     out["mpjpe_no_flip"] = float(np.nanmean(per_frame[~any_flip])) if (~any_flip).any() else float("nan")
     out["mpjpe_flip"] = float(np.nanmean(per_frame[any_flip])) if any_flip.any() else float("nan")
 
-    # initialisation versus optimum: the per-frame objective solved from the truth
-    sk = cap.motion.skeleton
-    model = build_model(sk, cap.layout, None, config.max_flexion_deg, bvh.reference_rotations(cap.motion))
-    obj = Objective(model, config)
-    solves = solves_for_model(obj, cap.layout.name)
-    cleaned = clean_for_fit(cap.noisy, config)
-    xy = np.nan_to_num(cleaned.xy[:, model.kp_index])
-    w = cleaned.weight[:, model.kp_index]
+    # initialisation versus optimum: the per-frame objective (the fit's observations, the learned prior's
+    # directions included) solved from the truth
+    sk, model = target(cap.motion, cap.layout, None, config)
+    obj, solves = solves_for(model, config, cap.layout.name)
+    prep = prepare(cap.noisy, model, config)
+    dirs, dir_w = prior_directions(obj, cap.noisy, prep.fit_xy, prep.cleaned.weight, cap.camera, config)
+    obs = observed(prep.xy, prep.w_track, obj.num_bones, dirs, np.where(prep.usable[:, None], dir_w, 0.0))
     cam = camera_arrays(cap.camera)
     x_true, r_true = parameters_from_motion(model, cap.motion)
     x_fit, r_fit = parameters_from_motion(model, res.motion)
-    pull = jnp.zeros(obj.dim, jnp.float32)
-    x_opt = _in_batches(
-        lambda a, b, c, d: solves.independent(a, b, c, d, pull, tile_camera(cam, REFINE_BATCH), jnp.float32(1.0)),
-        [x_true, r_true, xy, w],
-        REFINE_BATCH,
-    )[0]
-    from bvh.rotations import axis_angle_to_matrix
-
-    r_opt = np.einsum("fij,fjk->fik", axis_angle_to_matrix(x_opt[:, 3:6]), r_true)
-    x_opt[:, 3:6] = 0.0
+    x_opt, r_opt, _, _ = independent_frames(solves, x_true, r_true, obs, cam)
     c_true, c_fit, c_opt = (
-        _costs(solves, x, r, xy, w, cam) for x, r in ((x_true, r_true), (x_fit, r_fit), (x_opt, r_opt))
+        frame_costs(solves, x, r, obs, cam) for x, r in ((x_true, r_true), (x_fit, r_fit), (x_opt, r_opt))
     )
     local = local_rotations(model, x_opt[:, 6:], r_opt)
     opt_motion = bvh.Motion.from_rotations(sk, x_opt[:, :3], local, cap.motion.frame_time)

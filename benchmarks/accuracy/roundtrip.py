@@ -19,7 +19,7 @@ Focal test: walk and turn with no camera given (focal length and world frame est
 azimuth): estimated vs true focal (goal within 10%), PA-MPJPE, MPJPE after one rigid alignment of the whole
 sequence (goal within 1.5x of the known-camera MPJPE of the same case).
 
-Run: ``python benchmarks/roundtrip.py [--quick] [--motions walk,cmu_cgspeed/01_01.bvh] [--markdown]
+Run: ``python benchmarks/accuracy/roundtrip.py [--quick] [--motions walk,cmu_cgspeed/01_01.bvh] [--markdown]
 [--json out.json]``.
 """
 
@@ -30,11 +30,15 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import (
     ALL_SETTINGS,
     CASE_FACTOR,
@@ -44,10 +48,10 @@ from _common import (
     SETTINGS,
     Setting,
     add_set_option,
-    file_motion,
     film,
     fmt,
     jsonable,
+    named_motion,
     nanmean,
     run_case,
     set_config,
@@ -55,7 +59,6 @@ from _common import (
     table,
 )
 
-import bvh
 import synthetic
 
 FILES = (
@@ -68,12 +71,6 @@ AZIMUTHS = (0.0, 45.0, 90.0)
 FOCAL_MOTIONS = ("walk", "turn")
 FOCAL_RATIO_GOAL = 0.10
 FOCAL_MPJPE_FACTOR = 1.5
-
-
-def _motion(name: str, seconds: float) -> bvh.Motion:
-    if name in synthetic.BUILTIN_MOTIONS:
-        return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
-    return file_motion(name, seconds)
 
 
 def _reproj_ok(case: dict[str, Any]) -> bool:
@@ -229,7 +226,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
     started = time.perf_counter()
     cases: list[dict[str, Any]] = []
     for name in motions:
-        motion = _motion(name, seconds)
+        motion = named_motion(name, seconds)
         for s in settings:
             for az in azimuths:
                 cap = film(motion, name, az, s.noise)
@@ -244,7 +241,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
     focal: list[dict[str, Any]] = []
     s = setting("realistic")
     for name in focal_motions:
-        motion = _motion(name, seconds)
+        motion = named_motion(name, seconds)
         for az in azimuths:
             cap = film(motion, name, az, s.noise)
             same = [c for c in cases if c["motion"] == name and c["setting"] == s.name and c["azimuth_deg"] == az]

@@ -11,7 +11,8 @@ short (under `MIN_FRAMES` frames in the window) or that no COCO-17 joint map fit
 Measured per case: MPJPE (mm, no alignment, on the joints the keypoints observe; a file of unknown units scaled
 to a figure of 1.75 m), jitter ratio (fit's mean acceleration / the truth's), reprojection RMSE (px).
 
-Run: ``python benchmarks/corpus.py [--azimuths 45] [--noise clean,realistic] [--files cmu_cgspeed/01_01.bvh,...]
+Run: ``python benchmarks/accuracy/corpus.py [--azimuths 45] [--noise clean,realistic]
+[--files cmu_cgspeed/01_01.bvh,...]
 [--markdown] [--json out.json]``.
 """
 
@@ -22,11 +23,15 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import SHARED_BVH, add_set_option, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
 
 import bvh

@@ -5,9 +5,9 @@ downswing) and the Rokoko dance (fast, on its own skeleton), 3.5 s at 30 fps, se
 with the round trip's realistic noise (2 px per axis, 2% dropout), camera known; each fitted at every smoothing
 of ``--levels``. Printed per case and level: MPJPE (mm, no alignment), the jitter ratio (the fit's mean keypoint
 acceleration over the truth's: 1 is the truth's own smoothness) and the reprojection RMSE (px), as
-`benchmarks/roundtrip.py` measures them.
+`benchmarks/accuracy/roundtrip.py` measures them.
 
-Run: ``python benchmarks/smoothing.py [--levels 0,0.25,1,4,16] [--markdown]``.
+Run: ``python benchmarks/accuracy/smoothing.py [--levels 0,0.25,1,4,16] [--markdown]``.
 """
 
 from __future__ import annotations
@@ -15,11 +15,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-from _common import film, fmt, run_case, setting, table
-from roundtrip import _motion
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+from _common import film, fmt, named_motion, run_case, setting, table
 
 MOTIONS = ("walk", "arm_raises", "turn", "golf_swing", "rokoko/jesse_dance.bvh")
 AZIMUTH = 45.0
@@ -37,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     noise = setting("realistic").noise
     rows = []
     for name in MOTIONS:
-        cap = film(_motion(name, args.seconds), name, AZIMUTH, noise)
+        cap = film(named_motion(name, args.seconds), name, AZIMUTH, noise)
         cells: list[str] = [name]
         for level in levels:
             case = run_case(cap, config=solver.FitConfig(smoothing=level))

@@ -10,7 +10,7 @@ mean and median error, the count within 10%, the mean rigid MPJPE.
 ``--set FIELD=VALUE`` (repeatable) sets a `solver.FitConfig` field for every fit, e.g. ``--set init_steps=80``, so
 that variants can be compared in one environment.
 
-Run: ``python benchmarks/focal.py [--motions walk,turn] [--fovs 35,50,70] [--azimuths 0,45,90] [--seconds 2.5]
+Run: ``python benchmarks/accuracy/focal.py [--motions walk,turn] [--fovs 35,50,70] [--azimuths 0,45,90] [--seconds 2.5]
 [--set FIELD=VALUE] [--markdown] [--json out.json]``.
 """
 
@@ -22,11 +22,15 @@ import os
 import sys
 import time
 import warnings
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import add_set_option, fmt, run_case, set_config, setting, table
 
 import synthetic

@@ -9,18 +9,25 @@ shows each warm figure's fastest round (and the median), the ratio is taken betw
 round (each pipeline against the detection run just before it). Prints the table, the ratios and the fitted BVH's
 reprojection RMSE.
 
-Run: ``python benchmarks/video_pipeline.py [--video V.mp4] [--model M.onnx] [--end N] [--threads T] [--repeats R]``.
+Run: ``python benchmarks/speed/video_pipeline.py [--video V.mp4] [--model M.onnx] [--end N] [--threads T]
+[--repeats R]``. A run on the default clip and model writes ``benchmarks/results/video_pipeline.json`` and its
+table in docs/performance.md (``--no-publish``: neither).
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
+
+SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
 MODEL = SHARED / "models" / "yolo11n-pose.onnx"
 
@@ -42,14 +49,16 @@ def _detect(video: Path, model_path: Path, threads: int | None, end: str | None)
     return track.num_frames, time.perf_counter() - t0
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--video", type=Path, default=VIDEO)
     parser.add_argument("--model", type=Path, default=MODEL)
     parser.add_argument("--end", default=None, help="Stop before this frame (default: the whole clip).")
     parser.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: all cores).")
     parser.add_argument("--repeats", type=int, default=3, help="Rounds of detection alone and warm pipeline.")
-    args = parser.parse_args()
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
+    run = _report.Run(__file__, argv)
     for p in (args.video, args.model):
         if not p.exists():
             raise SystemExit(f"{p} is absent (the shared material lives in ../shared beside the project)")
@@ -80,10 +89,14 @@ def main() -> None:
     print(f"{args.video.name}: {frames} frames {first.shape[1]}x{first.shape[0]}, model {args.model.name}")
     print(f"{'stage':28s} {'seconds':>8s} {'frames/s':>9s} {'median s':>9s}")
 
-    def row(name: str, values: list[float]) -> None:
+    table: list[dict[str, object]] = []
+
+    def row(name: str, values: list[float], section: str = "") -> None:
         best = min(values)
         median = f"{statistics.median(values):9.2f}" if len(values) > 1 else ""
         print(f"{name:28s} {best:8.2f} {frames / best if best > 0 else float('inf'):9.1f} {median}")
+        table.append({"stage": f"{section}{name.strip()}", "seconds": best, "median_s": statistics.median(values),
+                      "rounds": len(values)})  # fmt: skip
 
     row("decode alone", [decode_s])
     row("detection alone (load+decode)", detect_s)
@@ -91,8 +104,8 @@ def main() -> None:
         print(f"pipeline, {label}:")
         for key, name in (("load", "load model + skeleton"), ("detect", "decode + detect"), ("fit", "fit"),
                           ("write", "write BVH + sidecar")):  # fmt: skip
-            row(f"  {name}", [o.timings[key] for _, o in rounds])
-        row("  whole pipeline", [total for total, _ in rounds])
+            row(f"  {name}", [o.timings[key] for _, o in rounds], f"pipeline ({label}): ")
+        row("  whole pipeline", [total for total, _ in rounds], f"pipeline ({label}): ")
     best_detect, best_warm = min(detect_s), min(total for total, _ in warm)
     print(f"pipeline / detection alone: {best_warm / best_detect:.3f} warm, {cold[0] / best_detect:.3f} cold "
           f"(fastest rounds; medians: {statistics.median(t for t, _ in warm) / statistics.median(detect_s):.3f} "
@@ -110,6 +123,29 @@ def main() -> None:
     )
     stages = {k: min(o.result.diagnostics.timings[k] for _, o in warm) for k in d.timings}
     print("fit stages (warm, fastest round, s): " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()))
+    if args.publish and args.video == VIDEO and args.model == MODEL and args.end is None:
+        ratio, median_ratio = (
+            best_warm / best_detect,
+            statistics.median(t for t, _ in warm) / statistics.median(detect_s),
+        )
+        verdict = "met" if ratio <= 1.15 else "NOT met"
+        rows = [[r["stage"], f"{r['seconds']:.2f}", f"{frames / r['seconds']:.1f}" if "write" not in str(r["stage"])
+                 and "load" not in str(r["stage"]) else "-", f"{r['median_s']:.2f}" if r["rounds"] > 1 else "-"]
+                for r in table]  # fmt: skip
+        headers = ["stage", "seconds (fastest)", "frames/s", "median s"]
+        note = "\n".join([
+            f"- {args.video.name}: {frames} frames {first.shape[1]}x{first.shape[0]}, {args.model.name}; "
+            f"{len(warm)} rounds of detection alone and the warm pipeline, in turn.",
+            f"- Warm pipeline / detection alone: **{ratio:.3f}x** between the fastest rounds, {median_ratio:.3f}x "
+            f"between the medians, per round {statistics.median(per_round):.3f}x "
+            f"({per_round[0]:.3f}-{per_round[-1]:.3f}); goal at most 1.15x: **{verdict}**.",
+            "- Fit stages (warm, fastest round, s): " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()) + ".",
+            f"- The fitted BVH: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.0f} px ({how}), "
+            f"{100 * d.flagged_share:.1f}% of frames flagged.",
+        ])  # fmt: skip
+        results = {"stages": table, "ratio_fastest": ratio, "ratio_medians": median_ratio, "per_round": per_round,
+                   "fit_stages_s": stages, "rmse_px": d.rmse_px, "focal_px": d.focal_px, "focal": how}  # fmt: skip
+        run.publish("video_pipeline", "docs/performance.md", _report.markdown_table(headers, rows), results, note)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ Per setting: mean and worst MPJPE (mm; goals clean <= 15, realistic <= 25, detec
 goal), PA-MPJPE, the worst frame's root (mid-hip) error as a share of the camera distance (goal <= 5%), jitter
 (10 m/s^3, WHAM/GVHMR) beside the truth's and foot sliding (mm per frame where the truth's feet move under 1 cm).
 
-Run: ``python benchmarks/heldout.py [--quick] [--settings clean,realistic,detector] [--set FIELD=VALUE]
+Run: ``python benchmarks/accuracy/heldout.py [--quick] [--settings clean,realistic,detector] [--set FIELD=VALUE]
 [--json out.json]``.
 """
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 import warnings
 from dataclasses import replace
@@ -30,6 +31,9 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import ROOT, add_set_option, film, fit_config, jsonable, run_case, set_config, setting, table
 
 import bvh

@@ -13,18 +13,22 @@
 CPU seconds (`time.process_time`) are reported beside wall seconds: the machine is shared, and CPU time of one
 thread is what the neighbours disturb least. Fastest of ``--repeats``.
 
-Run: ``python benchmarks/capture_speed.py [--frames 10000] [--video-frames 30] [--repeats 3]``.
+Run: ``python benchmarks/speed/capture_speed.py [--frames 10000] [--video-frames 30] [--repeats 3]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
 import numpy as np
 
 import capture
@@ -32,7 +36,7 @@ import synthetic
 from capture import COCO17, Track2D
 from synthetic.render import Renderer
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 YOLO = ROOT.parent / "shared" / "models" / "yolo11n-pose.onnx"
 CSV_GOAL_CPU_S = 1.0
 MARKERS_GOAL_PER_CPU_S = 30.0
@@ -66,7 +70,7 @@ def _plain_csv(path: Path, frames: int) -> tuple[np.ndarray, np.ndarray]:
     return xy, score
 
 
-def csv_speed(frames: int, repeats: int) -> None:
+def csv_speed(frames: int, repeats: int) -> dict[str, float]:
     rng = np.random.default_rng(3)
     xy = rng.uniform(-5.0, 645.0, (frames, COCO17.num_keypoints, 2))
     score = rng.uniform(0.01, 1.0, (frames, COCO17.num_keypoints))
@@ -92,6 +96,9 @@ def csv_speed(frames: int, repeats: int) -> None:
     print(f"| csv.reader + float() | {peer_cpu:.3f} | {peer_wall:.3f} | 1.0x |")
     verdict = "met" if ours_cpu < CSV_GOAL_CPU_S else "NOT met"
     print(f"goal: under {CSV_GOAL_CPU_S:.0f} s of CPU: {verdict}\n")
+    return {"frames": frames, "size_mb": size_mb, "ours_cpu_s": ours_cpu, "ours_wall_s": ours_wall,
+            "peer_cpu_s": peer_cpu, "peer_wall_s": peer_wall, "same": bool(same),
+            "goal_met": verdict == "met"}  # fmt: skip
 
 
 def _render(frames: int) -> tuple[list[np.ndarray], np.ndarray]:
@@ -112,7 +119,7 @@ def _detector(spec: str, images: list[np.ndarray], truth: np.ndarray, repeats: i
     return len(images) / cpu, len(images) / wall, float(err)
 
 
-def detector_speed(frames: int, repeats: int) -> None:
+def detector_speed(frames: int, repeats: int) -> list[dict[str, float | str]]:
     images, truth = _render(frames)
     rows = [("markers", *_detector("markers", images, truth, repeats))]
     if YOLO.is_file():
@@ -125,16 +132,41 @@ def detector_speed(frames: int, repeats: int) -> None:
         print(f"| {name} | {per_cpu:.1f} | {per_wall:.1f} | {ratio} | {e:.2f} |")
     verdict = "met" if rows[0][1] >= MARKERS_GOAL_PER_CPU_S else "NOT met"
     print(f"goal: markers at least {MARKERS_GOAL_PER_CPU_S:.0f} frames per CPU-second: {verdict}")
+    keys = ("model", "per_cpu_s", "per_wall_s", "median_error_px")
+    return [dict(zip(keys, r, strict=True)) for r in rows]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=10_000, help="frames of the keypoint CSV")
     parser.add_argument("--video-frames", type=int, default=30, help="rendered frames for the detectors")
     parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
-    csv_speed(args.frames, args.repeats)
-    detector_speed(args.video_frames, args.repeats)
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
+    run = _report.Run(__file__, argv)
+    csv_row = csv_speed(args.frames, args.repeats)
+    detectors = detector_speed(args.video_frames, args.repeats)
+    if args.publish:
+        c, m = csv_row, detectors[0]
+        rows = [[f"read a {c['frames']:,}-frame COCO-17 keypoint CSV ({c['size_mb']:.1f} MB)",
+                 f"`capture.read_keypoints` {c['ours_cpu_s']:.2f} s of CPU",
+                 f"`csv.reader` + `float()` {c['peer_cpu_s']:.2f} s", f"{c['peer_cpu_s'] / c['ours_cpu_s']:.1f}x",
+                 f"under {CSV_GOAL_CPU_S:.0f} s of CPU: {'met' if c['goal_met'] else 'NOT met'}"]]  # fmt: skip
+        peer = detectors[1] if len(detectors) > 1 else None
+        rows.append(
+            [
+                f"`--model markers` on a `monocap synth` render, 640x480, one thread, {args.video_frames} frames",
+                f"{m['per_cpu_s']:.0f} frames per CPU-second (median error {m['median_error_px']:.2f} px)",
+                f"yolo11n-pose {peer['per_cpu_s']:.1f}" if peer else "(no yolo11n-pose at ../shared/models)",
+                f"{m['per_cpu_s'] / peer['per_cpu_s']:.1f}x" if peer else "-",
+                f"at least {MARKERS_GOAL_PER_CPU_S:.0f} frames per CPU-second: "
+                + ("met" if m["per_cpu_s"] >= MARKERS_GOAL_PER_CPU_S else "NOT met"),
+            ]
+        )
+        headers = ["stage", "this", "peer in the same run", "ratio", "goal"]
+        note = f"Fastest of {args.repeats} runs each."
+        run.publish("capture_speed", "docs/performance.md", _report.markdown_table(headers, rows),
+                    {"csv": csv_row, "detectors": detectors}, note)  # fmt: skip
 
 
 if __name__ == "__main__":
