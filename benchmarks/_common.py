@@ -131,6 +131,19 @@ def add_set_option(parser: Any) -> None:
     )
 
 
+_CONFIGURED: list[bool] = []
+
+
+def configure_solver() -> None:
+    """`solver.configure()` once per process, as the `monocap` command line does (the persistent compilation cache,
+    the CPU as two JAX devices, BLAS on one thread), so that a benchmark's fits run as a user's do."""
+    if not _CONFIGURED:
+        import solver
+
+        solver.configure()
+        _CONFIGURED.append(True)
+
+
 def fit_config() -> Any:
     """The `solver.FitConfig` of a benchmark fit: the defaults with `CONFIG_OVERRIDES`."""
     import solver
@@ -178,6 +191,7 @@ def run_case(
     """
     import solver
 
+    configure_solver()
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
     config = fit_config() if config is None else config

@@ -205,6 +205,19 @@ class Run:
         return out
 
 
+def captured(fn: Any, *args: Any, **kwargs: Any) -> str:
+    """What ``fn(*args, **kwargs)`` prints, as a table block's body: printed Markdown headings (``### Title``)
+    become bold lines, so that a block never adds headings to its page."""
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        fn(*args, **kwargs)
+    lines = [f"**{ln[4:].strip()}**" if ln.startswith("### ") else ln for ln in out.getvalue().splitlines()]
+    return "\n".join(lines).strip()
+
+
 def add_publish_option(parser: Any) -> None:
     """``--no-publish`` on an `argparse.ArgumentParser`: print the results, leave the docs and results/ alone."""
     parser.add_argument(

@@ -32,6 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import SHARED_BVH, add_set_option, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
 
 import bvh
@@ -127,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
     add_set_option(parser)
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
+    run_ = _report.Run(__file__, argv)
     if not SHARED_BVH.is_dir():
         raise SystemExit(f"{SHARED_BVH} is absent (the shared test material lives in ../shared beside the project)")
     files = [f.strip() for f in args.files.split(",") if f.strip()] if args.files else _files()
@@ -142,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(jsonable(data), fh, indent=1)
+    default = args.azimuths == "45" and args.noise == "clean,realistic" and not args.files
+    if args.publish and default and not args.set:
+        run_.publish("corpus", "docs/accuracy.md", _report.captured(report, data, True), jsonable(data))
     return 0
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import add_set_option, fmt, run_case, set_config, setting, table
 
 import synthetic
@@ -82,8 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
     add_set_option(parser)
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     motions = [m for m in args.motions.split(",") if m]
     unknown = [m for m in motions if m not in synthetic.BUILTIN_MOTIONS]
     if unknown:
@@ -119,11 +122,16 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(table(headers, rows, args.markdown))
     s = summary(cases)
-    print(
-        f"\n{s['cases']} cases: focal error mean {s['mean_error_pct']:.1f}%, median {s['median_error_pct']:.1f}%, "
+    line = (
+        f"{s['cases']} cases: focal error mean {s['mean_error_pct']:.1f}%, median {s['median_error_pct']:.1f}%, "
         f"within {100 * WITHIN:.0f}%: {s['within']}/{s['cases']}, a typical camera's taken: {s['typical']}; "
-        f"MPJPE after rigid alignment, mean {s['mpjpe_rigid_mm']:.1f} mm; {time.perf_counter() - started:.0f} s"
+        f"MPJPE after rigid alignment, mean {s['mpjpe_rigid_mm']:.1f} mm"
     )
+    print(f"\n{line}; {time.perf_counter() - started:.0f} s")
+    default = args.motions == ",".join(MOTIONS) and args.fovs == "35,50,70" and args.azimuths == "0,45,90"
+    if args.publish and default and args.seconds == 2.5 and not args.set:
+        body = table(headers, rows, True) + f"\n\n{line}."
+        run.publish("focal", "docs/accuracy.md", body, {"cases": cases, "summary": s})
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"cases": cases, "summary": s, "set": args.set}, fh, indent=1)

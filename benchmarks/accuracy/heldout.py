@@ -34,6 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import ROOT, add_set_option, film, fit_config, jsonable, run_case, set_config, setting, table
 
 import bvh
@@ -64,7 +65,7 @@ def motions(seconds: float, quick: bool) -> list[tuple[str, bvh.Motion]]:
     return out[::4] if quick else out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="A quarter of the motions, one view.")
     parser.add_argument("--seconds", type=float, default=5.0)
@@ -72,8 +73,10 @@ def main() -> None:
     parser.add_argument("--settings", default="clean,realistic,detector")
     parser.add_argument("--json", type=Path, default=None)
     add_set_option(parser)
-    args = parser.parse_args()
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     views = [float(v) for v in args.views.split(",")][: 1 if args.quick else None]
     cases = motions(args.seconds, args.quick)
     print(f"{len(cases)} held-out motions x {len(views)} views; {time.strftime('%Y-%m-%d %H:%M')}, "
@@ -108,6 +111,10 @@ def main() -> None:
     print(table(heads, rows, markdown=False))
     if args.json:
         args.json.write_text(json.dumps(jsonable(results), indent=1))
+    default = args.seconds == 5.0 and args.views == "0,60,135" and args.settings == "clean,realistic,detector"
+    if args.publish and default and not args.quick and not args.set:
+        note = f"{len(cases)} held-out motions x {len(views)} views (azimuths {args.views}), {args.seconds:g} s each."
+        run.publish("heldout", "docs/accuracy.md", table(heads, rows, markdown=True), results, note)
 
 
 if __name__ == "__main__":

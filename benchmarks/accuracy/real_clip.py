@@ -38,7 +38,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
-from _common import add_set_option, fit_config, fmt, jsonable, set_config, table
+import _report
+from _common import add_set_option, configure_solver, fit_config, fmt, jsonable, set_config, table
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
@@ -141,13 +142,15 @@ def _apply_similarity(pred: np.ndarray, truth: np.ndarray, points: np.ndarray) -
     return scale * (points - mp) @ rot.T + mt
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("/tmp/monocap-real-clip"), help="Keeps the detection.")
     parser.add_argument("--json", type=Path, default=None)
     add_set_option(parser)
-    args = parser.parse_args()
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     for p in (VIDEO, REFERENCE, MODEL):
         if not p.exists():
             raise SystemExit(f"{p} is absent (the shared material lives in ../shared beside the project)")
@@ -155,6 +158,7 @@ def main() -> None:
     import solver
     from capture import Camera
 
+    configure_solver()
     z = np.load(REFERENCE)
     ref = {k: z[k] for k in z.files}
     track = _track(args.work)
@@ -185,6 +189,12 @@ def main() -> None:
     )
     if args.json:
         args.json.write_text(json.dumps(jsonable(results), indent=2))
+    if args.publish and not args.set:
+        note = (
+            "The real clip (pose2sim cam03, 100 frames, YOLO11n-pose) against its 3D reference; reference jitter "
+            f"{fmt(results[next(iter(results))]['reference_jitter'])}; MediaPipe BlazePose scores 109.5 mm PA-MPJPE."
+        )
+        run.publish("real_clip", "docs/accuracy.md", table(heads, rows, markdown=True), results, note)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import (
     ALL_SETTINGS,
     CASE_FACTOR,
@@ -131,7 +132,7 @@ def _nanmedian(values: list[float]) -> float:
     return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
 
 
-def _report(data: dict[str, Any], md: bool) -> None:
+def _tables(data: dict[str, Any], md: bool) -> None:
     """Print every table of a run (``data``: the JSON form of `_run`'s result)."""
     cases, summary, focal = data["cases"], data["summary"], data["focal"]
     headers = ["motion", "setting", "az", "frames", "MPJPE mm", "PA-MPJPE mm", "reproj px", "noise px",
@@ -276,11 +277,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="also write every number to this JSON file")
     add_set_option(parser)
     parser.add_argument("--render", metavar="JSON", help="print the tables of a saved --json run; fit nothing")
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     if args.render:
         with open(args.render, encoding="utf-8") as fh:
-            _report(json.load(fh), args.markdown)
+            _tables(json.load(fh), args.markdown)
         return 0
 
     if args.motions:
@@ -294,10 +297,13 @@ def main(argv: list[str] | None = None) -> int:
     settings = [setting(s.strip()) for s in args.noise.split(",")] if args.noise else list(SETTINGS)
     focal_motions = [] if args.no_focal else [m for m in FOCAL_MOTIONS if m in motions or not args.motions]
     data = _run(motions, settings, azimuths, seconds, focal_motions, args.same_map)
-    _report(data, args.markdown)
+    _tables(data, args.markdown)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(data, fh, indent=1)
+    default = not (args.quick or args.motions or args.seconds or args.noise or args.no_focal or args.same_map)
+    if args.publish and default and not args.set:
+        run.publish("roundtrip", "docs/accuracy.md", _report.captured(_tables, data, True), data)
     return 0
 
 

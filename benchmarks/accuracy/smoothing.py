@@ -21,6 +21,7 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import film, fmt, named_motion, run_case, setting, table
 
 MOTIONS = ("walk", "arm_raises", "turn", "golf_swing", "rokoko/jesse_dance.bvh")
@@ -32,22 +33,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--levels", default="0,0.25,1,4,16", help="comma-separated --smooth values")
     parser.add_argument("--seconds", type=float, default=3.5, help="seconds of each motion")
     parser.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
+    run = _report.Run(__file__, argv)
     import solver
 
     levels = [float(v) for v in args.levels.split(",")]
     noise = setting("realistic").noise
-    rows = []
+    rows, results = [], []
     for name in MOTIONS:
         cap = film(named_motion(name, args.seconds), name, AZIMUTH, noise)
         cells: list[str] = [name]
         for level in levels:
             case = run_case(cap, config=solver.FitConfig(smoothing=level))
+            results.append({"motion": name, "smoothing": level, **case})
             cells.append(f"{fmt(case['mpjpe_mm'])} / {fmt(case['jitter_ratio'], 2)} / {fmt(case['reproj_rmse_px'], 2)}")
             print(f"  {name} --smooth {level:g}: MPJPE {case['mpjpe_mm']:.1f} mm", file=sys.stderr)
         rows.append(cells)
     headers = ["motion (realistic noise, az 45)"] + [f"--smooth {v:g}: MPJPE mm / jitter / reproj px" for v in levels]
     print(table(headers, rows, args.markdown))
+    if args.publish and args.levels == "0,0.25,1,4,16" and args.seconds == 3.5:
+        run.publish("smoothing", "docs/accuracy.md", table(headers, rows, True), results)
     return 0
 
 

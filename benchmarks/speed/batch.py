@@ -16,7 +16,7 @@ azimuths (``monocap synth``, ``--frames`` frames of ``--size``), all the same le
 every compiled shape. Prints the date, the machine's load, the package versions, the timings and the ratios, and
 whether every batch BVH is byte for byte the lone run's.
 
-Run: ``python benchmarks/batch.py [--clips 8] [--frames 60] [--size 320x240] [--workers 2] [--keep DIR]``.
+Run: ``python benchmarks/speed/batch.py [--clips 8] [--frames 60] [--size 320x240] [--workers 2] [--keep DIR]``.
 """
 
 from __future__ import annotations
@@ -33,6 +33,10 @@ import tempfile
 import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
 
 MOTIONS = ("walk", "jumping_jacks", "golf_swing", "squat", "arm_raises", "turn")
 AZIMUTHS = (0, 45, 90, 30)
@@ -68,14 +72,16 @@ def _load() -> str:
     return "/".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", type=int, default=8)
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--size", default="320x240")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--keep", type=Path, default=None, help="Work in this (new) folder and keep it.")
-    args = parser.parse_args()
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
+    run = _report.Run(__file__, argv)
 
     work = args.keep or Path(tempfile.mkdtemp(prefix="monocap-batch-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -152,6 +158,32 @@ def main() -> None:
         print(f"memory per worker flat (at most +{100 * MEMORY_GROWTH_GOAL:.0f}% over each worker's second half of "
               f"clips, once its first clips have loaded what they load once): {verdict[flat]}")  # fmt: skip
         print(f"batch BVHs byte for byte the lone runs': {same} of {len(rows)}")
+        if args.publish and (args.clips, args.frames, args.size, args.workers) == (8, 60, "320x240", 2):
+            table = _report.markdown_table(
+                ["measure", "value", "goal", "met"],
+                [
+                    [f"`monocap batch --workers {args.workers}` / {len(clips)} sequential `monocap video`",
+                     f"{t_batch:.1f} s / {sequential:.1f} s = {ratio:.2f}x", f"<= {RATIO_GOAL}x",
+                     verdict[ratio <= RATIO_GOAL]],
+                    ["engine overhead per clip", f"{1000 * statistics.mean(overhead):.1f} ms = {100 * share:.2f}% "
+                     f"of a clip's {statistics.mean(clip_s):.2f} s", f"< {100 * OVERHEAD_GOAL:.0f}%",
+                     verdict[share < OVERHEAD_GOAL]],
+                    ["worker memory over its second half of clips",
+                     ", ".join(f"{100 * g:+.1f}%" for g in growth) + " (resident "
+                     + ", ".join(f"{min(r):.0f}-{max(r):.0f} MB" for r in by_worker.values()) + ")",
+                     f"<= +{100 * MEMORY_GROWTH_GOAL:.0f}%", verdict[flat]],
+                    ["batch BVHs byte for byte the lone runs'", f"{same} of {len(rows)}", "all",
+                     verdict[same == len(rows)]],
+                ],
+            )  # fmt: skip
+            note = (
+                f"{len(clips)} clips of {args.frames} frames, {args.size}, built-in motions; each side as whole "
+                f"processes from one persistent cache (the batch's time includes Ray's start); a lone "
+                f"`monocap video` took {lone_text}."
+            )
+            results = {"batch_s": t_batch, "sequential_s": sequential, "lone_s": lone, "ratio": ratio,
+                       "overhead_share": share, "clip_s": clip_s, "worker_rss_mb": by_worker, "same": same}  # fmt: skip
+            run.publish("batch", "docs/performance.md", table, results, note)
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)

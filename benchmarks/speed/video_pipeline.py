@@ -143,8 +143,9 @@ def main(argv: list[str] | None = None) -> None:
             f"- The fitted BVH: reprojection RMSE {d.rmse_px:.2f} px, focal {d.focal_px:.0f} px ({how}), "
             f"{100 * d.flagged_share:.1f}% of frames flagged.",
         ])  # fmt: skip
-        results = {"stages": table, "ratio_fastest": ratio, "ratio_medians": median_ratio, "per_round": per_round,
-                   "fit_stages_s": stages, "rmse_px": d.rmse_px, "focal_px": d.focal_px, "focal": how}  # fmt: skip
+        results = {"frames": frames, "stages": table, "ratio_fastest": ratio, "ratio_medians": median_ratio,
+                   "per_round": per_round, "fit_stages_s": stages, "rmse_px": d.rmse_px, "focal_px": d.focal_px,
+                   "focal": how}  # fmt: skip
         run.publish("video_pipeline", "docs/performance.md", _report.markdown_table(headers, rows), results, note)
 
 
