@@ -129,8 +129,9 @@ def main(argv: list[str] | None = None) -> None:
             statistics.median(t for t, _ in warm) / statistics.median(detect_s),
         )
         verdict = "met" if ratio <= 1.15 else "NOT met"
-        rows = [[r["stage"], f"{r['seconds']:.2f}", f"{frames / r['seconds']:.1f}" if "write" not in str(r["stage"])
-                 and "load" not in str(r["stage"]) else "-", f"{r['median_s']:.2f}" if r["rounds"] > 1 else "-"]
+        fixed = ("load model + skeleton", "write BVH + sidecar")  # no per-frame rate: their cost is per clip
+        rows = [[r["stage"], f"{r['seconds']:.2f}", "-" if str(r["stage"]).endswith(fixed) else
+                 f"{frames / r['seconds']:.1f}", f"{r['median_s']:.2f}" if r["rounds"] > 1 else "-"]
                 for r in table]  # fmt: skip
         headers = ["stage", "seconds (fastest)", "frames/s", "median s"]
         note = "\n".join([
