@@ -217,7 +217,7 @@ class Camera:
         except CaptureError as err:
             raise CaptureError(f"{source}: {err}") from None
         except (TypeError, ValueError) as err:
-            raise CaptureError(f"{source}: bad value ({err}); see the camera.json format in the README") from None
+            raise CaptureError(f"{source}: bad value ({err}); see the camera.json format in docs/formats.md") from None
 
     def save(self, path: str | os.PathLike[str]) -> None:
         with open(path, "w", encoding="utf-8") as f:

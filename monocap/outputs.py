@@ -1,4 +1,4 @@
-"""Writing outputs safely, by one rule for every command (README, "Outputs and folders"):
+"""Writing outputs safely, by one rule for every command (docs/commands.md, "Outputs and folders"):
 
 - the folders an output needs are created (when it is written; removed again when that write fails and they are
   still empty);

@@ -80,7 +80,7 @@ class FitConfig:
             all.
         smoothing: the user's multiplier of the acceleration penalty's weight (``monocap fit --smooth``): 1 as
             tuned on the round trip, larger for slow, steady motions (less jitter), smaller for quick periodic
-            limb swings such as walking (`benchmarks/smoothing.py`); 0 skips the temporal solve (the per-frame
+            limb swings such as walking (`benchmarks/accuracy/smoothing.py`); 0 skips the temporal solve (the per-frame
             solves as tracked: every keypoint's noise shows; no foot contacts either). It weighs the
             small accelerations (noise) more; a large one (a sudden move, beyond the robust threshold, which moves
             down as the weight grows) pulls as before.

@@ -386,7 +386,7 @@ def test_trailing_commas_and_quoted_cells_take_the_csv_path(tmp_path: Path) -> N
 
 # --- size -------------------------------------------------------------------------------------------------------
 def test_10000_frames_read_back_exactly(tmp_path: Path) -> None:
-    """A long file takes the fast path through the reader; its speed is in benchmarks/capture_speed.py."""
+    """A long file takes the fast path through the reader; its speed is in benchmarks/speed/capture_speed.py."""
     track = random_track(COCO17, frames=10_000, seed=3)
     path = tmp_path / "big.csv"
     write_keypoints(track, path)

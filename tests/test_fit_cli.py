@@ -17,7 +17,7 @@ import synthetic
 FRAMES = 45
 CLEAN_GOAL_MM = 10.0  # issue 4's goal for the clean round trip (not met yet, see REGRESSION_BOUND_MM)
 # Measured 33 mm on the observed joints at azimuth 0 (the frontal view; the hands' forward/backward depth ambiguity
-# dominates, see the solver notes in the README). This bound catches regressions; issue 4 stays open until the
+# dominates, see docs/accuracy.md). This bound catches regressions; issue 4 stays open until the
 # 10 mm goal holds.
 REGRESSION_BOUND_MM = 45.0
 

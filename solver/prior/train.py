@@ -282,8 +282,8 @@ def model_card(record: dict[str, Any]) -> str:
         ]
     lines += [
         "",
-        "Figures of the whole solver with the prior are in `docs/accuracy.md` (`benchmarks/heldout.py`,",
-        "`benchmarks/real_clip.py`).",
+        "Figures of the whole solver with the prior are in `docs/accuracy.md` (`benchmarks/accuracy/heldout.py`,",
+        "`benchmarks/accuracy/real_clip.py`).",
         "",
     ]
     return "\n".join(lines)
