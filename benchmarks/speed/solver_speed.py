@@ -313,9 +313,9 @@ def _measure(
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in fit_row["timings_s"].items())
     print(f"\nsteady solver.fit stages: {stages}")
     print(f"baseline: {base['mean_evaluations']:.1f} residual evaluations per frame on average")
-    for label, run in zip(("first (cold) process", "second (warm) process"), second, strict=True):
-        parts = ", ".join(f"{k} {v:.2f}" for k, v in run.items() if k != "wall")
-        print(f"{label}: {run['wall']:.2f} s wall = interpreter start + {parts} (s)")
+    for label, child in zip(("first (cold) process", "second (warm) process"), second, strict=True):
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in child.items() if k != "wall")
+        print(f"{label}: {child['wall']:.2f} s wall = interpreter start + {parts} (s)")
     data = {"fit": fit_row, "baseline": base, "processes": second, "speedup": speedup, "load": load}
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
