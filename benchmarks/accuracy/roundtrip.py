@@ -303,7 +303,12 @@ def main(argv: list[str] | None = None) -> int:
             json.dump(data, fh, indent=1)
     default = not (args.quick or args.motions or args.seconds or args.noise or args.no_focal or args.same_map)
     if args.publish and default and not args.set:
-        run.publish("roundtrip", "docs/accuracy.md", _report.captured(_tables, data, True), data)
+        text = _report.captured(_tables, data, True)
+        # the summaries first; the table of every case folded away at the end
+        head, _, rest = text.partition("**Round trip per case")
+        cases, _, tail = rest.partition("\n**")
+        body = f"{head}**{tail}\n\n<details><summary>Every case</summary>\n\n**Round trip per case{cases}\n</details>"
+        run.publish("roundtrip", "docs/accuracy.md", body, data)
     return 0
 
 
