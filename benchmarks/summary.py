@@ -89,7 +89,10 @@ def rows() -> list[list[str]]:
         page_link = f"[{page.split('#')[0].removeprefix('docs/')}]({page})"
         if path.is_file():
             data = json.loads(path.read_text())
-            value = f"{figure(data['results'])} ({data['run']['date'][:10]})"
+            try:
+                value = f"{figure(data['results'])} ({data['run']['date'][:10]})"
+            except (KeyError, StopIteration, TypeError, ZeroDivisionError):  # a case its last run left out
+                value = "not in the last run"
             command = f"`{data['command']}`"
         else:
             script = next((p for p in Path(_report.ROOT, "benchmarks").glob(f"*/{name}.py")), None)

@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 import _report
 from _common import add_set_option, configure_solver, fit_config, fmt, jsonable, set_config, table
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
 REFERENCE = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
 MODEL = SHARED / "models" / "yolo11n-pose.onnx"
