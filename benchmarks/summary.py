@@ -60,7 +60,8 @@ def bvh_io(r: dict[str, Any]) -> str:
 
 
 def batch(r: dict[str, Any]) -> str:
-    return f"{r['ratio']:.2f}x the time of one `monocap video` after another (8 clips, 2 workers)"
+    clips, workers = r.get("clips", 8), r.get("workers", 2)
+    return f"{r['ratio']:.2f}x the time of one `monocap video` after another ({clips} clips, {workers} workers)"
 
 
 # (what, results file, docs page and section, the figure from the results)

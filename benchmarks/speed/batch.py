@@ -181,7 +181,8 @@ def main(argv: list[str] | None = None) -> None:
                 f"processes from one persistent cache (the batch's time includes Ray's start); a lone "
                 f"`monocap video` took {lone_text}."
             )
-            results = {"batch_s": t_batch, "sequential_s": sequential, "lone_s": lone, "ratio": ratio,
+            results = {"clips": len(clips), "workers": args.workers,
+                       "batch_s": t_batch, "sequential_s": sequential, "lone_s": lone, "ratio": ratio,
                        "overhead_share": share, "clip_s": clip_s, "worker_rss_mb": by_worker, "same": same}  # fmt: skip
             run.publish("batch", "docs/performance.md", table, results, note)
     finally:
