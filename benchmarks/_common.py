@@ -74,6 +74,14 @@ def file_motion(rel: str, seconds: float, max_fps: float = 30.0) -> bvh.Motion:
     return motion.slice(skip, stop, step)
 
 
+def named_motion(name: str, seconds: float) -> bvh.Motion:
+    """A built-in motion (`synthetic.BUILTIN_MOTIONS`, 30 fps, ``seconds`` long) or ``seconds`` of a shared BVH
+    file (a path relative to ../shared/data/bvh, as `file_motion` takes it)."""
+    if name in synthetic.BUILTIN_MOTIONS:
+        return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
+    return file_motion(name, seconds)
+
+
 def film(motion: bvh.Motion, name: str, azimuth: float, noise: synthetic.NoiseConfig) -> synthetic.SyntheticCapture:
     """``motion`` filmed at 1280x720 from ``azimuth`` degrees with ``noise`` (`synthetic.make_capture`, its
     placement warnings silenced): the capture every solver benchmark fits."""
@@ -123,6 +131,19 @@ def add_set_option(parser: Any) -> None:
     )
 
 
+_CONFIGURED: list[bool] = []
+
+
+def configure_solver() -> None:
+    """`solver.configure()` once per process, as the `monocap` command line does (the persistent compilation cache,
+    the CPU as two JAX devices, BLAS on one thread), so that a benchmark's fits run as a user's do."""
+    if not _CONFIGURED:
+        import solver
+
+        solver.configure()
+        _CONFIGURED.append(True)
+
+
 def fit_config() -> Any:
     """The `solver.FitConfig` of a benchmark fit: the defaults with `CONFIG_OVERRIDES`."""
     import solver
@@ -170,6 +191,7 @@ def run_case(
     """
     import solver
 
+    configure_solver()
     t0 = time.perf_counter()
     camera = cap.camera if camera_known else None
     config = fit_config() if config is None else config

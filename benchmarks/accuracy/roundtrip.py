@@ -19,7 +19,7 @@ Focal test: walk and turn with no camera given (focal length and world frame est
 azimuth): estimated vs true focal (goal within 10%), PA-MPJPE, MPJPE after one rigid alignment of the whole
 sequence (goal within 1.5x of the known-camera MPJPE of the same case).
 
-Run: ``python benchmarks/roundtrip.py [--quick] [--motions walk,cmu_cgspeed/01_01.bvh] [--markdown]
+Run: ``python benchmarks/accuracy/roundtrip.py [--quick] [--motions walk,cmu_cgspeed/01_01.bvh] [--markdown]
 [--json out.json]``.
 """
 
@@ -30,11 +30,16 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
 from _common import (
     ALL_SETTINGS,
     CASE_FACTOR,
@@ -44,10 +49,10 @@ from _common import (
     SETTINGS,
     Setting,
     add_set_option,
-    file_motion,
     film,
     fmt,
     jsonable,
+    named_motion,
     nanmean,
     run_case,
     set_config,
@@ -55,7 +60,6 @@ from _common import (
     table,
 )
 
-import bvh
 import synthetic
 
 FILES = (
@@ -68,12 +72,6 @@ AZIMUTHS = (0.0, 45.0, 90.0)
 FOCAL_MOTIONS = ("walk", "turn")
 FOCAL_RATIO_GOAL = 0.10
 FOCAL_MPJPE_FACTOR = 1.5
-
-
-def _motion(name: str, seconds: float) -> bvh.Motion:
-    if name in synthetic.BUILTIN_MOTIONS:
-        return synthetic.builtin_motion(name, duration=seconds, fps=30.0)
-    return file_motion(name, seconds)
 
 
 def _reproj_ok(case: dict[str, Any]) -> bool:
@@ -134,7 +132,7 @@ def _nanmedian(values: list[float]) -> float:
     return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
 
 
-def _report(data: dict[str, Any], md: bool) -> None:
+def _tables(data: dict[str, Any], md: bool) -> None:
     """Print every table of a run (``data``: the JSON form of `_run`'s result)."""
     cases, summary, focal = data["cases"], data["summary"], data["focal"]
     headers = ["motion", "setting", "az", "frames", "MPJPE mm", "PA-MPJPE mm", "reproj px", "noise px",
@@ -229,7 +227,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
     started = time.perf_counter()
     cases: list[dict[str, Any]] = []
     for name in motions:
-        motion = _motion(name, seconds)
+        motion = named_motion(name, seconds)
         for s in settings:
             for az in azimuths:
                 cap = film(motion, name, az, s.noise)
@@ -244,7 +242,7 @@ def _run(motions: list[str], settings: list[Setting], azimuths: tuple[float, ...
     focal: list[dict[str, Any]] = []
     s = setting("realistic")
     for name in focal_motions:
-        motion = _motion(name, seconds)
+        motion = named_motion(name, seconds)
         for az in azimuths:
             cap = film(motion, name, az, s.noise)
             same = [c for c in cases if c["motion"] == name and c["setting"] == s.name and c["azimuth_deg"] == az]
@@ -279,11 +277,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="also write every number to this JSON file")
     add_set_option(parser)
     parser.add_argument("--render", metavar="JSON", help="print the tables of a saved --json run; fit nothing")
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     if args.render:
         with open(args.render, encoding="utf-8") as fh:
-            _report(json.load(fh), args.markdown)
+            _tables(json.load(fh), args.markdown)
         return 0
 
     if args.motions:
@@ -297,10 +297,18 @@ def main(argv: list[str] | None = None) -> int:
     settings = [setting(s.strip()) for s in args.noise.split(",")] if args.noise else list(SETTINGS)
     focal_motions = [] if args.no_focal else [m for m in FOCAL_MOTIONS if m in motions or not args.motions]
     data = _run(motions, settings, azimuths, seconds, focal_motions, args.same_map)
-    _report(data, args.markdown)
+    _tables(data, args.markdown)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(data, fh, indent=1)
+    default = not (args.quick or args.motions or args.seconds or args.noise or args.no_focal or args.same_map)
+    if args.publish and default and not args.set:
+        text = _report.captured(_tables, data, True)
+        # the summaries first; the table of every case folded away at the end
+        head, _, rest = text.partition("**Round trip per case")
+        cases, _, tail = rest.partition("\n**")
+        body = f"{head}**{tail}\n\n<details><summary>Every case</summary>\n\n**Round trip per case{cases}\n</details>"
+        run.publish("roundtrip", "docs/accuracy.md", body, data)
     return 0
 
 

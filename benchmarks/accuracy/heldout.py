@@ -12,7 +12,7 @@ Per setting: mean and worst MPJPE (mm; goals clean <= 15, realistic <= 25, detec
 goal), PA-MPJPE, the worst frame's root (mid-hip) error as a share of the camera distance (goal <= 5%), jitter
 (10 m/s^3, WHAM/GVHMR) beside the truth's and foot sliding (mm per frame where the truth's feet move under 1 cm).
 
-Run: ``python benchmarks/heldout.py [--quick] [--settings clean,realistic,detector] [--set FIELD=VALUE]
+Run: ``python benchmarks/accuracy/heldout.py [--quick] [--settings clean,realistic,detector] [--set FIELD=VALUE]
 [--json out.json]``.
 """
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 import warnings
 from dataclasses import replace
@@ -30,6 +31,10 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
 from _common import ROOT, add_set_option, film, fit_config, jsonable, run_case, set_config, setting, table
 
 import bvh
@@ -61,7 +66,7 @@ def motions(seconds: float, quick: bool, split: str = "test") -> list[tuple[str,
     return out[::4] if quick else out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="A quarter of the motions, one view.")
     parser.add_argument("--seconds", type=float, default=5.0)
@@ -80,8 +85,10 @@ def main() -> None:
         help="the learned prior's weights to compare (default: the FitConfig default; 0: off)",
     )
     add_set_option(parser)
-    args = parser.parse_args()
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
     set_config(args.set)
+    run = _report.Run(__file__, argv)
     views = [float(v) for v in args.views.split(",")][: 1 if args.quick else None]
     cases = motions(args.seconds, args.quick, args.split)
     print(f"{len(cases)} {args.split} motions x {len(views)} views; {time.strftime('%Y-%m-%d %H:%M')}, "
@@ -119,6 +126,10 @@ def main() -> None:
     print(table(heads, rows, markdown=False))
     if args.json:
         args.json.write_text(json.dumps(jsonable(results), indent=1))
+    default = args.seconds == 5.0 and args.views == "0,60,135" and args.settings == "clean,realistic,detector"
+    if args.publish and default and not args.quick and not args.set:
+        note = f"{len(cases)} held-out motions x {len(views)} views (azimuths {args.views}), {args.seconds:g} s each."
+        run.publish("heldout", "docs/accuracy.md", table(heads, rows, markdown=True), results, note)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ short (under `MIN_FRAMES` frames in the window) or that no COCO-17 joint map fit
 Measured per case: MPJPE (mm, no alignment, on the joints the keypoints observe; a file of unknown units scaled
 to a figure of 1.75 m), jitter ratio (fit's mean acceleration / the truth's), reprojection RMSE (px).
 
-Run: ``python benchmarks/corpus.py [--azimuths 45] [--noise clean,realistic] [--files cmu_cgspeed/01_01.bvh,...]
+Run: ``python benchmarks/accuracy/corpus.py [--azimuths 45] [--noise clean,realistic]
+[--files cmu_cgspeed/01_01.bvh,...]
 [--markdown] [--json out.json]``.
 """
 
@@ -22,11 +23,16 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
+import _report
 from _common import SHARED_BVH, add_set_option, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
 
 import bvh
@@ -122,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
     add_set_option(parser)
+    _report.add_publish_option(parser)
     args = parser.parse_args(argv)
     set_config(args.set)
+    run_ = _report.Run(__file__, argv)
     if not SHARED_BVH.is_dir():
         raise SystemExit(f"{SHARED_BVH} is absent (the shared test material lives in ../shared beside the project)")
     files = [f.strip() for f in args.files.split(",") if f.strip()] if args.files else _files()
@@ -137,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(jsonable(data), fh, indent=1)
+    default = args.azimuths == "45" and args.noise == "clean,realistic" and not args.files
+    if args.publish and default and not args.set:
+        run_.publish("corpus", "docs/accuracy.md", _report.captured(report, data, True), jsonable(data))
     return 0
 
 
