@@ -79,26 +79,32 @@ def make_capture(
     distortion: np.ndarray | tuple[float, ...] | None = None,
     noise: NoiseConfig | None = None,
     name: str = "",
+    camera: Camera | None = None,
 ) -> SyntheticCapture:
     """Place a camera (`synthetic.place_camera`, same options), project, add noise (`synthetic.add_noise`).
 
     ``joint_map`` defaults to `default_joint_map` for ``layout``. The motion is passed through BVH text once, so
-    ``capture.motion`` (and every keypoint) is exactly what ``truth.bvh`` holds.
+    ``capture.motion`` (and every keypoint) is exactly what ``truth.bvh`` holds. ``camera``: film with this camera
+    instead of placing one (the placement options are then unused; several people seen by one camera).
     """
     if motion.num_frames == 0:
         raise SyntheticError(f"{name or 'motion'}: the motion has no frames")
     motion = bvh.loads(bvh.dumps(motion))  # the truth is exactly what truth.bvh will hold
     jm = default_joint_map(motion, layout, source=name or "motion") if joint_map is None else joint_map
-    camera = place_camera(
-        motion,
-        jm,
-        azimuth_deg=azimuth_deg,
-        distance=distance,
-        camera_height=camera_height,
-        fov_deg=fov_deg,
-        width=width,
-        height=height,
-        distortion=distortion,
+    camera = (
+        camera
+        if camera is not None
+        else place_camera(
+            motion,
+            jm,
+            azimuth_deg=azimuth_deg,
+            distance=distance,
+            camera_height=camera_height,
+            fov_deg=fov_deg,
+            width=width,
+            height=height,
+            distortion=distortion,
+        )
     )
     points = keypoint_positions(motion, jm)
     xy, _ = project_points(points, camera)

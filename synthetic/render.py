@@ -217,21 +217,28 @@ class Renderer:
                      int(0.6 * rr[i]), tuple(shine[i].tolist()))
                 )  # fmt: skip
             depth.append(np.where(hok & (hz > 0), hz, -np.inf)[:, None])
-        order = np.argsort(-np.concatenate(depth, axis=1), axis=1, kind="stable")
-        count = np.sum(np.isfinite(np.concatenate(depth, axis=1)), axis=1)
+        all_depth = np.concatenate(depth, axis=1)
+        order = np.argsort(-all_depth, axis=1, kind="stable")
+        count = np.sum(np.isfinite(all_depth), axis=1)
         bones = len(self.model.bone_radius)
         self._draw: list[list[tuple]] = []
+        self._draw_depth: list[list[float]] = []  # the depth of each item of `_draw` (far to near)
         for i in range(n):
             items: list[tuple] = []
+            depths: list[float] = []
             e, h, t, d, li = ends[i].tolist(), hi[i].tolist(), thick[i].tolist(), dark[i].tolist(), light[i].tolist()
             for k in order[i, : count[i]].tolist():
                 if k < bones:
                     items.append(("bone", tuple(e[k][0]), tuple(e[k][1]), tuple(d[k]), t[k]))
+                    depths.append(float(all_depth[i, k]))
                     if t[k] >= 4:
                         items.append(("bone", tuple(h[k][0]), tuple(h[k][1]), tuple(li[k]), max(1, t[k] // 2)))
+                        depths.append(float(all_depth[i, k]))
                 else:
                     items.append(extra[i][k - bones])
+                    depths.append(float(all_depth[i, k]))
             self._draw.append(items)
+            self._draw_depth.append(depths)
         kz = np.where(self.marker_visible, self._kz, -np.inf)
         korder = np.argsort(-kz, axis=1, kind="stable")
         centres = np.round(np.nan_to_num(self.keypoints_xy) - 0.5).astype(np.int64)
@@ -251,23 +258,18 @@ class Renderer:
         if not hasattr(self, "_draw"):
             self._draw_lists()
         img = self.background.copy()
-        aa = cv2.LINE_AA
-        for item in self._draw[i]:
-            kind = item[0]
-            if kind == "bone":
-                cv2.line(img, item[1], item[2], item[3], item[4], aa, _SHIFT)
-            elif kind == "torso":
-                _, quad, colour, thick = item
-                cv2.fillConvexPoly(img, quad, colour, aa, _SHIFT)
-                cv2.polylines(img, [quad.reshape(-1, 1, 2)], True, colour, thick, aa, _SHIFT)
-            else:
-                _, c, rr, base, c2, rr2, shine = item
-                cv2.circle(img, c, rr, base, -1, aa, _SHIFT)
-                cv2.circle(img, c2, rr2, shine, -1, aa, _SHIFT)
+        draw_items(img, self._draw[i])
         radius = self.marker_radius
         for centre, colour in self._markers[i]:
             cv2.circle(img, centre, radius, colour, -1, cv2.LINE_8)
         return img
+
+    def draw_list(self, i: int) -> tuple[list[tuple], list[float]]:
+        """Frame ``i``'s body primitives, far to near, and the depth of each (camera z, file units), for drawing
+        several bodies into one image (`synthetic.render_people`)."""
+        if not hasattr(self, "_draw"):
+            self._draw_lists()
+        return self._draw[i], self._draw_depth[i]
 
     def write_video(self, path: str, fps: float, progress: Callable[[int], None] | None = None) -> None:
         """Write every frame to ``path`` (mp4v). SyntheticError when OpenCV cannot open the writer."""
@@ -285,6 +287,25 @@ class Renderer:
                     progress(1)
         finally:
             writer.release()
+
+
+def draw_items(img: np.ndarray, items: list[tuple]) -> None:
+    """Draw body primitives (`Renderer.draw_list`) into ``img`` in the order given."""
+    import cv2
+
+    aa = cv2.LINE_AA
+    for item in items:
+        kind = item[0]
+        if kind == "bone":
+            cv2.line(img, item[1], item[2], item[3], item[4], aa, _SHIFT)
+        elif kind == "torso":
+            _, quad, colour, thick = item
+            cv2.fillConvexPoly(img, quad, colour, aa, _SHIFT)
+            cv2.polylines(img, [quad.reshape(-1, 1, 2)], True, colour, thick, aa, _SHIFT)
+        else:
+            _, c, rr, base, c2, rr2, shine = item
+            cv2.circle(img, c, rr, base, -1, aa, _SHIFT)
+            cv2.circle(img, c2, rr2, shine, -1, aa, _SHIFT)
 
 
 def _runs(mask: np.ndarray) -> list[np.ndarray]:

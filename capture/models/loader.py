@@ -37,6 +37,7 @@ def load_model(
     detector: str | None = None,
     threads: int | None = None,
     download_progress: Callable[[int, int | None], None] | None = None,
+    max_people: int = 1,
 ) -> PoseModel:
     """Load a pose model.
 
@@ -48,6 +49,8 @@ def load_model(
             registry pose model brings its own paired detector when this is None.
         threads: onnxruntime intra-op threads (default: the number of cores).
         download_progress: ``(bytes_so_far, total_or_None)`` callback while a registry model downloads.
+        max_people: for the built-in marker model, the most people it finds per frame (1: one, as it always did;
+            see `MarkerModel`). Other families find everyone they can when given no hint box, whatever this says.
     """
     from .heatmap import HeatmapModel
     from .markers import MarkerModel
@@ -60,7 +63,8 @@ def load_model(
     if name == "markers" and not Path(spec).exists():
         if detector:
             raise CaptureError("--detector applies to top-down models (rtmpose, heatmap), not to markers")
-        return MarkerModel(get_layout(layout_name) if layout_name else COCO17, threads=threads)
+        layout = get_layout(layout_name) if layout_name else COCO17
+        return MarkerModel(layout, threads=threads, max_people=max_people)
     entry = REGISTRY.get(spec)
     if entry is not None:
         if entry.model_type not in FAMILIES:
@@ -89,7 +93,7 @@ def load_model(
             return HeatmapModel(session, detector=det, threads=threads)
         if family == "movenet":
             return MoveNetModel(session)
-        return MarkerModel(session=session)
+        return MarkerModel(session=session, max_people=max_people)
     except (IndexError, KeyError, TypeError, ValueError) as e:
         raise CaptureError(
             f"{session.source} does not look like a {family} model ({session.describe()}): {e}"

@@ -126,11 +126,23 @@ def decode_markers(heatmaps: np.ndarray, downscale: int = DOWNSCALE) -> tuple[np
 
 
 class MarkerModel:
-    """The colour-marker `PoseModel` (one person per frame; hint boxes are ignored). Built in memory for
-    ``layout``, one graph per downscale factor (`downscale_for` the frame height, built on first use); or over
-    ``session``, a saved copy of the graph, whose downscale is fixed."""
+    """The colour-marker `PoseModel` (hint boxes are ignored). Built in memory for ``layout``, one graph per
+    downscale factor (`downscale_for` the frame height, built on first use); or over ``session``, a saved copy of
+    the graph, whose downscale is fixed.
 
-    def __init__(self, layout: Layout = COCO17, *, threads: int | None = None, session: Session | None = None) -> None:
+    ``max_people`` 1 (the default): one person per frame, each keypoint at its colour's strongest response
+    (`decode_markers`). More: every marker of every colour, grouped into at most that many people by
+    `capture.models.marker_people` (for renders of several bodies, all wearing the same colours).
+    """
+
+    def __init__(
+        self,
+        layout: Layout = COCO17,
+        *,
+        threads: int | None = None,
+        session: Session | None = None,
+        max_people: int = 1,
+    ) -> None:
         self._sessions: dict[int, Session] = {}
         self._fixed: int | None = None
         if session is not None:
@@ -140,6 +152,7 @@ class MarkerModel:
         self.layout = layout
         self.threads = threads
         self.batch_size = BATCH
+        self.max_people = max(1, int(max_people))
         self.name = f"markers ({layout.name})"
 
     def session(self, height: int) -> tuple[Session, int]:
@@ -161,6 +174,12 @@ class MarkerModel:
         (heatmaps,) = session.run_batched("frames", x, self.batch_size)
         results = []
         for hm in heatmaps:
+            if self.max_people > 1:
+                from .marker_people import group_markers, marker_peaks
+
+                peaks = marker_peaks(hm, ds, self.max_people, MIN_SCORE)
+                results.append(group_markers(peaks, self.layout)[: self.max_people])
+                continue
             xy, score = decode_markers(hm, ds)
             found = score > 0
             if not found.any():
