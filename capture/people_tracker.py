@@ -1,43 +1,49 @@
-"""Following everyone through a clip from boxes and keypoints alone (pure numpy; no appearance model): the
-fragments of each person online, then people offline. Used by `capture.detect_people`.
+"""Following everyone through a clip from boxes and keypoints alone (pure numpy; no appearance model): the fragments of
+each person online, then people offline. Used by `capture.detect_people`.
 
 Conventions as in `capture.tracking`: keypoints ``[keypoints, 2]`` pixels with scores ``[keypoints]``; a keypoint
-counts when its score is at least `capture.tracking.KP_MIN_SCORE`. Rows are the track's frames. A person's *size*
-is ``sqrt(area)`` of the box of every keypoint it was last seen with (median over `END_ROWS` sightings), so that a
+counts when its score is at least `capture.tracking.KP_MIN_SCORE`. Rows are the track's frames. A person's *size* is
+``sqrt(area)`` of the box of every keypoint it was last seen with (median over `END_ROWS` sightings), so that a
 partial view does not make it smaller.
 
 1. **Fragments, online** (`PeopleTracker.update`, once per row). Detections with fewer than `MIN_KEYPOINTS`
    confident keypoints are ignored, and of two whose keypoint boxes overlap by more than `DUPLICATE_IOU` the weaker
-   (one person found twice). Each open fragment expects every keypoint it has seen where it was last seen, moved
-   on by the body's velocity (the median displacement per row of the keypoints seen in consecutive sightings,
+   (one person found twice). Each open fragment expects every keypoint it has seen where it was last seen, moved on
+   by the body's velocity (the median displacement per row of the keypoints seen in consecutive sightings,
    smoothed). Fragments then *claim keypoints*, not whole detections: a detected keypoint within ``KP_GATE +
-   KP_GATE_PER_ROW * (rows since that keypoint was seen - 1)`` sizes of where a fragment expects it may be that
-   fragment's, and each goes to the claim nearest in units of the gate, one keypoint of each kind per fragment,
-   whichever detection it came in. Fragments claim in turn by how lately they were seen (those seen on the last
-   row first), so a person hidden for a while never takes the keypoints of one in view. A fragment takes what it
-   claimed when that is at least `MIN_KEYPOINTS` keypoints that are consistent with it as a whole: their spread
-   (median over pairs of keypoints) within ``subset_ratio`` of the same keypoints' expected spread (a person
-   nearer or farther away is bigger or smaller; without enough pairs: the box within ``size_ratio``), and their
-   median displacement within ``max_shift + shift_per_lost_frame * rows missing`` sizes. The keypoints of a
-   detection that no fragment took, at least `MIN_KEYPOINTS` of them, start a new fragment. A fragment not seen
-   for more than ``max_lost`` rows is closed.
+   KP_GATE_PER_ROW * (rows since that keypoint was seen - 1)`` sizes (at most `KP_GATE_MAX`) of where a fragment
+   expects it may be that fragment's, and each goes to the claim nearest in units of the gate, one keypoint of each
+   kind per fragment. A fragment's *main* detection is the one with most keypoints in its gates; it claims from
+   another detection only if that one is not the main detection of a fragment seen at least as often (so a person's
+   own detection is not raided where two people's keypoints lie close, a detection mixing both is shared, and a
+   young fragment of stray keypoints does not keep a person from their own). A keypoint the fragment has not seen
+   within `MEMORY_ROWS` rows of its last sighting (or never: a limb turning into view) is theirs only when it comes
+   in a detection that gave them two keypoints or more and lies within their expected box grown by
+   `NEW_KEYPOINT_MARGIN` sizes. Fragments claim in turn by how lately they were seen (those seen on the last row
+   first), so a person hidden for a while never takes the keypoints of one in view. A fragment takes what it claimed
+   when that is at least `MIN_KEYPOINTS` keypoints that are consistent with it as a whole: their spread (median over
+   pairs of keypoints) within ``subset_ratio`` of the same keypoints' expected spread (a person nearer or farther
+   away is bigger or smaller; without enough pairs: the box within ``size_ratio``), and their median displacement
+   within ``max_shift + shift_per_lost_frame * rows missing`` sizes. The keypoints of a detection that no fragment
+   took, at least `MIN_KEYPOINTS` of them, start a new fragment. A fragment not seen for more than ``max_lost`` rows
+   is closed.
 
-   So a detection that mixes two people's keypoints (two bodies overlapping, a top-down crop holding both) is
-   split between them, and one person's keypoints that a detector gave as two pieces come together. *At a
-   crossing* both fragments stay open; each keeps the keypoints near its own expected ones; the person behind,
-   hidden, claims nothing, so its fragment waits (its expectation moving on at its last velocity, its gates
-   growing) and claims again when the person shows, within ``max_lost`` rows.
+   So a detection that mixes two people's keypoints (two bodies overlapping, a top-down crop holding both) is split
+   between them, and one person's keypoints that a detector gave as two pieces come together. *At a crossing* both
+   fragments stay open; each keeps the keypoints near its own expected ones; the person behind, hidden, claims
+   nothing, so its fragment waits (its expectation moving on at its last velocity, its gates growing) and claims
+   again when the person shows, within ``max_lost`` rows.
 
-2. **People, offline** (`PeopleTracker.people`). Fragments seen in fewer than `MIN_FRAGMENT_ROWS` rows are
-   dropped (flickers, stray keypoints at a crossing). A fragment B continues a fragment A that ended before B began
-   when the evidence is clear: (a) the spread of B's first keypoints is within `LINK_SIZE_RATIO` of that of A's
-   last ones (the box sizes, without common pairs); (b) B's first keypoints are within ``max_shift +
-   shift_per_lost_frame * min(gap, max_lost)`` sizes (median displacement) of A's last ones moved on by A's
-   velocity for ``min(gap, max_lost)`` rows, or within `REENTRY_SIZES` sizes of where A was last seen (a person who
-   leaves comes back where they left, even after a long absence); (c) it is the only such pair for both: no other
-   fragment, ending at the same time as A, could be B's past, and no other, starting at the same time as B, could
-   be A's future. Anything less gets a new identity. Finally a person seen in fewer than ``min_rows`` rows in all
-   is dropped. Identities are numbered 1, 2, ... by first sighting (then from the left).
+2. **People, offline** (`PeopleTracker.people`). Fragments seen in fewer than `MIN_FRAGMENT_ROWS` rows are dropped
+   (flickers, stray keypoints at a crossing). A fragment B continues a fragment A that ended before B began when the
+   evidence is clear: (a) the spread of B's first keypoints is within `LINK_SIZE_RATIO` of that of A's last ones
+   (the box sizes, without common pairs); (b) after a gap of at most ``max_lost + 1`` rows, B's first keypoints are
+   within ``max_shift + shift_per_lost_frame * (gap - 1)`` sizes (median displacement) of A's last ones moved on by
+   A's velocity (what the online stage would have allowed); after a longer absence, within `REENTRY_SIZES` sizes of
+   where A was last seen (a person who leaves comes back where they left); (c) it is the only such pair for both: no
+   other fragment, ending at the same time as A, could be B's past, and no other, starting at the same time as B,
+   could be A's future. Anything less gets a new identity. Finally a person seen in fewer than ``min_rows`` rows in
+   all is dropped. Identities are numbered 1, 2, ... by first sighting (then from the left).
 """
 
 from __future__ import annotations
@@ -63,6 +69,8 @@ MEMORY_ROWS = 5  # keypoints seen at most this many rows ago give the body's vel
 PAIR_MIN = 0.15  # pairs of keypoints closer than this many sizes do not measure a change of size
 KP_GATE = 0.12  # a keypoint farther than this many sizes from where it is expected is somebody else's...
 KP_GATE_PER_ROW = 0.08  # ... plus this much for each further row since it was last seen
+KP_GATE_MAX = 1.0  # ... up to this many sizes
+NEW_KEYPOINT_MARGIN = 0.25  # a keypoint not seen on a person lately is theirs within their box grown by this many sizes
 
 
 @dataclass(eq=False)
@@ -173,6 +181,13 @@ def _usable(people: Sequence[Detection]) -> list[tuple[np.ndarray, np.ndarray, n
     return kept
 
 
+def _allowed(g: int, j: int, main: list[int], near: np.ndarray) -> bool:
+    """Whether fragment ``g`` may claim keypoints of detection ``j``: its main one (``main`` per fragment), or one
+    that is not the main one of another fragment with at least as many of its keypoints in its gates (``near``
+    ``[fragments, detections]``)."""
+    return main[g] == j or not any(m == j and near[h, j] >= near[g, j] for h, m in enumerate(main) if h != g)
+
+
 class PeopleTracker:
     """Follows everyone through a clip; call `update` once per row, in order, then `people` (see the module).
 
@@ -218,11 +233,14 @@ class PeopleTracker:
 
     def _gates(self, frag: _Fragment, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Where ``frag``'s keypoints are expected on ``row`` ``[keypoints, 2]`` and how far from there (pixels,
-        ``[keypoints]``; NaN for a keypoint never seen) one of them may be: ``KP_GATE + KP_GATE_PER_ROW * (rows
-        since it was seen - 1)`` sizes."""
+        ``[keypoints]``) one of them may be: ``KP_GATE + KP_GATE_PER_ROW * (rows since it was seen - 1)`` sizes, at
+        most `KP_GATE_MAX`; NaN for a keypoint that was not seen within `MEMORY_ROWS` rows of the fragment's last
+        sighting (or never): where it is now is not known well enough (see `update`)."""
         pred_xy, _ = frag.predicted(row)
         age = row - frag.kp_row
-        return pred_xy, (KP_GATE + KP_GATE_PER_ROW * np.maximum(age - 1, 0)) * frag.size()
+        gate = np.minimum(KP_GATE + KP_GATE_PER_ROW * np.maximum(age - 1, 0), KP_GATE_MAX) * frag.size()
+        known = frag.rows[-1] - frag.kp_row <= MEMORY_ROWS
+        return np.where(known[:, None], pred_xy, np.nan), np.where(known, gate, np.nan)
 
     def _consistent(self, frag: _Fragment, row: int, xy: np.ndarray) -> bool:
         """Whether keypoints ``xy`` ``[keypoints, 2]`` (NaN where absent) can be ``frag``'s person on ``row``: the
@@ -256,19 +274,39 @@ class PeopleTracker:
             # those seen most lately claim first: a person hidden for a while never takes a visible one's keypoints
             group = [f for f in self.fragments if not f.closed and row - f.rows[-1] == age]
             claims = []
+            near = np.zeros((len(group), len(found)), dtype=int)  # keypoints of each detection in each one's gates
             for g, frag in enumerate(group):
                 pred, gate = self._gates(frag, row)
                 for j, (xy, _) in enumerate(found):
                     with np.errstate(invalid="ignore"):
                         d = np.linalg.norm(xy - pred, axis=-1)
-                    for kp in np.nonzero(free[j] & (d <= gate))[0]:
-                        claims.append((d[kp] / gate[kp], g, j, int(kp)))
+                    inside = np.nonzero(free[j] & (d <= gate))[0]
+                    near[g, j] = inside.size
+                    claims += [(d[kp] / gate[kp], g, j, int(kp)) for kp in inside]
+            # each person's main detection: the one holding most of their keypoints; a keypoint of another
+            # detection is theirs only if that detection is nobody else's main one (a person's own detection is
+            # not raided where two people's keypoints lie close; a detection mixing both is shared)
+            main = [int(np.argmax(near[g])) if len(found) and near[g].max() > 0 else -1 for g in range(len(group))]
+            claims = [c for c in claims if _allowed(c[1], c[2], main, near)]
             owned: dict[int, dict[int, int]] = {}  # group index -> keypoint -> detection
             taken = np.zeros_like(free)
             for _, g, j, kp in sorted(claims):  # each keypoint to the nearest claim, one per keypoint and person
                 if not taken[j, kp] and kp not in owned.setdefault(g, {}):
                     owned[g][kp] = j
                     taken[j, kp] = True
+            for g, frag in enumerate(group):  # keypoints not seen on this person lately: with the detection's others
+                pred, _ = self._gates(frag, row)
+                _, box = frag.predicted(row)
+                box = box + np.array([-1, -1, 1, 1]) * NEW_KEYPOINT_MARGIN * frag.size()
+                sources = list(owned.setdefault(g, {}).values())
+                for j in sorted({j for j in sources if sources.count(j) >= 2}):
+                    xy = found[j][0]
+                    inside = np.all((xy >= box[:2]) & (xy <= box[2:]), axis=-1)
+                    new = free[j] & ~taken[j] & np.isnan(pred[:, 0]) & inside
+                    for kp in np.nonzero(new)[0]:
+                        if kp not in owned[g]:
+                            owned[g][int(kp)] = j
+                            taken[j, kp] = True
             for g, frag in enumerate(group):
                 mine = owned.get(g, {})
                 xy, score = np.full((k, 2), np.nan), np.full(k, np.nan)
@@ -290,16 +328,18 @@ class PeopleTracker:
         gap = b.rows[0] - a.rows[-1]
         if gap < 1:
             return False
-        steps = min(gap, self.max_lost)
         size = a.size()
         start = b.start_xy()
-        ratio, dist = compare_keypoints(a.kp_xy + a.velocity * steps, start, size)
+        ratio, _ = compare_keypoints(a.kp_xy, start, size)
         if ratio is None:
             ratio = b.size(first=True) / size
-        if dist is None or not 1 / LINK_SIZE_RATIO <= ratio <= LINK_SIZE_RATIO:
+        if not 1 / LINK_SIZE_RATIO <= ratio <= LINK_SIZE_RATIO:
             return False
-        _, at_exit = compare_keypoints(a.kp_xy, start, size)
-        return dist <= self._allowed(steps - 1) or (at_exit is not None and at_exit <= REENTRY_SIZES)
+        if gap <= self.max_lost + 1:  # a short gap: as the online tracker would have allowed
+            _, dist = compare_keypoints(a.kp_xy + a.velocity * gap, start, size)
+            return dist is not None and dist <= self._allowed(gap - 1)
+        _, at_exit = compare_keypoints(a.kp_xy, start, size)  # a long absence: back where they were last seen
+        return at_exit is not None and at_exit <= REENTRY_SIZES
 
     def _links(self, frags: list[_Fragment]) -> dict[int, int]:
         """Fragment index -> the index of the fragment that continues it (gate (c): unique both ways)."""

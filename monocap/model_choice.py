@@ -72,9 +72,12 @@ def choose_model(model: str, video: str | Path, reader: Any) -> ModelChoice:
     return ModelChoice(DEFAULT_MODEL, "not a monocap synth render")
 
 
-def load_pose_model(choice: ModelChoice, *, model_type: str | None, detector: str | None, threads: int | None) -> Any:
+def load_pose_model(
+    choice: ModelChoice, *, model_type: str | None, detector: str | None, threads: int | None, max_people: int = 1
+) -> Any:
     """`capture.models.load_model` of ``choice``; a registry model (and its paired person detector) is downloaded
-    first when it is not in the cache yet, each with a progress bar on stderr."""
+    first when it is not in the cache yet, each with a progress bar on stderr. ``max_people``: as `load_model`'s
+    (the built-in marker model finds one person unless told more)."""
     from capture.models import REGISTRY, load_model
 
     spec = choice.spec
@@ -85,7 +88,7 @@ def load_pose_model(choice: ModelChoice, *, model_type: str | None, detector: st
         detector = detector or entry.detector
     if detector is not None and detector in REGISTRY:
         detector = str(_fetch(detector))
-    return load_model(spec, model_type=model_type, detector=detector, threads=threads)
+    return load_model(spec, model_type=model_type, detector=detector, threads=threads, max_people=max_people)
 
 
 def _fetch(name: str) -> Path:

@@ -167,6 +167,16 @@ def person_option() -> Any:
     )
 
 
+def people_option(what: str = "fit") -> Any:
+    return typer.Option(
+        None,
+        "--people",
+        help=f"Several people: 'all', N (the N seen longest) or identities ID,ID (one alone: ID,) as an earlier run "
+        f"listed them; each is tracked through the clip and gets its own files ({what}) in the folder -o DIR. "
+        "1: one person, as without --people.",
+    )
+
+
 def start_option() -> Any:
     return typer.Option(None, "--start", help="First frame: 120 or 120f (frame), 2.5s (seconds).")
 

@@ -110,9 +110,10 @@ def _write_all(
     first = capture.people[0]
     if video:
         from .render import Renderer
-        from .render_people import PeopleRenderer
+        from .render_people import BODY_TINTS, PeopleRenderer
 
-        bodies = [Renderer(p.motion, p.camera, p.joint_map, body_width=body_width) for p in capture.people]
+        bodies = [Renderer(p.motion, p.camera, p.joint_map, body_width=body_width, body_rgb=BODY_TINTS[i])
+                  for i, p in enumerate(capture.people)]  # fmt: skip
         renderer = PeopleRenderer(bodies)
         renderer.write_video(str(folder / "video.mp4"), first.motion.fps, progress)
         tag = RenderTag(first.layout.name, first.motion.num_frames, capture.camera.width, capture.camera.height,

@@ -34,7 +34,7 @@ _ONE = 1 << _SHIFT
 
 
 class Renderer:
-    """Renders one motion through one camera.
+    """Renders one motion through one camera (``body_rgb``: the body's colour before shading; default `BODY_RGB`).
 
     Attributes:
         marker_visible: ``[frames, keypoints]`` True where the keypoint's marker is drawn (mapped, in front of the
@@ -43,10 +43,19 @@ class Renderer:
         colors_rgb: ``[keypoints, 3]`` uint8 marker colours.
     """
 
-    def __init__(self, motion: bvh.Motion, camera: Camera, joint_map: JointMap, *, body_width: float = 1.0) -> None:
+    def __init__(
+        self,
+        motion: bvh.Motion,
+        camera: Camera,
+        joint_map: JointMap,
+        *,
+        body_width: float = 1.0,
+        body_rgb: tuple[float, float, float] | None = None,
+    ) -> None:
         if not (np.isfinite(body_width) and 0.2 <= body_width <= 4.0):
             raise SyntheticError(f"body width must be between 0.2 and 4.0 (1.0 = normal), got {body_width!r}")
         self.camera = camera
+        self.body_rgb = BODY_RGB if body_rgb is None else np.asarray(body_rgb, dtype=np.float64)  # before shading
         self.layout = joint_map.layout
         points = keypoint_positions(motion, joint_map)
         self.frame: SubjectFrame = subject_frame(motion, joint_map, points)
@@ -178,7 +187,7 @@ class Renderer:
             return 1.0 - 0.35 * np.clip((z - self._zmin[:, None]) / span, 0.0, 1.0)
 
         def bgr(shade: np.ndarray) -> np.ndarray:
-            return np.clip(shade[..., None] * BODY_RGB, 0, 255).astype(np.int64)[..., ::-1]
+            return np.clip(shade[..., None] * self.body_rgb, 0, 255).astype(np.int64)[..., ::-1]
 
         def fixed(px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             ok = np.all(np.isfinite(px), axis=-1) & np.all(np.abs(np.nan_to_num(px)) * _ONE < lim, axis=-1)

@@ -1,7 +1,9 @@
 """Rendering several bodies seen by one camera into one video (`synthetic.render.Renderer` per body).
 
-Every body wears the same marker colours (`capture.markers.marker_colors`), so nothing in the image tells who is
-who: grouping markers into people and following them is the detector's and the tracker's job. Each frame, the
+Every body wears the same marker colours (`capture.markers.marker_colors`); the bodies themselves are tinted
+differently (`BODY_TINTS`, as people wear different clothes), which a detector may use to tell, within one frame,
+which markers lie on one body, as a learned detector uses appearance. Nothing carries an identity from frame to
+frame: following the people is the tracker's job (`capture.people_tracker`, which uses no appearance). Each frame, the
 body primitives of all bodies are drawn far to near together (one painter's algorithm over everyone), then every
 marker that no nearer part of its own body (`Renderer.marker_visible`) or of another body (`hidden_by`) hides,
 nearest last. The floor grid is the first body's (the bodies share one floor). Conventions as `synthetic.render`.
@@ -15,6 +17,10 @@ import numpy as np
 
 from .errors import SyntheticError
 from .render import Renderer, _covered, draw_items
+
+BODY_TINTS = ((120.0, 140.0, 200.0), (205.0, 150.0, 110.0), (120.0, 190.0, 120.0))
+"""Body colours (RGB, before shading) of person 1, 2, 3: blue, warm and green greys, each well away from the
+background's neutral grey and from one another in chromaticity (shading scales them, keeping their hue)."""
 
 
 def _inside_quads(xy: np.ndarray, quads: np.ndarray) -> np.ndarray:

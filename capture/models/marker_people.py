@@ -1,23 +1,25 @@
-"""Several bodies in one synthetic render: every marker of every colour found, then grouped into people
-bottom-up, with nothing but the layout's bones (every body wears the same colours, so grouping is as hard as a real
-bottom-up detector's, and identity must come from the tracker).
+"""Several bodies in one synthetic render: every marker of every colour found, then grouped into people bottom-up, with
+nothing but the layout's bones (every body wears the same colours, so grouping is as hard as a real bottom-up
+detector's, and identity must come from the tracker).
 
-1. **Peaks** (`marker_peaks`): per keypoint heatmap ``[h, w]`` (`capture.models.markers`), every local maximum of
-   a ``5 x 5`` neighbourhood scoring at least `markers.MIN_SCORE`, strongest first, at most ``max_per_keypoint``,
-   each refined by the weighted centroid of its neighbourhood (radius `PEAK_RADIUS`; a second marker of the same
-   colour that close would pull it).
-2. **Grouping** (`group_markers`): a candidate bone joins two peaks of keypoints that a bone of the layout (or of
-   `EXTRA_BONES`, which tie the face to the shoulders) connects; in a second pass, a path of at most `HOPS` bones
-   joins the groups that the first left apart, so that what is seen on either side of a hidden joint (a leg below
-   a hidden hip) still comes together. Each candidate implies a stature: its length in
+1. **Peaks** (`marker_peaks`): per keypoint heatmap ``[h, w]`` (`capture.models.markers`), every local maximum of a
+   ``5 x 5`` neighbourhood scoring at least `markers.MIN_SCORE`, strongest first, at most ``max_per_keypoint``, each
+   refined by the weighted centroid of its neighbourhood (radius `PEAK_RADIUS`; a second marker of the same colour
+   that close would pull it). 2. **Grouping** (`group_markers`): a candidate bone joins two peaks of keypoints that
+   a bone of the layout (or of `EXTRA_BONES`, which tie the face to the shoulders) connects; in a second pass, a
+   path of at most `HOPS` bones joins the groups that the first left apart, so that what is seen on either side of a
+   hidden joint (a leg below a hidden hip) still comes together. Each candidate implies a stature: its length in
    pixels divided by the typical share of a person's height of its bone, or of its path (`BONE_SHARE`, summed;
-   foreshortening and bent limbs make it shorter, never longer). In each pass candidates are taken shortest
-   implied stature first (Kruskal's order); a bone joins two groups when
-   they hold no keypoint in common and, when either group has accepted `SURE_BONES` long bones (share >= 0.1:
-   torso, limbs, shoulders; a face bone is too small to measure a body), its implied stature is at most
-   `STATURE_SPREAD` times the longest implied stature among that group's long bones (a lower bound of its
-   stature: foreshortening only shortens). Groups of at least `MIN_GROUP` keypoints are people, most keypoints
-   first.
+   foreshortening and bent limbs make it shorter, never longer). In each pass candidates are taken shortest implied
+   stature first (Kruskal's order); a bone joins two groups when they hold no keypoint in common and, when either
+   group has accepted `SURE_BONES` long bones (share >= 0.1: torso, limbs, shoulders; a face bone is too small to
+   measure a body), its implied stature, and that of every bone of the layout the join would make between the two
+   groups, is at most `STATURE_SPREAD` times the longest implied stature among that group's long bones (a lower
+   bound of its stature: foreshortening only shortens). Groups of at least `MIN_GROUP` keypoints are people, most
+   keypoints first. Where the video comes with it (the frame's pixels), each peak also carries the colour of the
+   surface around it (`surface_tint`: bodies are tinted differently, as people's clothes differ); two groups on
+   surfaces of clearly different colours (`TINT_GATE`) are not joined. This is appearance within one frame only, as
+   a learned detector has; nothing here follows anyone from frame to frame.
 """
 
 from __future__ import annotations
@@ -33,8 +35,20 @@ PEAK_RADIUS = 2
 markers of one colour a few pixels apart keep apart)."""
 MIN_GROUP = 4
 """Keypoints a group needs to be a person."""
+PEAK_SCORE = 0.5
+"""Least peak of a marker's response (1 at a clean marker) for it to count among several people: weaker local
+peaks are the edges of other markers and compression noise (the one-person decoder, taking each colour's strongest
+response, needs no such floor)."""
 HOPS = 3
 """The longest path of bones (through hidden joints) that ties two seen keypoints."""
+TINT_SAMPLES = 24
+"""Pixels sampled around a marker for the colour of the surface it lies on."""
+TINT_RADIUS = 3.8
+"""Their circle's radius in heatmap pixels (markers are about 2.5 in radius: just outside the marker)."""
+NEUTRAL = 0.025
+"""Pixels whose chromaticity is this close to grey are background, not a body."""
+TINT_GATE = 0.05
+"""Two groups whose surfaces' chromaticities differ by more than this (either coordinate) lie on two bodies."""
 STATURE_SPREAD = 1.6
 """A bone's implied stature may exceed a measured group's by this factor at most."""
 SURE_BONES = 3
@@ -91,10 +105,29 @@ EXTRA_BONES = (
 """Bones for grouping beyond the layout's edges (COCO's face is not joined to its body)."""
 
 
+def surface_tint(frame: np.ndarray, xy: np.ndarray, radius: float) -> np.ndarray:
+    """The chromaticity ``(r, g) / (r + g + b)`` ``[2]`` of the surface around a marker at ``xy`` (frame pixels) in
+    ``frame`` (BGR uint8): the median over `TINT_SAMPLES` pixels on a circle of ``radius`` of those that are neither
+    marker-like (saturated) nor neutral grey (the background); NaN when fewer than 4 are left."""
+    h, w = frame.shape[:2]
+    angles = np.linspace(0.0, 2 * np.pi, TINT_SAMPLES, endpoint=False)
+    px = np.rint(xy[0] - 0.5 + radius * np.cos(angles)).astype(int)
+    py = np.rint(xy[1] - 0.5 + radius * np.sin(angles)).astype(int)
+    inside = (px >= 0) & (px < w) & (py >= 0) & (py < h)
+    rgb = frame[py[inside], px[inside], ::-1].astype(np.float64)
+    if len(rgb) == 0:
+        return np.full(2, np.nan)
+    total = np.maximum(rgb.sum(axis=1, keepdims=True), 1.0)
+    chroma = rgb[:, :2] / total
+    body = (np.ptp(rgb, axis=1) < 90) & (np.abs(chroma - 1 / 3).max(axis=1) > NEUTRAL)
+    return np.median(chroma[body], axis=0) if body.sum() >= 4 else np.full(2, np.nan)
+
+
 def marker_peaks(
-    heatmaps: np.ndarray, downscale: int, max_per_keypoint: int, min_score: float
-) -> list[tuple[int, float, np.ndarray]]:
-    """Every marker in one frame's heatmaps ``[K, h, w]``: ``(keypoint, score, xy [2] frame pixels)``."""
+    heatmaps: np.ndarray, downscale: int, max_per_keypoint: int, min_score: float, frame: np.ndarray | None = None
+) -> list[tuple[int, float, np.ndarray, np.ndarray]]:
+    """Every marker in one frame's heatmaps ``[K, h, w]``: ``(keypoint, score, xy [2] frame pixels, tint [2])``;
+    the tint (`surface_tint`, NaN without ``frame``) is that of the surface the marker lies on."""
     import cv2
 
     hm = np.ascontiguousarray(heatmaps, dtype=np.float32)
@@ -117,7 +150,9 @@ def marker_peaks(
         peaks = np.array(chosen, dtype=np.float64)
         refined = refine_centroid(np.repeat(hm[j : j + 1], len(chosen), axis=0), peaks, PEAK_RADIUS)
         for (x, y), p in zip(chosen, refined, strict=True):
-            out.append((j, float(min(hm[j, y, x], 1.0)), (p + 0.5) * downscale))
+            xy = (p + 0.5) * downscale
+            tint = np.full(2, np.nan) if frame is None else surface_tint(frame, xy, TINT_RADIUS * downscale)
+            out.append((j, float(min(hm[j, y, x], 1.0)), xy, tint))
     return out
 
 
@@ -143,7 +178,7 @@ def _bones(layout: Layout, hops: int) -> list[tuple[int, int, float]]:
     return [(a, b, float(best[a, b])) for a in range(k) for b in range(a + 1, k) if np.isfinite(best[a, b])]
 
 
-def group_markers(peaks: list[tuple[int, float, np.ndarray]], layout: Layout) -> list[Person]:
+def group_markers(peaks: list[tuple[int, float, np.ndarray, np.ndarray]], layout: Layout) -> list[Person]:
     """The people the ``peaks`` of one frame (`marker_peaks`) make up (see the module), most keypoints first."""
     n = len(peaks)
     if n == 0:
@@ -164,6 +199,20 @@ def group_markers(peaks: list[tuple[int, float, np.ndarray]], layout: Layout) ->
 
     parent = list(range(n))
     members: dict[int, set[int]] = {i: {int(kp[i])} for i in range(n)}
+    peaks_of: dict[int, list[int]] = {i: [i] for i in range(n)}
+    direct = {(a, b): share for a, b, share in _bones(layout, 1)}
+    direct.update({(b, a): share for (a, b), share in list(direct.items())})
+
+    def _stretched(mine: list[int], theirs: list[int], stature: float) -> bool:
+        """Whether joining two groups would stretch a bone of the layout between them beyond the stature."""
+        for i in mine:
+            for j in theirs:
+                share = direct.get((int(kp[i]), int(kp[j])))
+                if share is not None and np.linalg.norm(xy[i] - xy[j]) > STATURE_SPREAD * stature * share:
+                    return True
+        return False
+
+    tints: dict[int, list[np.ndarray]] = {i: [p[3]] if np.all(np.isfinite(p[3])) else [] for i, p in enumerate(peaks)}
     stature = dict.fromkeys(range(n), 0.0)  # the longest implied stature of a group's long bones
     long_bones = dict.fromkeys(range(n), 0)
 
@@ -178,8 +227,16 @@ def group_markers(peaks: list[tuple[int, float, np.ndarray]], layout: Layout) ->
             ri, rj = root(i), root(j)
             if ri == rj or members[ri] & members[rj]:
                 continue
-            if any(long_bones[r] >= SURE_BONES and implied > STATURE_SPREAD * stature[r] for r in (ri, rj)):
+            tallest = max(stature[r] for r in (ri, rj) if long_bones[r] >= SURE_BONES) if any(
+                long_bones[r] >= SURE_BONES for r in (ri, rj)) else 0.0  # fmt: skip
+            if tallest > 0 and (implied > STATURE_SPREAD * tallest or _stretched(peaks_of[ri], peaks_of[rj], tallest)):
                 continue
+            if tints[ri] and tints[rj]:
+                gap = np.abs(np.median(tints[ri], axis=0) - np.median(tints[rj], axis=0)).max()
+                if gap > TINT_GATE:
+                    continue  # on two differently coloured bodies
+            tints[ri] += tints.pop(rj)
+            peaks_of[ri] += peaks_of.pop(rj)
             parent[rj] = ri
             members[ri] |= members.pop(rj)
             stature[ri] = max(stature[ri], stature[rj], implied if is_long else 0.0)

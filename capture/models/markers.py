@@ -173,11 +173,11 @@ class MarkerModel:
         session, ds = self.session(x.shape[1])
         (heatmaps,) = session.run_batched("frames", x, self.batch_size)
         results = []
-        for hm in heatmaps:
+        for hm, frame in zip(heatmaps, x, strict=True):
             if self.max_people > 1:
-                from .marker_people import group_markers, marker_peaks
+                from .marker_people import PEAK_SCORE, group_markers, marker_peaks
 
-                peaks = marker_peaks(hm, ds, self.max_people, MIN_SCORE)
+                peaks = marker_peaks(hm, ds, self.max_people, PEAK_SCORE, frame)
                 results.append(group_markers(peaks, self.layout)[: self.max_people])
                 continue
             xy, score = decode_markers(hm, ds)

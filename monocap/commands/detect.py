@@ -1,4 +1,5 @@
-"""`monocap detect INPUT -o K.csv`: only the 2D keypoints of one person in a video (long CSV + sidecar)."""
+"""`monocap detect INPUT -o K.csv`: only the 2D keypoints of one person in a video (long CSV + sidecar); with
+``--people``, of everyone, one CSV per person in the folder ``-o DIR`` (`monocap.people`)."""
 
 from __future__ import annotations
 
@@ -9,19 +10,24 @@ import typer
 from .. import options as opt
 from ..errors import MonocapError
 from ..outputs import atomic_output, check_outputs
+from ..people import PeopleJob, run_people
 from ..pipeline import detection_summary, plural
 from ..progress import progress_bar
+from .video import report_people, several
 
 
 def register(app: typer.Typer) -> None:
     @app.command("detect")
     def detect(
         input: Path = typer.Argument(..., metavar="VIDEO", help="A video file (MP4, MOV, AVI, WebM, ...)."),
-        output: Path = typer.Option(..., "-o", "--output", help="Keypoint CSV to write (long form) + .json sidecar."),
+        output: Path = typer.Option(
+            ..., "-o", "--output", help="Keypoint CSV to write (long form) + .json sidecar; with --people, a folder."
+        ),
         model: str = opt.model_option(),
         model_type: str | None = opt.model_type_option(),
         detector: Path | None = opt.detector_option(),
         person: str | None = opt.person_option(),
+        people: str | None = opt.people_option("keypoints"),
         start: str | None = opt.start_option(),
         end: str | None = opt.end_option(),
         step: int = opt.step_option(),
@@ -29,7 +35,7 @@ def register(app: typer.Typer) -> None:
         threads: int | None = opt.threads_option(),
         force: bool = opt.force_option(),
     ) -> None:
-        """Detect one person's 2D keypoints in a video and write them as a long CSV with a .json sidecar."""
+        """Detect one person's (or everyone's, --people) 2D keypoints in a video: long CSV + .json sidecar."""
         from capture import open_video
         from capture.detect import detect_video
         from capture.keypoint_files import sidecar_path, write_keypoints, write_sidecar
@@ -37,6 +43,13 @@ def register(app: typer.Typer) -> None:
 
         from ..model_choice import check_model_files, choose_model, load_pose_model
 
+        if several(people, person):
+            job = PeopleJob(input=input, output=output, people=people, fit=False, model=model, model_type=model_type,
+                            detector=detector, start=start, end=end, step=step, filter=filter, threads=threads,
+                            overwrite=force)  # fmt: skip
+            report_people(run_people(job, progress_bar, warn=lambda text: typer.echo(f"monocap: warning: {text}",
+                                                                                   err=True)))  # fmt: skip
+            return
         opt.check_filter(filter)
         if output.suffix.lower() != ".csv":
             raise MonocapError(f"{output}: the keypoint output must be a .csv file (long form)")

@@ -6,6 +6,7 @@ import math
 import sys
 import warnings
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -73,10 +74,44 @@ def _source_motion(
     return m, str(file)
 
 
+def _film_people(motions: list[bvh.Motion], names: list[str], out: Path, *, scene: str, spacing: float, layout: Any,
+                 config: Any, azimuth: float, distance: float | None, camera_height: float | None, fov: float,
+                 width: int, height: int, video: bool, body_width: float) -> None:  # fmt: skip
+    """`monocap synth` of several people: the scene, its folder, one line for the user."""
+    import synthetic
+    from synthetic.people import make_people_capture
+    from synthetic.people_files import write_people_capture
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", synthetic.SyntheticWarning)
+        capture = make_people_capture(
+            motions, names=names, scene=scene, spacing_m=spacing, layout=layout, azimuth_deg=azimuth,
+            distance=distance, camera_height=camera_height, fov_deg=fov, width=width, height=height, noise=config,
+        )  # fmt: skip
+    for w in caught:
+        print(f"monocap: warning: {w.message}", file=sys.stderr)
+    if video:
+        with progress_bar("render", motions[0].num_frames) as advance:
+            write_people_capture(capture, out, video=True, body_width=body_width, progress=advance)
+    else:
+        write_people_capture(capture, out, video=False, body_width=body_width)
+    cam = capture.camera
+    typer.echo(
+        f"wrote {out}: {plural(motions[0].num_frames, 'frame')} of {len(names)} people ({', '.join(names)}; scene "
+        f"{scene}, {spacing:g} m apart; {layout.name}, {cam.width}x{cam.height}); camera at azimuth {azimuth:g} deg; "
+        "person i's truth in truth_<i>.bvh"
+    )
+
+
 def register(app: typer.Typer) -> None:
     @app.command("synth")
     def synth(
-        motion: str | None = typer.Option(None, "--motion", "-m", help="A built-in motion (see --list)."),
+        motion: str | None = typer.Option(
+            None,
+            "--motion",
+            "-m",
+            help="A built-in motion (see --list); two or three, A,B[,C], film several people in one scene (--scene).",
+        ),
         file: Path | None = typer.Argument(None, metavar="FILE.bvh", help="A BVH file to film (on its own skeleton)."),
         output: Path | None = typer.Option(
             None, "-o", "--output", help="Output folder: new or empty, or with --force one that synth wrote before."
@@ -94,7 +129,19 @@ def register(app: typer.Typer) -> None:
         ),
         drift_time: float = typer.Option(0.5, "--drift-time", help="How long the drift lingers, seconds."),
         seed: int = typer.Option(0, "--seed", help="Seed of the motion's details and of every noise choice."),
-        azimuth: float = typer.Option(0.0, "--azimuth", help="Camera azimuth in degrees (0 = front, 90 = left)."),
+        azimuth: float | None = typer.Option(
+            None,
+            "--azimuth",
+            help="Camera azimuth in degrees (0 = front, 90 = left); default 0, or 30 for several people (a walker "
+            "crossing the view is not seen in pure profile).",
+        ),
+        scene: str = typer.Option(
+            "cross",
+            "--scene",
+            help="Several people: 'cross' (lanes --spacing apart in depth; walkers cross in front of each other "
+            "halfway) or 'apart' (side by side, no crossing).",
+        ),
+        spacing: float = typer.Option(1.5, "--spacing", help="Several people: metres between their lanes or places."),
         distance: float | None = typer.Option(
             None, "--distance", help="Camera distance in metres (default: frame all)."
         ),
@@ -124,9 +171,11 @@ def register(app: typer.Typer) -> None:
                 typer.echo(f"{name:14s} {synthetic.DESCRIPTIONS[name]}")
             return
         out = output_folder(output, out_alias, "monocap synth --motion walk -o DIR")
+        from synthetic.people_files import ALL_CAPTURE_FILES
+
         check_output_folder(
             out,
-            synthetic.CAPTURE_FILES,
+            ALL_CAPTURE_FILES,
             command="synth",
             marker="capture.json",
             force=force,
@@ -136,6 +185,8 @@ def register(app: typer.Typer) -> None:
             raise MonocapError(f"--frames must be at least 1, got {frames}")
         width, height_px = parse_size(size)
         lay = get_layout(layout)
+        names = [] if motion is None else [m.strip() for m in motion.split(",") if m.strip()]
+        motion = names[0] if len(names) == 1 else motion
         config = synthetic.NoiseConfig(
             pixel_sigma=noise,
             dropout=dropout,
@@ -147,6 +198,17 @@ def register(app: typer.Typer) -> None:
             drift_seconds=drift_time,
             seed=seed,
         )
+        if len(names) > 1:
+            if file is not None or map_file is not None:
+                raise MonocapError("several people (--motion A,B): built-in motions only, on the default skeleton "
+                                   "(no BVH file, no --map)")  # fmt: skip
+            made = [_source_motion(None, n, fps, frames, duration, speed, seed + i)[0] for i, n in enumerate(names)]
+            _film_people(made, names, out, scene=scene, spacing=spacing, layout=lay, config=config,
+                         azimuth=30.0 if azimuth is None else azimuth, distance=distance, camera_height=camera_height,
+                         fov=horizontal_fov(fov, width, height_px) if 1.0 <= fov <= 179.0 else fov, width=width,
+                         height=height_px, video=not no_video, body_width=body_width)  # fmt: skip
+            return
+        azimuth = 0.0 if azimuth is None else azimuth
         source, name = _source_motion(file, motion, fps, frames, duration, speed, seed)
         joint_map = None if map_file is None else JointMap.load_toml(map_file, lay)
         scale = bvh.guess_units(source).metres_per_unit

@@ -2,6 +2,8 @@
 
 Detection (with a progress bar), optional 2D filtering, the fit (a second bar), then every output at once: the BVH,
 ``OUT.fit.json``, the keypoints (``--keypoints-out``) and the preview (``--preview``); see `monocap.pipeline`.
+With ``--people`` (other than 1), everyone is tracked and fitted in one camera and world, one set of files per
+person in the folder ``-o DIR`` (`monocap.people`).
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from pathlib import Path
 import typer
 
 from .. import options as opt
-from ..pipeline import FitSetup, VideoJob, detection_summary, run_video, summary
+from ..errors import MonocapError
+from ..people import PeopleJob, PeopleOutcome, run_people
+from ..pipeline import FitSetup, VideoJob, detection_summary, plural, run_video, summary
 from ..progress import progress_bar
 
 
@@ -19,15 +23,58 @@ def _bars(description: str, total: int | None):  # -> context manager of a progr
     return progress_bar(description, total)
 
 
+def _warn(text: str) -> None:
+    typer.echo(f"monocap: warning: {text}", err=True)
+
+
+def several(people: str | None, person: str | None, keypoints_out: Path | None = None) -> bool:
+    """Whether ``--people`` asks for several people (not None, not 1); MonocapError for options that only apply to
+    one person."""
+    from capture.people import parse_people
+
+    if people is None or parse_people(people).single:
+        return False
+    if person is not None:
+        raise MonocapError("--person picks one person; with --people, pick people by identity (--people ID,ID)")
+    if keypoints_out is not None:
+        raise MonocapError("--keypoints-out is for one person; with --people every person's keypoints go to -o DIR")
+    return True
+
+
+def report_people(outcome: PeopleOutcome) -> None:
+    """What `run_people` did, for the user: who was tracked, each fit, the camera, the folder."""
+    r = outcome.report
+    why = f"; --model auto chose {outcome.model.spec} ({outcome.model.why})" if outcome.model.why else ""
+    typer.echo(r.summary() + why)
+    for p in outcome.people:
+        res = outcome.results.get(p.id)
+        fit = "" if res is None else (
+            f"; reprojection RMSE {res.diagnostics.rmse_px:.2f} px, {100 * res.diagnostics.flagged_share:.0f}% of "
+            "frames flagged"
+        )  # fmt: skip
+        typer.echo(f"person {p.id}: seen in {plural(p.rows_seen, 'frame')} of {r.frames}{fit}")
+    if outcome.camera_from is not None:
+        cam = outcome.results[outcome.camera_from]
+        how = "estimated" if cam.diagnostics.focal_estimated else "given"
+        typer.echo(f"one camera and world for everyone, from person {outcome.camera_from} (focal {cam.camera.fx:.1f} "
+                   f"px, {how})")  # fmt: skip
+    folder = outcome.written[0].parent
+    typer.echo(f"wrote {folder}: {', '.join(p.name for p in outcome.written if p.parent == folder)}" + "".join(
+        f"; {p}" for p in outcome.written if p.parent != folder))  # fmt: skip
+
+
 def register(app: typer.Typer) -> None:
     @app.command("video")
     def video(
         input: Path = typer.Argument(..., metavar="VIDEO", help="A video file (MP4, MOV, AVI, WebM, ...)."),
-        output: Path = typer.Option(..., "-o", "--output", help="BVH to write (+ OUT.fit.json diagnostics)."),
+        output: Path = typer.Option(
+            ..., "-o", "--output", help="BVH to write (+ OUT.fit.json diagnostics); with --people, a folder."
+        ),
         model: str = opt.model_option(),
         model_type: str | None = opt.model_type_option(),
         detector: Path | None = opt.detector_option(),
         person: str | None = opt.person_option(),
+        people: str | None = opt.people_option("keypoints, BVH, sidecar"),
         start: str | None = opt.start_option(),
         end: str | None = opt.end_option(),
         step: int = opt.step_option(),
@@ -52,7 +99,26 @@ def register(app: typer.Typer) -> None:
         ),
         force: bool = opt.force_option(),
     ) -> None:
-        """Convert a video of one person to a BVH animation (detection, then the fit), with a .fit.json sidecar."""
+        """Convert a video of one person (or several, --people) to BVH (detection, then the fit), with sidecars."""
+        setup = FitSetup(
+            skeleton=skeleton,
+            joint_map=map_file,
+            camera=camera,
+            fov_deg=fov,
+            focal_px=focal,
+            height_m=height,
+            smooth=smooth,
+            contacts=contacts,
+            fov_h_deg=fov_h,
+            fov_v_deg=fov_v,
+            focal_35mm=focal_35mm,
+        )
+        if several(people, person, keypoints_out):
+            job = PeopleJob(input=input, output=output, people=people, model=model, model_type=model_type,
+                            detector=detector, start=start, end=end, step=step, filter=filter, threads=threads,
+                            setup=setup, preview=preview, overwrite=force)  # fmt: skip
+            report_people(run_people(job, _bars, warn=_warn))
+            return
         job = VideoJob(
             input=input,
             output=output,
@@ -65,23 +131,11 @@ def register(app: typer.Typer) -> None:
             step=step,
             filter=filter,
             threads=threads,
-            setup=FitSetup(
-                skeleton=skeleton,
-                joint_map=map_file,
-                camera=camera,
-                fov_deg=fov,
-                focal_px=focal,
-                height_m=height,
-                smooth=smooth,
-                contacts=contacts,
-                fov_h_deg=fov_h,
-                fov_v_deg=fov_v,
-                focal_35mm=focal_35mm,
-            ),
+            setup=setup,
             keypoints_out=keypoints_out,
             preview=preview,
             overwrite=force,
         )
-        outcome = run_video(job, _bars, warn=lambda text: typer.echo(f"monocap: warning: {text}", err=True))
+        outcome = run_video(job, _bars, warn=_warn)
         typer.echo(detection_summary(outcome.report, outcome.model))
         typer.echo(summary(outcome.result, list(outcome.written)))
