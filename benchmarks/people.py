@@ -150,8 +150,14 @@ def run_case(name: str, scene: str, motions: list[str], frames: int, work: Path)
         outcome = run_people(PeopleJob(folder / "video.mp4", out, "all", model="markers", setup=setup))
         seconds = time.perf_counter() - t0
         switches, coverage, mapping = identity(list(outcome.people), truths)
-        pred = {mapping[p.id]: synthetic.keypoint_positions(outcome.results[p.id].motion, cap.people[mapping[p.id]]
-                                                            .joint_map) * 1000.0 for p in outcome.people if p.id in mapping}  # fmt: skip
+        pred = {
+            mapping[p.id]: synthetic.keypoint_positions(
+                outcome.results[p.id].motion, cap.people[mapping[p.id]].joint_map
+            )
+            * 1000.0
+            for p in outcome.people
+            if p.id in mapping
+        }
         order = sorted(pred)
         if known:
             aligned = [pred[i] for i in order]
@@ -174,8 +180,9 @@ def run_case(name: str, scene: str, motions: list[str], frames: int, work: Path)
             "case": name, "camera": "given" if known else "estimated", "people_tracked": len(outcome.people),
             "switches": switches, "coverage": coverage, "mpjpe_mm": mpjpe, "alone_mpjpe_mm": solo,
             "ratio": [m / s for m, s in zip(mpjpe, solo, strict=True)], "distance_error": dist_err,
-            "floor_mm": floor, "camera_from": outcome.camera_from, "focal_px": outcome.results[outcome.camera_from].camera.fx,
-            "true_focal_px": cap.camera.fx, "seconds": seconds,
+            "floor_mm": floor, "camera_from": outcome.camera_from,
+            "focal_px": outcome.results[outcome.camera_from].camera.fx, "true_focal_px": cap.camera.fx,
+            "seconds": seconds,
         })  # fmt: skip
     return rows
 

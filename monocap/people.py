@@ -1,26 +1,26 @@
-"""Several people in one video (``--people``): everyone tracked (`capture.detect_people`), each fitted in one
-camera and one world, every file written into one folder at the end.
+"""Several people in one video (``--people``): everyone tracked (`capture.detect_people`), each fitted in one camera
+and one world, every file written into one folder at the end.
 
 **One camera, one world.** The person with the most evidence (`evidence`: confident keypoint observations times
-their size in pixels) is fitted first, as a one-person video is: the focal length is estimated from their track
-(or taken from ``--fov`` / ``--focal`` ...), and the solver sets up its world from them (Y up, the floor at y = 0
-under their feet). Everyone else is then fitted with the camera that fit returned (intrinsics and extrinsics), so
-their motions are in the same world: a person farther away is farther away, not smaller. With ``--camera`` every
-fit uses that camera. (`solver.fit` estimates a camera from one track; a camera estimated from everyone at once
-would need a solver entry point taking several tracks, see the benchmark `benchmarks/people.py`.)
+their size in pixels, weighted by how much their distance from the camera changes) is fitted first, as a one-person
+video is: the focal length is estimated from their track (or taken from ``--fov`` / ``--focal`` ...), and the solver
+sets up its world from them (Y up, the floor at y = 0 under their feet). Everyone else is then fitted with the
+camera that fit returned (intrinsics and extrinsics), so their motions are in the same world: a person farther away
+is farther away, not smaller. With ``--camera`` every fit uses that camera. (`solver.fit` estimates a camera from
+one track; a camera estimated from everyone at once would need a solver entry point taking several tracks, see the
+benchmark `benchmarks/people.py`.)
 
-**Frames.** Each person is fitted over their span, from the first frame they are seen to the last (frames in
-between where they are hidden are bridged by the solver and flagged ``bridged``); their BVH still has one frame per
-frame of the clip, so every person's file starts at the clip's first frame: before their span it holds their
-first fitted pose, after it their last, those frames flagged ``unseen`` in the sidecar. The sidecar's ``person``
-says on which frames the person was seen (``seen``: runs of frames), the span fitted, the fragments joined and who
-set the camera.
+**Frames.** Each person is fitted over their span, from the first frame they are seen to the last (frames in between
+where they are hidden are bridged by the solver and flagged ``bridged``); their BVH still has one frame per frame of
+the clip, so every person's file starts at the clip's first frame: before their span it holds their first fitted
+pose, after it their last, those frames flagged ``unseen`` in the sidecar. The sidecar's ``person`` says on which
+frames the person was seen (``seen``: runs of frames), the span fitted, the fragments joined and who set the camera.
 
 Files in the output folder (``-o DIR``): per person ``person_<id>.csv`` + ``person_<id>.json`` (the keypoints, long
 CSV and its sidecar; what `monocap fit` reads), ``person_<id>.bvh`` + ``person_<id>.fit.json`` (`monocap video`
-only), and ``people.json`` (everyone tracked, kept or not, with their frames; the camera and who set it). The
-folder follows the one rule for folders (`monocap.outputs.check_output_folder`); files of an earlier run that this
-one does not write again are removed once everything is written.
+only), and ``people.json`` (everyone tracked, kept or not, with their frames; the camera and who set it). The folder
+follows the one rule for folders (`monocap.outputs.check_output_folder`); files of an earlier run that this one does
+not write again are removed once everything is written.
 """
 
 from __future__ import annotations
@@ -61,6 +61,7 @@ from .pipeline import (
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
+DEPTH_FLOOR = 0.1  # `evidence` of a person whose distance does not change, relative to its depth cue
 
 
 def person_files(folder: Path, pid: int, fit: bool) -> dict[str, Path]:
@@ -162,14 +163,29 @@ def check_people_job(job: PeopleJob) -> None:
 
 def evidence(track: Track2D) -> float:
     """How much a track says about the camera: its confident keypoint observations (score >= 0.3) times its median
-    keypoint-box size in pixels (a bigger person's keypoints are more precise)."""
+    keypoint-box size in pixels (a bigger person's keypoints are more precise) times ``DEPTH_FLOOR +`` its depth
+    cue: the spread (90th - 10th percentile) of the log of its torso's length in pixels (mid-shoulders to mid-hips)
+    over the frames showing both shoulders and hips. A focal length shows in how a person's size changes with their
+    distance, and one who walks toward or away from the camera shows it; one standing still facing it hardly
+    does (measured in `benchmarks/people.py`: a person doing jumping jacks in place gives a focal length 27% off)."""
     ok = np.nan_to_num(track.score) >= 0.3
     rows = ok.sum(axis=1) >= 2
     if not rows.any():
         return 0.0
     xy = np.where(ok[rows][..., None], track.xy[rows], np.nan)
     size = np.sqrt(np.prod(np.nanmax(xy, axis=1) - np.nanmin(xy, axis=1), axis=1))
-    return float(ok.sum() * np.median(size))
+    names = track.layout.keypoints
+    cue = 0.0
+    if all(k in names for k in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")):
+        sh = [names.index("left_shoulder"), names.index("right_shoulder")]
+        hp = [names.index("left_hip"), names.index("right_hip")]
+        torso_ok = ok[:, sh + hp].all(axis=1)
+        if torso_ok.sum() >= 2:
+            xy_t = track.xy[torso_ok]
+            torso = np.linalg.norm(xy_t[:, sh].mean(axis=1) - xy_t[:, hp].mean(axis=1), axis=-1)
+            logs = np.log(np.maximum(torso, 1.0))
+            cue = float(np.percentile(logs, 90) - np.percentile(logs, 10))
+    return float(ok.sum() * np.median(size) * (DEPTH_FLOOR + cue))
 
 
 def padded(result: Any, first: int, frames: int) -> Any:
