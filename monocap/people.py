@@ -58,6 +58,7 @@ from .pipeline import (
     load_target,
     quiet_bars,
 )
+from .runtime import configure_solver, warm_up
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
@@ -227,6 +228,7 @@ def fit_person(person: Any, setup: FitSetup, target: Any, joint_map: Any, camera
 def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> tuple[dict[int, Any], int]:
     """Fit everyone in one camera and one world (see the module); returns the results by identity and the
     identity whose fit set the camera."""
+    configure_solver()
     target = load_target(setup)
     joint_map = check_mappable(target, setup, people[0].track.layout)
     first = people[0].track
@@ -302,7 +304,6 @@ def _entry(pid: int, first: int, last: int, seen: int, person: Any) -> dict[str,
 
 def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> PeopleOutcome:
     """Video -> everyone's keypoints (-> everyone's fit) -> the folder's files, all written at the end."""
-    import solver
     from capture import write_keypoints, write_sidecar
 
     check_people_job(job)
@@ -313,7 +314,7 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
 
     def warm(layout: Any, joint_map: Any) -> None:
         args = (load_target(job.setup), layout, joint_map, fit_config(job.setup))
-        thread = threading.Thread(target=solver.warm_up, args=args, kwargs={"cancel": cancel}, daemon=True)
+        thread = threading.Thread(target=warm_up, args=args, kwargs={"cancel": cancel}, daemon=True)
         thread.start()
         warming.append(thread)
 

@@ -36,6 +36,7 @@ from .errors import MonocapError
 from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import Lens, apply_filter, check_camera_choice, check_filter, model_path
 from .outputs import Named, atomic_output, check_outputs
+from .runtime import configure_solver, warm_up
 
 Progress = Callable[[int], None]
 MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
@@ -175,6 +176,7 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
     target = load_target(setup)
     joint_map = check_mappable(target, setup, track.layout)
     camera = camera_for(setup.camera, track.width, track.height)
+    configure_solver()
     return solver.fit(
         track,
         target,
@@ -340,7 +342,8 @@ def _output_paths(job: VideoJob) -> list[Path | None]:
     return [None if p is None else Path(p) for _, p in _outputs(job)]
 
 
-def _check_video_job(job: VideoJob) -> None:
+def check_video_job(job: VideoJob) -> None:
+    """MonocapError (one line) for a bad option, input or output path of ``job``, before any frame is decoded."""
     check_filter(job.filter)
     job.setup.check()
     if job.output.suffix.lower() != ".bvh":
@@ -417,13 +420,21 @@ def planted_joints(result: Any) -> np.ndarray:
     return out
 
 
-def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None] | None = None) -> VideoOutcome:
-    """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end."""
-    import solver
+def run_video(
+    job: VideoJob,
+    bars: Bars = quiet_bars,
+    warn: Callable[[str], None] | None = None,
+    *,
+    load_model: Callable[..., Any] | None = None,
+) -> VideoOutcome:
+    """Video -> keypoints -> fit -> BVH + sidecar (+ keypoint CSV, + preview): everything written at the end.
+
+    ``load_model``: called as `model_choice.load_pose_model` is (the default), for a caller that keeps models loaded
+    across videos (`monocap batch`'s workers)."""
     from capture import detect_video, open_video, write_keypoints, write_sidecar
     from capture.tracking import parse_person
 
-    _check_video_job(job)  # every option, input and output path before any frame is decoded
+    check_video_job(job)  # every option, input and output path before any frame is decoded
     person = parse_person(job.person)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -433,7 +444,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
     camera_for(job.setup.camera, reader.width, reader.height, what="the video's frames")
     choice = choose_model(job.model, job.input, reader)
-    model = load_pose_model(
+    model = (load_model or load_pose_model)(
         choice,
         model_type=job.model_type,
         detector=None if job.detector is None else str(job.detector),
@@ -445,7 +456,7 @@ def run_video(job: VideoJob, bars: Bars = quiet_bars, warn: Callable[[str], None
     # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
     cancel = threading.Event()
     warming = threading.Thread(
-        target=solver.warm_up,
+        target=warm_up,
         args=(target, model.layout, joint_map, fit_config(job.setup)),
         kwargs={"cancel": cancel},
         name="solver warm-up",

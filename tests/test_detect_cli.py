@@ -135,7 +135,8 @@ def fake_load(monkeypatch):
     made = []
 
     def install(model):
-        def load_model(spec, *, model_type=None, detector=None, threads=None):
+        def load_model(spec, *, model_type=None, detector=None, threads=None, max_people=1):
+            assert max_people == 1  # one person: the models find one (several: tests/test_people_cli.py)
             made.append((spec, model_type, detector, threads))
             return model
 
