@@ -166,11 +166,39 @@ def test_the_preview_shows_everyone_in_their_colour(fitted):
         assert near[:, : SIZE[0]].sum() > 50 and near[:, SIZE[0] :].sum() > 20  # on the video and from above
 
 
-def test_view_takes_the_folder(fitted):
-    from monocap.commands.view import expand
+def test_view_of_the_folder_serves_everyone_where_they_stood(cli, fitted, tmp_path, monkeypatch):
+    """`monocap view DIR` (the real command, its server stopped at once): every person's file, in their world
+    positions (the page overlays files in one scene); a folder without person files is a one-line error."""
+    from monocap.commands import view as view_command
+    from monocap.viewer import server as server_module
+    from monocap.viewer.data import unpack_positions
 
     *_, out = fitted
-    assert [p.name for p in expand([out])] == ["person_1.bvh", "person_2.bvh"]
+    served = []
+
+    def make_server(files, port):
+        served.extend(files)
+        return server_module.make_server(files, port)
+
+    def interrupted(self, poll_interval: float = 0.5) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(view_command, "make_server", make_server)
+    monkeypatch.setattr(server_module._Server, "serve_forever", interrupted)
+    code, text, err = cli("view", out, "--port", "0", "--no-browser")
+    assert code == 0, err
+    assert "serving 2 file(s)" in text
+    assert [f.header["name"] for f in served] == ["person_1.bvh", "person_2.bvh"]
+    for packed in served:
+        motion = bvh.load(out / packed.header["name"])
+        hips = unpack_positions(packed)[:, 0]
+        np.testing.assert_allclose(hips, motion.world_positions()[:, 0], atol=1e-4)  # float32 of metres
+    gap = np.linalg.norm(unpack_positions(served[0])[:, 0] - unpack_positions(served[1])[:, 0], axis=-1)
+    assert gap.max() > 1.0  # two people apart, not both at the origin
+    (tmp_path / "empty").mkdir()
+    code, _, err = cli("view", tmp_path / "empty", "--no-browser")
+    _one_line_error(code, err)
+    assert "person_<id>.bvh" in err
 
 
 def test_an_identity_that_does_not_exist_lists_those_seen(cli, scene, detected, tmp_path):
