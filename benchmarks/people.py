@@ -13,10 +13,14 @@ Measured (on the 17 keypoints' 3D points, mm; the people matched to the truth by
 - identity switches: per frame the tracked people are matched to the truth people (most keypoints within 3 px of
   a truth's visible marker, one to one); a switch is a truth person's match changing from one identity to another
   (frames where it is unmatched are skipped); also the share of frames each truth person is matched;
-- MPJPE per person: camera given, no alignment (the truth's world); camera estimated, after ONE rigid alignment
-  (rotation and translation, no scale) of everyone together (the scene), so that where the people stand relative
-  to each other counts; "alone": the same person's one-person fit, aligned alone; goal: within 1.2x of alone;
-- distance between the two (mid-hips, 3D): the mean over frames of |fitted - true| / true; goal: within 5%;
+- MPJPE per person, measured as the same person's one-person fit ("alone") is: camera given, no alignment (the
+  truth's world); camera estimated, after a rigid alignment (rotation and translation, no scale) of that person
+  alone; goal: within 1.2x of alone. Also, camera estimated, "scene": after ONE rigid alignment of everyone
+  together, so that where the people stand relative to each other counts too (a focal length a few percent off
+  moves everyone in depth by as much, which no rigid alignment of the whole scene undoes, and which a person's
+  own alignment does; the distance error below measures that part);
+- distance between two people (mid-hips, 3D): the mean over frames of |fitted - true| / true (of three people, the
+  worst pair); goal: within 5%;
 - floor: each person's median over frames of their lowest ankle's height against the truth's (mm; in one world
   the feet of everyone stand on one floor).
 
@@ -160,25 +164,30 @@ def run_case(name: str, scene: str, motions: list[str], frames: int, work: Path)
         }
         order = sorted(pred)
         if known:
-            aligned = [pred[i] for i in order]
+            aligned = each = [pred[i] for i in order]
             alone_aligned = [alone[i, True] for i in order]
         else:
             aligned = rigid([pred[i] for i in order], [truth_pts[i] for i in order])
+            each = [rigid([pred[i]], [truth_pts[i]])[0] for i in order]
             alone_aligned = [rigid([alone[i, False]], [truth_pts[i]])[0] for i in order]
-        mpjpe = [synthetic.mpjpe(a, truth_pts[i]) for a, i in zip(aligned, order, strict=True)]
+        mpjpe = [synthetic.mpjpe(a, truth_pts[i]) for a, i in zip(each, order, strict=True)]
+        scene_mpjpe = [synthetic.mpjpe(a, truth_pts[i]) for a, i in zip(aligned, order, strict=True)]
         solo = [synthetic.mpjpe(a, truth_pts[i]) for a, i in zip(alone_aligned, order, strict=True)]
-        dist_err = float("nan")
-        if len(order) >= 2:
-            a, b = order[0], order[1]
-            d_true = np.linalg.norm(mid_hips(truth_pts[a], layout) - mid_hips(truth_pts[b], layout), axis=-1)
-            d_fit = np.linalg.norm(mid_hips(aligned[0], layout) - mid_hips(aligned[1], layout), axis=-1)
-            dist_err = float(np.nanmean(np.abs(d_fit - d_true) / d_true))
+        errors = []  # every pair of people
+        for x in range(len(order)):
+            for y in range(x + 1, len(order)):
+                a, b = order[x], order[y]
+                d_true = np.linalg.norm(mid_hips(truth_pts[a], layout) - mid_hips(truth_pts[b], layout), axis=-1)
+                d_fit = np.linalg.norm(mid_hips(aligned[x], layout) - mid_hips(aligned[y], layout), axis=-1)
+                errors.append(float(np.nanmean(np.abs(d_fit - d_true) / d_true)))
+        dist_err = max(errors, default=float("nan"))
         floor = [
             lowest_ankle(a, layout) - lowest_ankle(truth_pts[i], layout) for a, i in zip(aligned, order, strict=True)
         ]
         rows.append({
             "case": name, "camera": "given" if known else "estimated", "people_tracked": len(outcome.people),
-            "switches": switches, "coverage": coverage, "mpjpe_mm": mpjpe, "alone_mpjpe_mm": solo,
+            "switches": switches, "coverage": coverage, "mpjpe_mm": mpjpe, "scene_mpjpe_mm": scene_mpjpe,
+            "alone_mpjpe_mm": solo,
             "ratio": [m / s for m, s in zip(mpjpe, solo, strict=True)], "distance_error": dist_err,
             "floor_mm": floor, "camera_from": outcome.camera_from,
             "focal_px": outcome.results[outcome.camera_from].camera.fx, "true_focal_px": cap.camera.fx,
@@ -204,20 +213,28 @@ def main() -> None:
     finally:
         if args.work is None:
             shutil.rmtree(work, ignore_errors=True)
-    heads = ["case", "camera", "switches", "matched", "MPJPE mm", "alone mm", "ratio", "dist err", "floor mm", "focal",
-             "true focal", "s"]  # fmt: skip
-    print(table(heads, [[
-        r["case"], r["camera"], r["switches"], " ".join(f"{c:.2f}" for c in r["coverage"]),
-        " ".join(f"{m:.1f}" for m in r["mpjpe_mm"]), " ".join(f"{m:.1f}" for m in r["alone_mpjpe_mm"]),
-        " ".join(f"{m:.2f}" for m in r["ratio"]), f"{100 * r['distance_error']:.1f}%",
-        " ".join(f"{m:+.0f}" for m in r["floor_mm"]), r["focal_px"], r["true_focal_px"], r["seconds"]]
-        for r in rows], markdown=False))  # fmt: skip
-    switches_ok = all(r["switches"] == 0 for r in rows)
+    heads = ["case", "camera", "tracked", "switches", "matched", "MPJPE mm", "alone mm", "ratio", "scene mm"]
+    heads += ["dist err", "floor mm", "focal", "true focal", "s"]
+
+    def joined(values: list[float], spec: str) -> str:
+        return " ".join(format(v, spec) for v in values)
+
+    body = [
+        [r["case"], r["camera"], f"{r['people_tracked']}/{len(r['coverage'])}", r["switches"]]
+        + [joined(r["coverage"], ".2f"), joined(r["mpjpe_mm"], ".1f"), joined(r["alone_mpjpe_mm"], ".1f")]
+        + [joined(r["ratio"], ".2f"), joined(r["scene_mpjpe_mm"], ".1f"), f"{100 * r['distance_error']:.1f}%"]
+        + [joined(r["floor_mm"], "+.0f"), r["focal_px"], r["true_focal_px"], r["seconds"]]
+        for r in rows
+    ]
+    print(table(heads, body, markdown=False))
+    switches_ok = all(r["switches"] == 0 and r["people_tracked"] == len(r["coverage"]) for r in rows)
     ratio_ok = all(max(r["ratio"]) <= GOAL_MPJPE_RATIO for r in rows)
     dist_ok = all(r["distance_error"] <= GOAL_DISTANCE for r in rows if np.isfinite(r["distance_error"]))
-    print(f"goals: no identity switch {fmt(switches_ok)}; per-person MPJPE within {GOAL_MPJPE_RATIO}x of alone "
-          f"{fmt(ratio_ok)}; distance within {GOAL_DISTANCE:.0%} {fmt(dist_ok)}; a real two-person clip: none in "
-          "../shared (not measured)")  # fmt: skip
+    print(
+        f"goals: everyone tracked, no identity switch {fmt(switches_ok)}; per-person MPJPE within "
+        f"{GOAL_MPJPE_RATIO}x of alone {fmt(ratio_ok)}; distance within {GOAL_DISTANCE:.0%} {fmt(dist_ok)}; a real "
+        "two-person clip: none in ../shared (not measured)"
+    )
     if args.json:
         args.json.write_text(json.dumps(jsonable({"header": header(), "rows": rows}), indent=2))
 

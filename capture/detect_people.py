@@ -4,7 +4,8 @@
 The model is called without hint boxes, so it looks at the whole of every frame (a top-down model runs its person
 detector, a bottom-up one returns everyone it finds; the built-in marker model must be built for several people:
 ``load_model("markers", max_people=...)``). Row ``r`` of every track is source frame ``reader.start + r *
-reader.step``; frames that failed to decode are rows where nobody is seen.
+reader.step``; frames that failed to decode are rows where nobody is seen. After tracking, the keypoints a person
+was given only briefly where somebody else stands are dropped as the other's (`capture.contested`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contested import drop_contested
 from .detect import _batches
 from .errors import CaptureError
 from .models.base import PoseModel
@@ -35,6 +37,7 @@ class PeopleReport:
         dropped_fragments: fragments dropped as too short to be anybody (`capture.people`).
         links: fragments joined to an earlier one of the same person.
         choice: how the people were chosen (``"everyone"``, ``"people 1,3"``, ...).
+        contested: keypoints dropped as another person's (`capture.contested`), over everyone tracked.
     """
 
     source: str
@@ -46,6 +49,7 @@ class PeopleReport:
     dropped_fragments: int
     links: int
     choice: str
+    contested: int = 0
 
     def summary(self) -> str:
         """One line for the user."""
@@ -104,7 +108,7 @@ def detect_people(
     last = max(skipped_rows, default=-1)
     if last >= tracker.rows:  # failed frames after the last decoded one
         tracker.update(last, [])
-    everyone = tracker.people()
+    everyone, contested = drop_contested(tracker.people())
     if not everyone:
         raise CaptureError(
             f"no person seen in {reader.path} for at least {tracker.min_rows} frames (model {model.name}); is "
@@ -121,5 +125,6 @@ def detect_people(
         dropped_fragments=tracker.dropped,
         links=sum(len(p.fragments) - 1 for p in everyone),
         choice=str(choice),
+        contested=contested,
     )
     return kept, report

@@ -289,6 +289,7 @@ def people_report(job: PeopleJob, report: Any, reader: Any, everyone: list[Any],
         "people": [_entry(i, a, b, n, kept.get(i)) for i, a, b, n in report.people],
         "dropped_fragments": report.dropped_fragments,
         "relinked": report.links,
+        "contested_keypoints_dropped": report.contested,
         "options": job.to_json(),
         **extra,
     }

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from capture import COCO17, CaptureError
-from capture.people import PeopleChoice, choose_people, parse_people
+from capture import COCO17, CaptureError, Track2D
+from capture.contested import FLICKER_ROWS, drop_contested, run_lengths
+from capture.people import PeopleChoice, PersonTrack, choose_people, parse_people
 from capture.people_tracker import PeopleTracker
 from capture.tracking import keypoint_box
 
@@ -228,3 +229,35 @@ def test_somebody_of_another_size_back_where_one_left_is_new():
         frames = [[det(body(1000 + 8 * t, 400, 250, t))] if t < 30 else [] for t in range(75)]
         frames += [[det(body(1000.0 + 8 * 29, 400, height, t))] for t in range(75, 100)]
         assert len(run(frames)) == (1 if same else 2)
+
+
+def _person(pid: int, xy: np.ndarray) -> PersonTrack:
+    score = np.where(np.all(np.isfinite(xy), axis=-1), 0.9, np.nan)
+    track = Track2D(COCO17, xy, score, 30.0, 1280, 720)
+    seen = np.all(np.isfinite(xy), axis=-1).any(axis=1)
+    return PersonTrack(pid, track, seen, ((0, len(xy) - 1),))
+
+
+def test_a_keypoint_given_briefly_where_somebody_else_stands_is_dropped():
+    rows = 12
+    near = np.stack([body(700, 400, 300, t) for t in range(rows)])  # person 2, whole
+    far = np.stack([body(450, 380, 200, t) for t in range(rows)])  # person 1, left wrist and ankle hidden
+    lw, rw, la = COCO17.index("left_wrist"), COCO17.index("right_wrist"), COCO17.index("left_ankle")
+    far[:, [lw, la]] = np.nan
+    far[5:7, lw] = near[5:7, COCO17.index("right_wrist")]  # 2 rows: the near person's wrist, taken
+    far[8:10, rw] = [300.0, 250.0]  # 2 rows, far from anybody else: a flicker of their own
+    far[1 : 2 + FLICKER_ROWS, la] = near[1 : 2 + FLICKER_ROWS, la]  # one row longer than a flicker: kept
+    people, dropped = drop_contested([_person(1, far), _person(2, near)])
+    assert dropped == 2
+    xy = people[0].track.xy
+    assert np.isnan(xy[5:7, lw]).all() and np.isnan(people[0].track.score[5:7, lw]).all()
+    np.testing.assert_array_equal(xy[8:10, rw], far[8:10, rw])
+    np.testing.assert_array_equal(xy[:, la], far[:, la])
+    np.testing.assert_array_equal(people[1].track.xy, near)  # the near person's own flicker-free track
+    assert people[0].seen.all() and people[0].id == 1
+
+
+def test_run_lengths_count_each_run_of_rows():
+    present = np.array([[0, 0, 1], [1, 0, 0], [1, 1, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1]], dtype=bool)
+    runs = [[0, 0, 6], [2, 0, 0], [2, 3, 0], [0, 3, 0], [1, 3, 0], [0, 0, 6]]  # 6: at the start or the end
+    np.testing.assert_array_equal(run_lengths(present), runs)
