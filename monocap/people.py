@@ -7,8 +7,9 @@ video is: the focal length is estimated from their track (or taken from ``--fov`
 sets up its world from them (Y up, the floor at y = 0 under their feet). Everyone else is then fitted with the
 camera that fit returned (intrinsics and extrinsics), so their motions are in the same world: a person farther away
 is farther away, not smaller. With ``--camera`` every fit uses that camera. (`solver.fit` estimates a camera from
-one track; a camera estimated from everyone at once would need a solver entry point taking several tracks, see the
-benchmark `benchmarks/people.py`.)
+one track; a camera estimated from everyone at once would need a solver entry point taking several tracks. On the
+two walkers of `benchmarks/people.py`, each one's own estimate was off alike, 1443 and 1466 px against 1372.5, so
+pooling the two would not have helped there.)
 
 **Frames.** Each person is fitted over their span, from the first frame they are seen to the last (frames in between
 where they are hidden are bridged by the solver and flagged ``bridged``); their BVH still has one frame per frame of
