@@ -40,10 +40,12 @@ def _one_line_error(code: int, err: str, *needles: str) -> None:
 
 def test_batch_takes_every_option_of_video_and_fit_as_declared_there() -> None:
     """Same names, defaults and help (one declaration: the batch's signature is built from theirs), except the
-    input, -o and the options that name one file there (flags here) or mean another thing (--force)."""
+    input, -o and the options that name one file there (flags here) or mean another thing (--force), and video's
+    --people (a folder of files per clip: not a batch option)."""
     commands = _commands()
     batch = {p.name: p for p in commands["batch"].params}
-    own = {"input", "keypoints", "output", "keypoints_out", "preview", "force"}
+    assert "people" not in batch
+    own = {"input", "keypoints", "output", "keypoints_out", "preview", "force", "people"}
     checked = set()
     for name in ("video", "fit"):
         for param in commands[name].params:

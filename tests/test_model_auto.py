@@ -187,7 +187,8 @@ def test_the_paired_person_detector_is_downloaded_too(cli, server, render, tmp_p
     monkeypatch.setenv("MONOCAP_CACHE_DIR", str(tmp_path / "cache"))
     made = []
 
-    def load_model(spec, *, model_type=None, detector=None, threads=None):
+    def load_model(spec, *, model_type=None, detector=None, threads=None, max_people=1):
+        assert max_people == 1
         made.append((spec, model_type, detector, threads))
         return FakeModel()
 

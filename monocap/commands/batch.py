@@ -25,8 +25,9 @@ from ..pipeline import plural
 from .fit import fit, fit_job
 from .video import video, video_job
 
-NOT_TAKEN = {"input", "keypoints", "output", "keypoints_out", "preview", "force"}
-"""Parameters of `video` and `fit` that the batch declares itself (one file each there, many here)."""
+NOT_TAKEN = {"input", "keypoints", "output", "keypoints_out", "preview", "force", "people"}
+"""Parameters of `video` and `fit` that the batch declares itself (one file each there, many here), or does not
+take: ``--people`` (a folder of files per clip; not a batch option yet)."""
 
 
 def _own_parameters() -> list[inspect.Parameter]:
