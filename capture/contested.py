@@ -11,7 +11,8 @@ flickers where nobody else is, and one that stays, are kept.
 
 Measured on the synthetic crossings of `benchmarks/accuracy/people.py` (two walkers; a walker passing a person
 doing jumping jacks; before this step, against the truth's markers): of 30 keypoints given to the wrong person, 23
-were such, against 53 of the 6,337 right ones; one wrong keypoint, confident, was enough to throw a fitted frame off by a metre.
+were such, against 53 of the 6,337 right ones; one wrong keypoint, confident, was enough to throw a fitted frame off
+by a metre.
 """
 
 from __future__ import annotations
