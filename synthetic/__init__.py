@@ -46,8 +46,12 @@ from .projection import SubjectFrame as SubjectFrame
 from .projection import keypoint_positions as keypoint_positions
 from .projection import project_motion as project_motion
 from .projection import subject_frame as subject_frame
+from .proportions import SEGMENTS as SEGMENTS
 from .proportions import Proportions as Proportions
+from .proportions import lengths_of_points as lengths_of_points
 from .proportions import proportioned as proportioned
 from .proportions import random_proportions as random_proportions
+from .proportions import segment_chains as segment_chains
+from .proportions import segment_lengths as segment_lengths
 from .render_tag import RenderTag as RenderTag
 from .render_tag import read_render_tag as read_render_tag

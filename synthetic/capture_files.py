@@ -26,6 +26,7 @@ from capture.keypoint_files import write_keypoints
 
 from .dataset import SyntheticCapture
 from .errors import SyntheticError
+from .proportions import segment_lengths
 from .render_tag import RenderTag, write_render_tag
 
 CAPTURE_FILES = (
@@ -45,6 +46,7 @@ def capture_description(
     """The content of ``capture.json``."""
     guess = bvh.guess_units(capture.motion)
     layout = capture.layout
+    reference = bvh.reference_rotations(capture.motion)
     return {
         "motion": capture.name,
         "frames": capture.motion.num_frames,
@@ -58,6 +60,8 @@ def capture_description(
         "body_width": body_width,
         "video": video,
         "joint_map": capture.joint_map.to_json(),
+        "proportions": None if capture.proportions is None else capture.proportions.to_json(),
+        "segment_lengths": segment_lengths(capture.motion.skeleton, capture.joint_map, reference),
     }
 
 

@@ -18,6 +18,7 @@ from .metrics import rules_joint_map
 from .noise import NoiseConfig, NoiseTruth, add_noise
 from .placement import place_camera
 from .projection import keypoint_positions, project_points
+from .proportions import Proportions, proportioned
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,6 +35,7 @@ class SyntheticCapture:
         marker_colors: ``[keypoints, 3]`` RGB uint8 marker colour of each keypoint in the video.
         points_world: ``[frames, keypoints, 3]`` keypoint world positions (NaN where unmapped).
         name: the built-in motion's name or the source file's path.
+        proportions: the segment factors the source motion was re-proportioned by (None: its own skeleton).
     """
 
     motion: bvh.Motion
@@ -46,6 +48,7 @@ class SyntheticCapture:
     marker_colors: np.ndarray
     points_world: np.ndarray
     name: str = ""
+    proportions: Proportions | None = None
 
     @property
     def layout(self) -> Layout:
@@ -79,16 +82,21 @@ def make_capture(
     distortion: np.ndarray | tuple[float, ...] | None = None,
     noise: NoiseConfig | None = None,
     name: str = "",
+    proportions: Proportions | None = None,
 ) -> SyntheticCapture:
     """Place a camera (`synthetic.place_camera`, same options), project, add noise (`synthetic.add_noise`).
 
-    ``joint_map`` defaults to `default_joint_map` for ``layout``. The motion is passed through BVH text once, so
-    ``capture.motion`` (and every keypoint) is exactly what ``truth.bvh`` holds.
+    ``joint_map`` defaults to `default_joint_map` for ``layout``. ``proportions``: the motion is first
+    re-proportioned (`synthetic.proportioned`: the same channel values on a body built otherwise), and that is the
+    truth. The motion is passed through BVH text once, so ``capture.motion`` (and every keypoint) is exactly what
+    ``truth.bvh`` holds.
     """
     if motion.num_frames == 0:
         raise SyntheticError(f"{name or 'motion'}: the motion has no frames")
-    motion = bvh.loads(bvh.dumps(motion))  # the truth is exactly what truth.bvh will hold
     jm = default_joint_map(motion, layout, source=name or "motion") if joint_map is None else joint_map
+    if proportions is not None:
+        motion = proportioned(motion, proportions, jm)
+    motion = bvh.loads(bvh.dumps(motion))  # the truth is exactly what truth.bvh will hold
     camera = place_camera(
         motion,
         jm,
@@ -117,4 +125,5 @@ def make_capture(
         marker_colors=marker_colors(jm.layout),
         points_world=points,
         name=name,
+        proportions=proportions,
     )

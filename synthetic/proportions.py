@@ -8,6 +8,11 @@ length, so that a standing figure stays on its floor and its steps match its leg
 
 Factors are plain numbers (1.0 = unchanged); a proportions file is JSON ``{"thigh": 1.08, "forearm": 0.93, ...}``
 with any subset of `SEGMENTS`' names.
+
+`segment_lengths` measures a skeleton's segments as the body's observable lengths: the straight distance between
+the two body points of a limb, the width between the hips and between the shoulders, mid-hip to mid-shoulder
+("spine") and mid-shoulder to nose ("neck"), in the reference pose, in the skeleton's units; the mean of left and
+right for the limbs.
 """
 
 from __future__ import annotations
@@ -122,6 +127,44 @@ def segment_chains(skeleton: bvh.Skeleton, joint_map: JointMap) -> dict[str, lis
         if head is not None:
             chains["neck"] = _chain(par, branch, head)
     return {k: v for k, v in chains.items() if v}
+
+
+def segment_lengths(
+    skeleton: bvh.Skeleton, joint_map: JointMap, reference: np.ndarray | None = None
+) -> dict[str, float]:
+    """Each segment's length (module docstring) in skeleton units, measured in the reference pose (local
+    rotations ``[joints, 3, 3]``; None: the rest pose); segments the map cannot place are left out."""
+    local = np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3)) if reference is None else reference
+    pos, rot = bvh.forward_kinematics(skeleton.parents, local, skeleton.offsets)
+    d = joint_map.as_dict()
+    at = {k: pos[skeleton.index(e.joint)] + rot[skeleton.index(e.joint)] @ np.asarray(e.offset) for k, e in d.items()}
+    return lengths_of_points(at)
+
+
+def lengths_of_points(at: dict[str, np.ndarray]) -> dict[str, float]:
+    """`segment_lengths` of body points ``{keypoint name: position [..., 3]}`` (COCO-17 names; any leading shape,
+    measured per element and the median taken)."""
+
+    def dist(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.nanmedian(np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)))
+
+    out: dict[str, float] = {}
+    for name, (a, b) in _LIMBS.items():
+        sides = [
+            dist(at[f"{s}_{a}"], at[f"{s}_{b}"]) for s in ("left", "right") if f"{s}_{a}" in at and f"{s}_{b}" in at
+        ]
+        if sides:
+            out[name] = float(np.mean(sides))
+    if "left_hip" in at and "right_hip" in at:
+        out["hips"] = dist(at["left_hip"], at["right_hip"])
+    if "left_shoulder" in at and "right_shoulder" in at:
+        out["shoulders"] = dist(at["left_shoulder"], at["right_shoulder"])
+        mid_sh = 0.5 * (np.asarray(at["left_shoulder"]) + np.asarray(at["right_shoulder"]))
+        if "left_hip" in at and "right_hip" in at:
+            out["spine"] = dist(mid_sh, 0.5 * (np.asarray(at["left_hip"]) + np.asarray(at["right_hip"])))
+        if "nose" in at:
+            out["neck"] = dist(at["nose"], mid_sh)
+    return out
 
 
 def proportioned(motion: bvh.Motion, proportions: Proportions, joint_map: JointMap) -> bvh.Motion:

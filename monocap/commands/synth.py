@@ -73,6 +73,22 @@ def _source_motion(
     return m, str(file)
 
 
+def body_proportions(spec: str | None, seed: int) -> object:
+    """The `synthetic.Proportions` of ``--proportions`` (None: the motion's own skeleton): ``random`` draws them
+    from ``seed`` (a stream of its own, so the noise of a seed is the same with and without), else a JSON file."""
+    import numpy as np
+
+    import synthetic
+
+    if spec is None:
+        return None
+    if spec == "random":
+        return synthetic.random_proportions(np.random.default_rng([seed, 25]))
+    if not spec.lower().endswith(".json"):
+        raise MonocapError(f"--proportions {spec}: expected 'random' or a FILE.json of {{segment: factor}}")
+    return synthetic.Proportions.load(spec)
+
+
 def register(app: typer.Typer) -> None:
     @app.command("synth")
     def synth(
@@ -111,6 +127,12 @@ def register(app: typer.Typer) -> None:
         speed: float = typer.Option(1.0, "--speed", help="Tempo of a built-in motion (2 = twice as fast)."),
         body_width: float = typer.Option(1.0, "--body-width", help="Body width in the video (1.0 = normal)."),
         layout: str = typer.Option("coco17", "--layout", help="Keypoint layout: coco17, halpe26, blazepose33."),
+        proportions: str | None = typer.Option(
+            None,
+            "--proportions",
+            help="Film a person built otherwise: 'random' (every segment within +-15%, left and right alike, from "
+            "--seed) or FILE.json ({segment: factor}); truth.bvh holds that skeleton.",
+        ),
         map_file: Path | None = typer.Option(None, "--map", help="Joint map MAP.toml (default: by joint names)."),
         no_video: bool = typer.Option(False, "--no-video", help="Do not render video.mp4."),
         force: bool = force_option("Replace an earlier synth folder (never a folder holding anything else)."),
@@ -149,6 +171,7 @@ def register(app: typer.Typer) -> None:
         )
         source, name = _source_motion(file, motion, fps, frames, duration, speed, seed)
         joint_map = None if map_file is None else JointMap.load_toml(map_file, lay)
+        body = body_proportions(proportions, seed)
         scale = bvh.guess_units(source).metres_per_unit
         per_metre = 1.0 / scale if math.isfinite(scale) else 1.0
         with warnings.catch_warnings(record=True) as caught:
@@ -165,6 +188,7 @@ def register(app: typer.Typer) -> None:
                 height=height_px,
                 noise=config,
                 name=name,
+                proportions=body,
             )
         for w in caught:
             if issubclass(w.category, synthetic.SyntheticWarning):
