@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .actor import actor_path
 from .errors import MonocapError
 from .options import parse_size
 from .outputs import check_outputs
@@ -55,8 +56,8 @@ class FitOutcome:
 
 
 def fit_job_outputs(job: FitJob) -> list[Path]:
-    """Every file ``job`` writes: the BVH and its sidecar."""
-    return [job.output, fit_sidecar_path(job.output)]
+    """Every file ``job`` writes: the BVH, its sidecar and the actor profile."""
+    return [job.output, fit_sidecar_path(job.output), actor_path(job.output)]
 
 
 def check_fit_job(job: FitJob) -> tuple[int | None, int | None]:

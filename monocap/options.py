@@ -136,7 +136,8 @@ def check_camera_choice(camera: Path | None, lens: Lens) -> None:
 def fit_setup(values: Mapping[str, Any]) -> Any:
     """The `pipeline.FitSetup` of a command's option values, by the parameter names of the ``*_option()``
     declarations below (``skeleton``, ``map_file``, ``camera``, ``fov``, ``fov_h``, ``fov_v``, ``focal``,
-    ``focal_35mm``, ``height``, ``smooth``, ``contacts``)."""
+    ``focal_35mm``, ``height``, ``smooth``, ``contacts``, and where declared ``fit_proportions``, ``actor``,
+    ``retarget``)."""
     from .pipeline import FitSetup
 
     return FitSetup(
@@ -151,6 +152,9 @@ def fit_setup(values: Mapping[str, Any]) -> Any:
         fov_h_deg=values["fov_h"],
         fov_v_deg=values["fov_v"],
         focal_35mm=values["focal_35mm"],
+        fit_proportions=values.get("fit_proportions", False),
+        actor=values.get("actor"),
+        retarget=values.get("retarget", True),
     )
 
 
@@ -258,6 +262,34 @@ def focal_35mm_option() -> Any:
 
 def height_option() -> Any:
     return typer.Option(None, "--height", help="Scale the skeleton to this stature in metres.")
+
+
+def fit_proportions_option() -> Any:
+    return typer.Option(
+        False,
+        "--fit-proportions",
+        help="Measure the subject's segment lengths from the keypoints (one symmetric set for the clip, scaled by "
+        "--height when given) and write the BVH on the built-in hierarchy with them; with --skeleton, the motion is "
+        "then retargeted onto it.",
+    )
+
+
+def actor_option() -> Any:
+    return typer.Option(
+        None,
+        "--actor",
+        help="Reuse an actor profile (OUT.actor.json of an earlier fit of the same person): its segment lengths, and "
+        "its camera's focal length when the image size is the same.",
+    )
+
+
+def retarget_option() -> Any:
+    return typer.Option(
+        True,
+        "--retarget/--no-retarget",
+        help="With --skeleton and --fit-proportions or --actor: solve on the subject's proportions, then transfer the "
+        "motion onto the rig (default); --no-retarget solves directly on the rig's lengths.",
+    )
 
 
 def smooth_option() -> Any:

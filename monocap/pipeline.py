@@ -32,6 +32,8 @@ import bvh
 from capture import Camera, Track2D
 
 from . import __version__
+from .actor import actor_path, actor_profile
+from .body import check_body_options, fit_body
 from .errors import MonocapError
 from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import Lens, apply_filter, check_camera_choice, check_filter, model_path
@@ -86,6 +88,9 @@ class FitSetup:
     fov_h_deg: float | None = None
     fov_v_deg: float | None = None
     focal_35mm: float | None = None
+    fit_proportions: bool = False  # `monocap.body`: measure the subject's proportions (``--fit-proportions``)
+    actor: Path | None = None  # an actor profile to reuse (``--actor``, `monocap.actor`)
+    retarget: bool = True  # with a skeleton and the subject's proportions: retarget onto it (``--no-retarget``)
 
     @property
     def lens(self) -> Lens:
@@ -95,6 +100,7 @@ class FitSetup:
     def check(self) -> None:
         """MonocapError on contradictory or invalid options (before any work is done)."""
         check_camera_choice(self.camera, self.lens)
+        check_body_options(self)
         if self.height_m is not None and not 0.3 <= self.height_m <= 3.0:
             raise MonocapError(f"--height {self.height_m:g}: expected a stature in metres, between 0.3 and 3")
         if not 0.0 <= self.smooth <= MAX_SMOOTH:
@@ -105,7 +111,8 @@ class FitSetup:
 
     def inputs(self) -> list[Named]:
         """The input files, labelled as the user named them."""
-        return [("--skeleton", self.skeleton), ("--map", self.joint_map), ("--camera", self.camera)]
+        return [("--skeleton", self.skeleton), ("--map", self.joint_map), ("--camera", self.camera),
+                ("--actor", self.actor)]  # fmt: skip
 
     def to_json(self) -> dict[str, Any]:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
@@ -166,8 +173,6 @@ def check_usable(track: Track2D, source: str) -> None:
 def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None, *, source: str = "keypoints") -> Any:
     """Fit ``track`` (read from ``source``, named in errors) as ``setup`` says; returns a `solver.FitResult`
     (progress total: the track's frames)."""
-    import solver
-
     if progress is not None:
         progress = _halved(progress)
 
@@ -177,15 +182,8 @@ def fit_track(track: Track2D, setup: FitSetup, progress: Progress | None = None,
     joint_map = check_mappable(target, setup, track.layout)
     camera = camera_for(setup.camera, track.width, track.height)
     configure_solver()
-    return solver.fit(
-        track,
-        target,
-        camera,
-        joint_map,
-        fit_config(setup),
-        focal_px=setup.lens.focal_for(track.width, track.height),  # every lens option, as pixels for this image
-        progress=progress,
-    )
+    focal_px = setup.lens.focal_for(track.width, track.height)  # every lens option, as pixels for this image
+    return fit_body(track, setup, target, joint_map, camera, fit_config(setup), focal_px, progress)
 
 
 def fit_config(setup: FitSetup) -> Any:
@@ -267,17 +265,19 @@ def _write_json(data: dict[str, Any], path: str) -> None:
 
 
 def fit_outputs(out: Path) -> list[Named]:
-    """The files a fit writes to ``-o out``: the BVH and its diagnostics sidecar, labelled."""
-    return [("-o", out), (f"the diagnostics sidecar of -o {out}", fit_sidecar_path(out))]
+    """The files a fit writes to ``-o out``: the BVH, its diagnostics sidecar and the actor profile, labelled."""
+    return [("-o", out), (f"the diagnostics sidecar of -o {out}", fit_sidecar_path(out)),
+            (f"the actor profile of -o {out}", actor_path(out))]  # fmt: skip
 
 
 def write_fit(result: Any, out: Path, report: dict[str, Any]) -> list[Path]:
     """Write ``out`` (BVH) and its sidecar together (atomically); returns both paths."""
     side = fit_sidecar_path(out)
-    with atomic_output(out) as tmp, atomic_output(side) as tmp_side:
+    with atomic_output(out) as tmp, atomic_output(side) as tmp_side, atomic_output(actor_path(out)) as tmp_actor:
         bvh.dump(result.motion, tmp)
         _write_json(report, tmp_side)
-    return [out, side]
+        _write_json(actor_profile(result), tmp_actor)
+    return [out, side, actor_path(out)]
 
 
 # --- video ------------------------------------------------------------------------------------------------------
@@ -324,8 +324,8 @@ class VideoOutcome:
 
 
 def _outputs(job: VideoJob) -> list[Named]:
-    """Every file the job writes, labelled, in the order of `run_video`'s writes (BVH, its sidecar, keypoints, their
-    sidecar, preview; None where not asked)."""
+    """Every file the job writes, labelled, in the order of `run_video`'s writes (BVH, its sidecar, the actor
+    profile, keypoints, their sidecar, preview; None where not asked)."""
     from capture import sidecar_path
 
     kp = job.keypoints_out
@@ -512,14 +512,15 @@ def run_video(
         tmp = [None if p is None else stack.enter_context(atomic_output(p)) for p in paths]
         bvh.dump(result.motion, tmp[0])
         _write_json(sidecar, tmp[1])
-        if tmp[2] is not None:
-            write_keypoints(track, tmp[2], form="long", sidecar=False)
-            write_sidecar(track, tmp[3])
+        _write_json(actor_profile(result), tmp[2])
+        if tmp[3] is not None:
+            write_keypoints(track, tmp[3], form="long", sidecar=False)
+            write_sidecar(track, tmp[4])
         timings["write"] = time.perf_counter() - t0
-        if tmp[4] is not None:
+        if tmp[5] is not None:
             t1 = time.perf_counter()
             with bars("preview", track.num_frames) as advance:
-                _write_preview(job, result, track, tmp[4], advance)
+                _write_preview(job, result, track, tmp[5], advance)
             timings["preview"] = time.perf_counter() - t1
     return VideoOutcome(track, report, result, tuple(p for p in paths if p is not None), timings, choice)
 

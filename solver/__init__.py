@@ -13,5 +13,12 @@ from .fit import FitResult as FitResult
 from .fit import fit as fit
 from .model import BodyModel as BodyModel
 from .model import build_model as build_model
+from .proportions import SEGMENTS as SEGMENTS
+from .proportions import SubjectLengths as SubjectLengths
+from .proportions import segment_lengths as segment_lengths
+from .proportions import with_lengths as with_lengths
 from .runtime import configure as configure
+from .subject import measure_subject as measure_subject
+from .subject import subject_skeleton as subject_skeleton
+from .subject import target_joint_map as target_joint_map
 from .warmup import warm_up as warm_up

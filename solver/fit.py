@@ -35,6 +35,7 @@ from .config import FitConfig
 from .diagnostics import FitDiagnostics
 from .errors import SolverError
 from .model import BodyModel, world_pose
+from .proportions import SubjectLengths
 from .world import level_and_floor
 
 Progress = Callable[[int], None]
@@ -49,12 +50,15 @@ _FIT_LOCK = threading.RLock()
 
 @dataclass(frozen=True)
 class FitResult:
-    """The fitted motion (on exactly the given skeleton), the camera used or estimated, and diagnostics."""
+    """The fitted motion (on exactly the given skeleton), the camera used or estimated, and diagnostics;
+    ``subject``: the subject's segment lengths where a caller measured them (`solver.measure_subject`; None: the
+    skeleton's own)."""
 
     motion: bvh.Motion
     camera: Camera
     diagnostics: FitDiagnostics
     joint_map: JointMap
+    subject: SubjectLengths | None = None
 
 
 def solves_for(model: BodyModel, config: FitConfig, layout_name: str) -> tuple[Any, Any]:

@@ -57,7 +57,7 @@ def test_batch_takes_every_option_of_video_and_fit_as_declared_there() -> None:
                 param.help,
             ), param.name
             checked.add(param.name)
-    assert len(checked) == 23  # video's 20 (model ... contacts) and fit's --fps, --size, --layout
+    assert len(checked) == 26  # video's 23 (model ... contacts, the body options) and fit's --fps, --size, --layout
     for name in ("keypoints_out", "preview", "force", "resume"):
         assert batch[name].is_flag, name
     assert batch["address"].opts == ["--address"] and batch["workers"].opts == ["--workers"]
@@ -141,11 +141,12 @@ def test_outputs_mirror_the_inputs_names_below_their_common_folder(tmp_path: Pat
     assert [p.relative_to(out).as_posix() for p in take1.outputs] == [
         "day1/take1.bvh",
         "day1/take1.fit.json",
+        "day1/take1.actor.json",
         "day1/take1.keypoints.csv",
         "day1/take1.keypoints.json",
         "day1/take1.preview.mp4",
     ]
-    assert len(plan.clips[4].outputs) == 2  # a keypoint file's fit writes no keypoints and no preview
+    assert len(plan.clips[4].outputs) == 3  # a keypoint file's fit: BVH, sidecar, actor profile
     # a glob over two folders: the common folder is their parent
     plan = _plan(tmp_path, [str(tmp_path / "shoot" / "**" / "run.csv"), str(tmp_path / "shoot/day1/take2.MOV")], out)
     assert [c.output for c in plan.clips] == ["day2/run.bvh", "day1/take2.bvh"]
@@ -198,7 +199,7 @@ def test_a_manifest_gives_each_row_its_options_read_as_the_command_line_reads_th
     plan = plan_batch(sources, tmp_path / "out", _job_maker(values, True, True, ctx), keypoints=True, preview=True)
     a, b, pose = (c.job for c in plan.clips)
     for clip in plan.clips[:2]:  # the files the job writes are those the plan checks and resumes by
-        assert (clip.job.keypoints_out, clip.job.preview) == (clip.outputs[2], clip.outputs[4])
+        assert (clip.job.keypoints_out, clip.job.preview) == (clip.outputs[3], clip.outputs[5])
     assert plan.clips[0].output == "first/a.bvh" and plan.clips[1].output == "b.bvh"
     assert a.setup.camera == tmp_path / "takes" / "cam.json" and a.setup.contacts is False and a.step == 2
     assert a.setup.smooth == 2.0 and a.model == "markers" and a.threads == 1
@@ -306,7 +307,7 @@ def test_a_dead_attempts_temporary_files_are_removed_and_no_other(tmp_path: Path
     ]
     for path in others[1:]:
         path.write_text("keep")
-    assert all(p.exists() for p in left) and len(left) == 4
+    assert all(p.exists() for p in left) and len(left) == 5
     assert sorted(remove_partial(clip)) == sorted(left)
     assert not any(p.exists() for p in left) and all(p.exists() for p in others)
 

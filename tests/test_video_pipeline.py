@@ -18,7 +18,7 @@ cv2 = pytest.importorskip("cv2")
 
 FRAMES = 45
 REALISTIC_GOAL_MM = 30.0  # issue 4's realistic-noise goal; issue 5: the video path within 1.5x of it
-OUTPUT_NAMES = ["k.csv", "k.json", "out.bvh", "out.fit.json", "preview.mp4"]
+OUTPUT_NAMES = ["k.csv", "k.json", "out.actor.json", "out.bvh", "out.fit.json", "preview.mp4"]
 
 
 def _run(*args) -> tuple[int, str, str]:

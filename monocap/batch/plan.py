@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from ..actor import actor_path
 from ..errors import MonocapError
 from ..fit_job import FitJob, check_fit_job
 from ..outputs import check_output_folder
@@ -78,7 +79,7 @@ def clip_outputs(bvh_path: Path, *, keypoints: bool, preview: bool) -> tuple[Pat
     from capture import sidecar_path
 
     stem = bvh_path.with_suffix("")
-    paths = [bvh_path, fit_sidecar_path(bvh_path)]
+    paths = [bvh_path, fit_sidecar_path(bvh_path), actor_path(bvh_path)]
     if keypoints:
         kp = stem.with_name(stem.name + ".keypoints.csv")
         paths += [kp, sidecar_path(kp)]

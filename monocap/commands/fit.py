@@ -51,6 +51,9 @@ def fit(
     height: float | None = opt.height_option(),
     smooth: float = opt.smooth_option(),
     contacts: bool = opt.contacts_option(),
+    fit_proportions: bool = opt.fit_proportions_option(),
+    actor: Path | None = opt.actor_option(),
+    retarget: bool = opt.retarget_option(),
     force: bool = opt.force_option(),
 ) -> None:
     """Fit the target skeleton's motion to 2D keypoints and write it as BVH with a .fit.json sidecar."""
