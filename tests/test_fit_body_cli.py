@@ -122,3 +122,41 @@ def test_every_fit_writes_a_profile(take, cli, tmp_path):
     jm = synthetic.default_joint_map(bvh.default_motion())
     assert profile["source"] == "skeleton"
     assert profile["segments"]["thigh"] == pytest.approx(solver.segment_lengths(bvh.default_skeleton(), jm)["thigh"])
+
+
+def test_retarget_onto_the_users_rig(take, fitted, cli, tmp_path):
+    """--skeleton with --fit-proportions: solved on the person's proportions (the same skeleton as without the
+    rig), written on the rig unchanged; --no-retarget solves on the rig's own lengths."""
+    from conftest import SHARED_BVH, require
+
+    folder, _ = take
+    _, plain, height = fitted
+    rig_path = require(SHARED_BVH / "cmu_cgspeed" / "01_01.bvh")
+    out = tmp_path / "rig.bvh"
+    code, _, err = cli("fit", folder / "keypoints.csv", "-o", out, "--fov", "50", "--fit-proportions", "--height",
+                       f"{height:.4f}", "--smooth", "0", "--skeleton", rig_path)  # fmt: skip
+    assert code == 0, err
+    rig, got = bvh.load(rig_path), bvh.load(out)
+    assert got.skeleton.names == rig.skeleton.names and got.skeleton.channels == rig.skeleton.channels
+    np.testing.assert_allclose(got.skeleton.offsets, rig.skeleton.offsets, atol=1e-5)
+    profile = json.loads((tmp_path / "rig.actor.json").read_text())
+    assert profile["segments"] == json.loads(plain.with_name("take.actor.json").read_text())["segments"]
+    # --no-retarget: the rig's lengths, nothing measured
+    code, _, err = cli("fit", folder / "keypoints.csv", "-o", tmp_path / "direct.bvh", "--fov", "50",
+                       "--fit-proportions", "--no-retarget", "--smooth", "0", "--skeleton", rig_path)  # fmt: skip
+    assert code == 0, err
+    assert json.loads((tmp_path / "direct.actor.json").read_text())["source"] == "skeleton"
+
+
+def test_a_rig_without_legs_is_one_line(take, cli, tmp_path):
+    folder, _ = take
+    text = bvh.dumps(bvh.default_motion())
+    for side in ("Left", "Right"):
+        for name in ("UpLeg", "Leg", "Foot", "ToeBase"):
+            text = text.replace(f"{side}{name}\n", f"Tail{side}{name}x\n")
+    rig = tmp_path / "armsonly.bvh"
+    rig.write_text(text)
+    code, _, err = cli("fit", folder / "keypoints.csv", "-o", tmp_path / "r.bvh", "--fit-proportions", "--skeleton",
+                       rig)  # fmt: skip
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "left_hip" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["armsonly.bvh"]
