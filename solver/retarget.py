@@ -242,11 +242,14 @@ def retarget(
         u, v = pr[b] - pr[a], ps[b] - ps[a]
         cos = np.sum(u * v, axis=-1) / np.maximum(np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1), 1e-12)
         errors.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
     # 4. the root path, scaled by leg length, then feet on the floor
-    leg = {}
-    for name, p in (("source", ps0), ("rig", pr0)):
-        leg[name] = np.mean([np.linalg.norm(p[f"{s}_hip"] - p[f"{s}_knee"]) + np.linalg.norm(p[f"{s}_knee"] - p[f"{s}_ankle"])
-                             for s in ("left", "right")])  # fmt: skip
+    def leg_length(p: dict[str, np.ndarray]) -> float:
+        sides = [np.linalg.norm(p[f"{s}_hip"] - p[f"{s}_knee"]) + np.linalg.norm(p[f"{s}_knee"] - p[f"{s}_ankle"])
+                 for s in ("left", "right")]  # fmt: skip
+        return float(np.mean(sides))
+
+    leg = {"source": leg_length(ps0), "rig": leg_length(pr0)}
     ratio = float(leg["rig"] / leg["source"])
     target_hip = ps["mid_hip"] * ratio
     shift = target_hip - pr["mid_hip"]  # pose() put the rig's root at its OFFSET

@@ -14,8 +14,8 @@ from capture import COCO17
 from solver import SolverError
 from solver.retarget import retarget, rig_joint_map
 
-LIMBS = [f"{s}_{a}-{s}_{b}" for s in ("left", "right") for a, b in (("hip", "knee"), ("knee", "ankle"),
-                                                                       ("shoulder", "elbow"), ("elbow", "wrist"))]  # fmt: skip
+BONES = (("hip", "knee"), ("knee", "ankle"), ("shoulder", "elbow"), ("elbow", "wrist"))
+LIMBS = [f"{s}_{a}-{s}_{b}" for s in ("left", "right") for a, b in BONES]
 
 
 @pytest.fixture(scope="module")
