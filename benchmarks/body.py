@@ -33,6 +33,7 @@ import os
 import platform
 import time
 import warnings
+from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -122,7 +123,9 @@ def fit_subject(cap: Any, height: float | None, actor: Path | None = None, camer
 
     setup = FitSetup(fit_proportions=actor is None, actor=actor, height_m=None if actor else height)
     config = solver.FitConfig(height=setup.height_m)
-    cam = cap.camera if camera == "known" else camera
+    cam = camera
+    if camera == "known":  # the capture's camera, its world in the truth file's units: in metres for the subject
+        cam = replace(cap.camera, t_cam_world=np.asarray(cap.camera.t_cam_world) * mm(cap.motion) / 1000.0)
     return fit_body(cap.noisy, setup, bvh.default_motion(), None, cam, config, None)
 
 

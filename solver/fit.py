@@ -188,7 +188,7 @@ def _fit(
     kp_world = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     errors = np.linalg.norm(camera.project(kp_world) - prep.cleaned.xy[:, model.kp_index], axis=-1)
     if not calibrated:
-        pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera)
+        pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera, planted)
         trans = pos[:, model.root]
     motion = bvh.Motion.from_rotations(target_skeleton, trans, local, 1.0 / track.fps)
     from .diagnostics import build_diagnostics
