@@ -35,6 +35,7 @@ from .config import FitConfig
 from .diagnostics import FitDiagnostics
 from .errors import SolverError
 from .model import BodyModel, world_pose
+from .proportions import SubjectLengths
 from .world import level_and_floor
 
 Progress = Callable[[int], None]
@@ -49,12 +50,15 @@ _FIT_LOCK = threading.RLock()
 
 @dataclass(frozen=True)
 class FitResult:
-    """The fitted motion (on exactly the given skeleton), the camera used or estimated, and diagnostics."""
+    """The fitted motion (on exactly the given skeleton), the camera used or estimated, and diagnostics;
+    ``subject``: the subject's segment lengths where a caller measured them (`solver.measure_subject`; None: the
+    skeleton's own)."""
 
     motion: bvh.Motion
     camera: Camera
     diagnostics: FitDiagnostics
     joint_map: JointMap
+    subject: SubjectLengths | None = None
 
 
 def solves_for(model: BodyModel, config: FitConfig, layout_name: str) -> tuple[Any, Any]:
@@ -184,7 +188,7 @@ def _fit(
     kp_world = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
     errors = np.linalg.norm(camera.project(kp_world) - prep.cleaned.xy[:, model.kp_index], axis=-1)
     if not calibrated:
-        pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera)
+        pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera, planted)
         trans = pos[:, model.root]
     motion = bvh.Motion.from_rotations(target_skeleton, trans, local, 1.0 / track.fps)
     from .diagnostics import build_diagnostics
