@@ -21,8 +21,8 @@ and the real clip's segment lengths against its 3D reference.
    ``--fit-proportions`` and the camera estimated: its segment lengths against the reference's 3D keypoints
    (median over frames), absolute (no stature given: the built-in body scale) and scale-free; goal 10%.
 
-Run: ``python benchmarks/body.py [--split test|validation] [--quick] [--work DIR] [--json out.json]``;
-``python benchmarks/body.py --calibrate`` measures `solver.subject.PRIOR_BIAS` again (built-in motions only).
+Run: ``python benchmarks/accuracy/body.py [--split test|validation] [--quick] [--work DIR] [--json out.json]``;
+``python benchmarks/accuracy/body.py --calibrate`` measures `solver.subject.PRIOR_BIAS` again (built-in motions only).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 import warnings
 from dataclasses import replace
@@ -41,6 +42,9 @@ from typing import Any
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from _common import SHARED_BVH, film, fmt, jsonable, table
 
 import bvh
