@@ -23,8 +23,8 @@ from .proportions import SubjectLengths, body_scale_of, bounded, segment_lengths
 # The prior's length of each segment relative to the body scale is biased (its training bodies, CMU's skeletons,
 # are built otherwise than `bvh.default`'s and it regresses toward them): the true share over the prior's, the
 # median over 12 synthetic captures of the built-in skeleton (walk, squat, golf_swing, jumping_jacks, arm_raises,
-# turn; 2 seeds and azimuths each, 1.5 px noise) with the shipped lifter; `benchmarks/accuracy/body.py --calibrate` measures
-# them again (after the lifter is retrained).
+# turn; 2 seeds and azimuths each, 1.5 px noise) with the shipped lifter; `benchmarks/accuracy/body.py --calibrate`
+# measures them again (after the lifter is retrained).
 PRIOR_BIAS = {"thigh": 1.018, "shank": 0.900, "upper_arm": 1.228, "forearm": 1.009, "hips": 1.011,
               "shoulders": 1.211, "spine": 1.083, "neck": 0.900}  # fmt: skip
 DEFAULT_FOV_DEG = 55.0  # the prior's view when no camera or focal length is given (its ratios hardly depend on it)

@@ -10,7 +10,7 @@ import typer
 _registered: set[int] = set()
 
 # Commands in the order `monocap --help` lists them; modules not named here follow alphabetically.
-ORDER = ("demo", "video", "fit", "batch", "detect", "synth", "eval", "plot", "view", "info", "export")
+ORDER = ("demo", "video", "fit", "calibrate", "batch", "detect", "synth", "eval", "plot", "view", "info", "export")
 
 
 def register_all(app: typer.Typer) -> None:

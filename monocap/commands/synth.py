@@ -178,7 +178,7 @@ def register(app: typer.Typer) -> None:
             None,
             "--proportions",
             help="Film a person built otherwise: 'random' (every segment within +-15%, left and right alike, from "
-            "--seed) or FILE.json ({segment: factor}); truth.bvh holds that skeleton.",
+            "--seed) or FILE.json (an object of segment -> factor); truth.bvh holds that skeleton.",
         ),
         map_file: Path | None = typer.Option(None, "--map", help="Joint map MAP.toml (default: by joint names)."),
         no_video: bool = typer.Option(False, "--no-video", help="Do not render video.mp4."),
