@@ -45,6 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
+import _report
 from _common import SHARED_BVH, film, fmt, jsonable, table
 
 import bvh
@@ -273,7 +274,9 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/monocap-real-clip"))
     parser.add_argument("--json", type=Path)
     parser.add_argument("--calibrate", action="store_true")
+    _report.add_publish_option(parser)
     args = parser.parse_args()
+    run = _report.Run(__file__, sys.argv[1:])
     print(header(), flush=True)
     if args.calibrate:
         calibrate()
@@ -282,25 +285,33 @@ def main() -> None:
 
     configure_solver()
     report: dict[str, Any] = {"split": args.split, "proportions": [], "retargeting": [], "actor": []}
-    print(f"\n1. proportions ({args.split}; lengths: median |error| over segments, %)", flush=True)
+    sections: list[str] = []
+
+    def show(title: str, heads: list[str], rows: list, after: str = "") -> None:
+        print(f"\n{title}", flush=True)
+        print(table(heads, rows, False))
+        if after:
+            print(after)
+        sections.append(f"**{title}**\n\n{table(heads, rows, True)}" + (f"\n\n{after}" if after else ""))
+
     rows: list = []
     first = proportions(args.split, args.quick, rows, report)
     heads = ["case", "frames", "length err %", "scale-free %", "built-in %", "built-in scale-free %",
              "MPJPE true skel", "MPJPE measured", "ratio", "fit s (true)", "fit s (measured)"]  # fmt: skip
-    print(table(heads, rows, False))
     p = report["proportions"]
-    print(f"median over cases: length error {100 * np.median([r['length_error'] for r in p]):.1f}% (goal 5), MPJPE "
-          f"ratio {np.median([r['mpjpe_without_mm'] / r['mpjpe_given_mm'] for r in p]):.2f} (goal 1.2)")  # fmt: skip
-    print("\n2. retargeting the first case onto each rig (directions: degrees; standing feet: cm)", flush=True)
-    print(table(["rig", "dir p95", "dir max", "foot median", "foot p95", ""], retargeting(first, report), False))
-    print("\n3. second take of the same person, 90 frames", flush=True)
-    print(
-        table(["fit", "frames", "length err %", "MPJPE mm"], second_take(first, args.split, args.work, report), False)
-    )
-    print("\n4. the real clip's segment lengths (m) against the reference", flush=True)
-    print(table(["segment", "reference", "measured", "error %"], real_clip(args.work, report), False))
+    goal = (f"Median over cases: length error {100 * np.median([r['length_error'] for r in p]):.1f}% (goal 5), MPJPE "
+            f"ratio {np.median([r['mpjpe_without_mm'] / r['mpjpe_given_mm'] for r in p]):.2f} (goal 1.2).")  # fmt: skip
+    show(f"1. Proportions ({args.split}; lengths: median |error| over segments, %)", heads, rows, goal)
+    show("2. Retargeting the first case onto each rig (directions: degrees; standing feet: cm)",
+         ["rig", "dir p95", "dir max", "foot median", "foot p95", ""], retargeting(first, report))  # fmt: skip
+    show("3. Second take of the same person, 90 frames", ["fit", "frames", "length err %", "MPJPE mm"],
+         second_take(first, args.split, args.work, report))  # fmt: skip
+    show("4. The real clip's segment lengths (m) against the reference", ["segment", "reference", "measured",
+         "error %"], real_clip(args.work, report))  # fmt: skip
     if args.json:
         args.json.write_text(json.dumps(jsonable(report), indent=1))
+    if args.publish and args.split == "test" and not args.quick:
+        run.publish("body", "docs/accuracy.md", "\n\n".join(sections), report)
 
 
 if __name__ == "__main__":
