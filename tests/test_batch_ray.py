@@ -238,7 +238,7 @@ def test_resume_converts_only_what_is_missing(clips, cluster, first_run, referen
     assert (out / "squat" / "video.bvh").read_bytes() == references["squat/video.bvh"]
     assert rows["caps/walk/video.mp4"]["frames"] == FRAMES  # a skipped clip's figures come from its sidecar
     for path, mtime in kept.items():
-        if path.name != "video.fit.json" or path.parent.name != "squat":
+        if path.parent.name != "squat":  # squat's sidecar and actor profile are written again with its BVH
             assert path.stat().st_mtime_ns == mtime, path
     assert "batch: 1 of 6 clips converted, 2 failed, 3 skipped" in stdout
 

@@ -445,8 +445,8 @@ def test_keyframes_fill_whole_batches_and_span_the_clip(usable: int, count: int)
 def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again(capture) -> None:
     """Where the focal length is estimated, the keyframes the search sampled are solved once at the estimate, from
     their best facing at the search's middle focal length (`fit._resolve_facings`), instead of from eight facings
-    again (`fit.best_of_starts`): both give the same poses (world keypoints within 2 mm; 0.05 mm measured), near the
-    truth."""
+    again (`fit.best_of_starts`): both give the same poses on most keyframes (median within 2 mm) and fit the image
+    as well on every one, near the truth."""
     from dataclasses import replace
 
     from solver.batches import observed
@@ -480,7 +480,19 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
     once, every = points(x_once, r_once), points(x_all, r_all)
     height = 1.75 / bvh.guess_units(capture.motion).metres_per_unit  # skeleton units per 1.75 m
     gap_mm = 1750.0 * np.linalg.norm(once - every, axis=-1).mean(axis=1) / height
-    assert gap_mm.max() < 2.0, gap_mm.round(1)
+    # most keyframes land on the same pose; one whose limb has two depth sides that fit the image alike may land on
+    # either (float32 rounding picks, which differs between CPUs), so every frame is held to fitting the image as
+    # well as the eight facings do
+    assert np.median(gap_mm) < 2.0, gap_mm.round(1)
+    seen = track.xy[keys][:, kp]
+
+    def reprojection_px(points_world: np.ndarray) -> np.ndarray:
+        return np.nanmean(np.linalg.norm(camera.project(points_world) - seen, axis=-1), axis=1)
+
+    assert np.all(reprojection_px(once) <= reprojection_px(every) + 0.1), (
+        reprojection_px(once),
+        reprojection_px(every),
+    )
     # and near the truth, compared in the camera's frame (the fit's provisional world is the camera's, turned)
     cam = capture.camera
     truth = capture.points_world[keys] @ cam.R_cam_world.T + cam.t_cam_world
