@@ -124,11 +124,6 @@ def load_target(setup: FitSetup) -> bvh.Motion:
     return bvh.default_motion() if setup.skeleton is None else bvh.load(setup.skeleton)
 
 
-def load_skeleton(setup: FitSetup) -> bvh.Skeleton:
-    """The target skeleton of ``setup``."""
-    return load_target(setup).skeleton
-
-
 def camera_for(path: Path | None, width: int, height: int, what: str = "the keypoints") -> Camera | None:
     """The camera of ``path`` (None: none given) for images of ``width`` x ``height``: as it is, or rescaled from
     another size of the same aspect ratio; MonocapError (CaptureError for the file itself) otherwise."""
