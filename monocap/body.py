@@ -1,7 +1,7 @@
 """The subject's own body in a fit: proportions measured from the keypoints or reused from an actor profile, the fit
 on them, and the motion retargeted onto the user's rig when one is given.
 
-`fit_body` is what `pipeline.fit_track` runs:
+`fit_body` is what `fitting.fit_track` runs:
 - no ``--fit-proportions`` and no ``--actor``: the fit on the target skeleton as it is (today's behaviour);
 - otherwise the subject's segment lengths (`solver.measure_subject`, or the profile's) on the built-in hierarchy,
   the fit on that skeleton (scaled by ``--height`` when given; a profile's lengths are absolute), and, with

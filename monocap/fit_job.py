@@ -13,9 +13,12 @@ from typing import Any
 
 from .actor import actor_path
 from .errors import MonocapError
+from .fit_outputs import fit_outputs, fit_report, fit_sidecar_path, write_fit
+from .fit_setup import FitSetup
+from .fitting import fit_track
 from .options import parse_size
 from .outputs import check_outputs
-from .pipeline import Bars, FitSetup, fit_outputs, fit_report, fit_sidecar_path, fit_track, quiet_bars, write_fit
+from .progress import Bars, quiet_bars
 
 
 @dataclass(frozen=True)

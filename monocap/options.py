@@ -134,11 +134,11 @@ def check_camera_choice(camera: Path | None, lens: Lens) -> None:
 
 
 def fit_setup(values: Mapping[str, Any]) -> Any:
-    """The `pipeline.FitSetup` of a command's option values, by the parameter names of the ``*_option()``
+    """The `fit_setup.FitSetup` of a command's option values, by the parameter names of the ``*_option()``
     declarations below (``skeleton``, ``map_file``, ``camera``, ``fov``, ``fov_h``, ``fov_v``, ``focal``,
     ``focal_35mm``, ``height``, ``smooth``, ``contacts``, and where declared ``fit_proportions``, ``actor``,
     ``retarget``)."""
-    from .pipeline import FitSetup
+    from .fit_setup import FitSetup
 
     return FitSetup(
         skeleton=values["skeleton"],

@@ -44,22 +44,13 @@ from capture import Track2D
 
 from . import __version__
 from .errors import MonocapError
+from .fit_outputs import fit_report, write_json
+from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
+from .fitting import _halved, check_mappable, load_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
-from .pipeline import (
-    WARM_UP_GRACE_S,
-    Bars,
-    FitSetup,
-    _halved,
-    _write_json,
-    camera_for,
-    check_map_file,
-    check_mappable,
-    fit_config,
-    fit_report,
-    load_target,
-    quiet_bars,
-)
+from .progress import Bars, quiet_bars
 from .runtime import configure_solver, warm_up
+from .video_job import WARM_UP_GRACE_S
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
@@ -361,9 +352,9 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
             if job.fit:
                 result = results[p.id]
                 bvh.dump(result.motion, tmp["bvh"])
-                _write_json(_person_sidecar(job, p, result, camera_from, picked, report, paths), tmp["fit"])
+                write_json(_person_sidecar(job, p, result, camera_from, picked, report, paths), tmp["fit"])
             written += list(paths.values())
-        _write_json(summary, marker)
+        write_json(summary, marker)
         timings["write"] = time.perf_counter() - t0
         if job.preview is not None and job.fit:
             from .people_preview import preview_people

@@ -82,7 +82,7 @@ def preview_people(job: Any, people: list[Any], results: dict[int, Any], out: st
     import cv2
 
     from .errors import MonocapError
-    from .pipeline import preview_frames
+    from .video_job import preview_frames
 
     frames = people[0].track.num_frames
     worlds = {p.id: results[p.id].motion.world_positions() for p in people}

@@ -4,6 +4,7 @@ Library code never prints: it takes an optional ``progress`` callback ``(frames_
 The CLI makes one with `progress_bar` and passes it down. Bars are hidden when stderr is not a terminal unless
 ``MONOCAP_PROGRESS=1`` (so logs and tests stay clean); a final one-line summary is printed either way.
 `download_bar` is the same for a download (bytes, MB/s), whose callback is ``(bytes_so_far, total_or_None)``.
+The pipelines take a `Bars` factory (`progress_bar` is one; `quiet_bars` draws nothing).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 
 from rich.console import Console
 from rich.progress import (
@@ -32,6 +34,14 @@ from rich.text import Text
 
 ProgressCallback = Callable[[int], None]
 DownloadCallback = Callable[[int, int | None], None]
+# a factory of bars, as the pipelines take one: ``bars(description, total)`` -> a context manager of the callback
+Bars = Callable[[str, "int | None"], AbstractContextManager[ProgressCallback]]
+
+
+@contextlib.contextmanager
+def quiet_bars(description: str, total: int | None) -> Iterator[ProgressCallback]:
+    """A `Bars` factory that shows nothing."""
+    yield lambda n=1: None
 
 
 class _RateColumn(ProgressColumn):

@@ -119,7 +119,7 @@ def test_a_folder_stands_for_the_clips_inside_it(tmp_path: Path) -> None:
 def _plan(tmp_path: Path, arguments: list[str], outdir: Path, **flags):
     def make(source, bvh_path):
         from monocap.fit_job import FitJob
-        from monocap.pipeline import VideoJob
+        from monocap.video_job import VideoJob
 
         if source.kind == "keypoints":
             return FitJob(input=source.path, output=bvh_path, fps=30.0, size="640x480")
@@ -290,7 +290,7 @@ def test_a_dead_attempts_temporary_files_are_removed_and_no_other(tmp_path: Path
     """`outputs.atomic_output` names a temporary file ``.STEM.XXXXXXXX.SUFFIX``; the clip ``take`` must not take
     ``take.x``'s (nor anything else)."""
     from monocap.outputs import atomic_output
-    from monocap.pipeline import VideoJob
+    from monocap.video_job import VideoJob
 
     take = tmp_path / "take.bvh"
     clip = _clip_for(

@@ -235,7 +235,7 @@ def test_the_summary_line_says_when_a_typical_camera_replaced_the_estimate() -> 
     says so and names the options that give the camera; an estimate and a given camera are named as such."""
     from types import SimpleNamespace
 
-    from monocap.pipeline import summary
+    from monocap.summaries import summary
     from solver import FitDiagnostics
 
     def line(estimated: bool, typical: bool) -> str:
@@ -281,7 +281,7 @@ def test_one_frame_is_one_frame() -> None:
     """Issue 26.8: "1 frames fitted"."""
     from types import SimpleNamespace
 
-    from monocap.pipeline import summary
+    from monocap.summaries import summary
     from solver import FitDiagnostics
 
     d = FitDiagnostics((), np.zeros((1, 0)), np.zeros((1, 0)), ((),), 800.0, True, 2.0)

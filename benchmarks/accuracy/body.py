@@ -124,7 +124,7 @@ def length_errors(got: dict[str, float], truth: dict[str, float]) -> tuple[float
 def fit_subject(cap: Any, height: float | None, actor: Path | None = None, camera: Any = "known") -> Any:
     import solver
     from monocap.body import fit_body
-    from monocap.pipeline import FitSetup
+    from monocap.fit_setup import FitSetup
 
     setup = FitSetup(fit_proportions=actor is None, actor=actor, height_m=None if actor else height)
     config = solver.FitConfig(height=setup.height_m)

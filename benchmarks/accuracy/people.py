@@ -56,8 +56,9 @@ import _report
 from _common import fmt, jsonable, table
 
 import synthetic
+from monocap.fit_setup import FitSetup
 from monocap.people import PeopleJob, run_people
-from monocap.pipeline import FitSetup, VideoJob, run_video
+from monocap.video_job import VideoJob, run_video
 
 MATCH_PX = 3.0  # a tracked keypoint within this of a truth marker counts for that truth person
 GOAL_MPJPE_RATIO = 1.2

@@ -1,7 +1,7 @@
 """The video pipeline's cost per stage against detection alone (goal: the whole pipeline at most 1.15x detection).
 
 On the shared clip with the YOLO11n-pose model, in one run: decode alone (read every frame), then `monocap video`'s
-pipeline (`monocap.pipeline.run_video`: load, detect, fit, write) cold (first fit in this process: JAX compilation,
+pipeline (`monocap.video_job.run_video`: load, detect, fit, write) cold (first fit in this process: JAX compilation,
 or loading it from the persistent cache), then ``--repeats`` rounds of detection alone (load the model, decode,
 detect, track the person: what `monocap detect` does, and what the pipeline does before its fit) and the warm
 pipeline, one after the other. Timings on this shared 2-core machine move by 10-20% from run to run, so the table
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"{p} is absent (the shared material lives in ../shared beside the project)")
 
     from capture import load_model, open_video
-    from monocap.pipeline import VideoJob, run_video
+    from monocap.video_job import VideoJob, run_video
 
     model = load_model(str(args.model), threads=args.threads)
     first = next(iter(open_video(args.video)))[1]

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import EXIT_INTERNAL, EXIT_OK, EXIT_USER, Interrupted
-from ..pipeline import plural
 from ..progress import BatchBar, batch_bar
+from ..summaries import plural
 from .engine import EngineSettings, run_clips
 from .plan import Clip, Plan, remove_empty_folders, remove_partial
 from .summary import Summary

@@ -23,8 +23,9 @@ from typing import Any
 from ..actor import actor_path
 from ..errors import MonocapError
 from ..fit_job import FitJob, check_fit_job
+from ..fit_outputs import fit_sidecar_path
 from ..outputs import check_output_folder
-from ..pipeline import VideoJob, check_video_job, fit_sidecar_path
+from ..video_job import VideoJob, check_video_job
 from .inputs import Source, shown
 
 SUMMARY_NAMES = ("summary.csv", "summary.json")
@@ -41,7 +42,7 @@ class Clip:
         input: the input as the user would name it (relative to the current folder when inside it).
         origin: where it was named, for messages (a manifest's ``file:line``, or the input).
         kind: ``"video"`` or ``"keypoints"``.
-        job: what runs: a `pipeline.VideoJob` or a `fit_job.FitJob`, every path absolute, outputs overwritten
+        job: what runs: a `video_job.VideoJob` or a `fit_job.FitJob`, every path absolute, outputs overwritten
             (whether a clip runs at all is decided before: `plan_batch`).
         output: its BVH, relative to the output folder (``/``-separated).
         outputs: every file it writes (absolute): the BVH, its sidecar, and the keypoints and preview when asked.

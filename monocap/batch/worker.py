@@ -4,7 +4,7 @@ A worker imports the fit's dependencies once, when it starts (`solver.warm_up`),
 pose models (by what ``--model`` resolved to, its type, detector and threads) and the solver's compiled programs
 (kept by `solver` within the process, loaded from the shared cache under ``$MONOCAP_CACHE_DIR`` on first use), so
 only its first clip of a kind pays for them. A clip runs exactly as `monocap video` (or `monocap fit`) runs it:
-`pipeline.run_video` or `fit_job.run_fit`, writing its outputs through temporary files renamed when complete.
+`video_job.run_video` or `fit_job.run_fit`, writing its outputs through temporary files renamed when complete.
 
 A clip's failure stays the clip's: a bad input (any of the packages' user errors) or an internal failure comes back
 as a failed `ClipResult` with its one-line message, and the worker goes on to the next clip. This module does not
@@ -116,7 +116,7 @@ class BatchWorker:
     def convert(self, clip: Clip) -> ClipResult:
         """Convert ``clip`` (its outputs written, or none of them); never raises for the clip's own failure."""
         from ..fit_job import run_fit
-        from ..pipeline import VideoJob, run_video
+        from ..video_job import VideoJob, run_video
 
         t0 = time.perf_counter()
         warnings: list[str] = []

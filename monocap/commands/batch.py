@@ -21,7 +21,7 @@ import typer
 
 from .. import options as opt
 from ..errors import EXIT_OK, MonocapError
-from ..pipeline import plural
+from ..summaries import plural
 from .fit import fit, fit_job
 from .video import video, video_job
 

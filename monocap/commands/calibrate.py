@@ -25,8 +25,9 @@ from .. import options as opt
 from ..actor import actor_path
 from ..errors import MonocapError
 from ..outputs import check_outputs
-from ..pipeline import VideoJob, detection_summary, run_video
 from ..progress import progress_bar
+from ..summaries import detection_summary
+from ..video_job import VideoJob, run_video
 
 POSE_ARM_DEG = 35.0  # upper arm at least this far from the torso's down direction (an A-pose is about 45)
 POSE_ELBOW_DEG = 25.0  # and the elbow bent at most this much

@@ -19,9 +19,12 @@ from typing import Any
 
 import typer
 
+from ..fit_outputs import fit_sidecar_path
+from ..fit_setup import FitSetup
 from ..options import force_option
 from ..outputs import check_output_folder
-from ..pipeline import Bars, FitSetup, VideoJob, fit_sidecar_path, quiet_bars, run_video
+from ..progress import Bars, quiet_bars
+from ..video_job import VideoJob, run_video
 
 MOTION = "walk"
 DURATION_S = 3.5

@@ -11,8 +11,8 @@ from .. import options as opt
 from ..errors import MonocapError
 from ..outputs import atomic_output, check_outputs
 from ..people import PeopleJob, run_people
-from ..pipeline import detection_summary, plural
 from ..progress import progress_bar
+from ..summaries import detection_summary, plural
 from .video import report_people, several
 
 

@@ -30,7 +30,7 @@ from synthetic.projection import keypoint_positions
 
 from ..angles import anatomical_keypoint, resolve_joint
 from ..errors import MonocapError
-from ..pipeline import plural
+from ..summaries import plural
 
 
 def reprojection(result: bvh.Motion, camera: Camera, keypoints: str | Path) -> dict[str, Any]:

@@ -14,8 +14,8 @@ import typer
 
 from .. import options as opt
 from ..fit_job import FitJob, run_fit
-from ..pipeline import summary
 from ..progress import progress_bar
+from ..summaries import summary
 
 JOB_OPTIONS = ("fps", "size", "layout")
 """The parameters of `fit` that are `FitJob` fields of the same name."""

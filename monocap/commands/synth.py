@@ -15,8 +15,8 @@ import bvh
 from ..errors import MonocapError
 from ..options import force_option, parse_size
 from ..outputs import check_output_folder
-from ..pipeline import plural
 from ..progress import progress_bar
+from ..summaries import plural
 
 
 def output_folder(output: Path | None, alias: Path | None, usage: str) -> Path:

@@ -1,7 +1,7 @@
 """`monocap video INPUT -o OUT.bvh`: a video -> one person's keypoints -> BVH on the target skeleton.
 
 Detection (with a progress bar), optional 2D filtering, the fit (a second bar), then every output at once: the BVH,
-``OUT.fit.json``, the keypoints (``--keypoints-out``) and the preview (``--preview``); see `monocap.pipeline`.
+``OUT.fit.json``, the keypoints (``--keypoints-out``) and the preview (``--preview``); see `monocap.video_job`.
 With ``--people`` (other than 1), everyone is tracked and fitted in one camera and world, one set of files per
 person in the folder ``-o DIR`` (`monocap.people`).
 
@@ -20,8 +20,9 @@ import typer
 from .. import options as opt
 from ..errors import MonocapError
 from ..people import PeopleJob, PeopleOutcome, run_people
-from ..pipeline import VideoJob, detection_summary, plural, run_video, summary
 from ..progress import progress_bar
+from ..summaries import detection_summary, plural, summary
+from ..video_job import VideoJob, run_video
 
 JOB_OPTIONS = ("model", "model_type", "detector", "person", "start", "end", "step", "filter", "threads")
 """The parameters of `video` that are `VideoJob` fields of the same name."""

@@ -1,0 +1,118 @@
+"""`FitSetup`: what a fit needs besides the keypoints (target skeleton, joint map, camera or lens, stature, smoothing,
+contacts, the subject's body), and the checks of those options made before any work: `FitSetup.check`, `camera_for`
+(a ``--camera`` file for an image size), `check_map_file`. `fit_config` turns a setup into the solver's `FitConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from capture import Camera
+
+from .body import check_body_options
+from .errors import MonocapError
+from .options import Lens, check_camera_choice
+from .outputs import Named
+
+MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
+
+
+@dataclass(frozen=True)
+class FitSetup:
+    """What a fit needs besides the keypoints.
+
+    Attributes:
+        skeleton: target BVH file (None: `bvh.default_skeleton`); the output uses its hierarchy unchanged.
+        joint_map: ``MAP.toml`` (keypoint -> joint, optional offset); None: by name rules.
+        camera: calibrated ``camera.json`` (output in its world frame); exclusive with the lens fields below.
+        fov_deg: field of view in degrees across the image's long side (``--fov``); focal_px: focal length in
+            pixels (``--focal``); fov_h_deg / fov_v_deg: across the width / height (``--fov-h`` / ``--fov-v``);
+            focal_35mm: 35 mm-equivalent focal length in mm (``--focal-35mm``). See `options.Lens`: each becomes a
+            focal length in pixels here, for the track's image size. None of them and no camera: the focal length
+            is estimated from the track.
+        height_m: stature in metres to scale the skeleton to (None: its own).
+        smooth: the temporal smoothing's weight relative to the default (`solver.FitConfig.smoothing`; 0: none).
+        contacts: hold a foot still where its ankle stands still in the image (`solver.contacts`); False for motion
+            whose feet slide on purpose (skating, a dance's spins and slides).
+    """
+
+    skeleton: Path | None = None
+    joint_map: Path | None = None
+    camera: Path | None = None
+    fov_deg: float | None = None
+    focal_px: float | None = None
+    height_m: float | None = None
+    smooth: float = 1.0
+    contacts: bool = True
+    fov_h_deg: float | None = None
+    fov_v_deg: float | None = None
+    focal_35mm: float | None = None
+    fit_proportions: bool = False  # `monocap.body`: measure the subject's proportions (``--fit-proportions``)
+    actor: Path | None = None  # an actor profile to reuse (``--actor``, `monocap.actor`)
+    retarget: bool = True  # with a skeleton and the subject's proportions: retarget onto it (``--no-retarget``)
+
+    @property
+    def lens(self) -> Lens:
+        """The lens options as one `options.Lens` (which turns them into a focal length in pixels)."""
+        return Lens(self.fov_deg, self.fov_h_deg, self.fov_v_deg, self.focal_px, self.focal_35mm)
+
+    def check(self) -> None:
+        """MonocapError on contradictory or invalid options (before any work is done)."""
+        check_camera_choice(self.camera, self.lens)
+        check_body_options(self)
+        if self.height_m is not None and not 0.3 <= self.height_m <= 3.0:
+            raise MonocapError(f"--height {self.height_m:g}: expected a stature in metres, between 0.3 and 3")
+        if not 0.0 <= self.smooth <= MAX_SMOOTH:
+            raise MonocapError(
+                f"--smooth {self.smooth:g}: expected a weight between 0 (no smoothing) and {MAX_SMOOTH:g}; 1 is the "
+                "default, more for slow motions, less for fast ones"
+            )
+
+    def inputs(self) -> list[Named]:
+        """The input files, labelled as the user named them."""
+        return [("--skeleton", self.skeleton), ("--map", self.joint_map), ("--camera", self.camera),
+                ("--actor", self.actor)]  # fmt: skip
+
+    def to_json(self) -> dict[str, Any]:
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+
+
+def fit_config(setup: FitSetup) -> Any:
+    """The `solver.FitConfig` a fit of ``setup`` runs with."""
+    import solver
+
+    contact = {} if setup.contacts else {"contact_speed": 0.0}
+    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth, **contact)
+
+
+def camera_for(path: Path | None, width: int, height: int, what: str = "the keypoints") -> Camera | None:
+    """The camera of ``path`` (None: none given) for images of ``width`` x ``height``: as it is, or rescaled from
+    another size of the same aspect ratio; MonocapError (CaptureError for the file itself) otherwise."""
+    if path is None:
+        return None
+    cam = Camera.load(path)
+    if (cam.width, cam.height) == (width, height):
+        return cam
+    if abs(cam.width / cam.height - width / height) > 0.01:
+        raise MonocapError(
+            f"{path}: the camera is {cam.width}x{cam.height} but {what} are {width}x{height} (another aspect "
+            "ratio); give the camera of this video, or --fov / --focal"
+        )
+    return cam.with_image_size(width, height)
+
+
+def check_map_file(path: Path) -> None:
+    """MonocapError when the joint map file is missing or not TOML (its keypoint names are checked against the
+    model's layout once the model is loaded)."""
+    import tomllib
+
+    try:
+        tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MonocapError(f"{path}: no such joint map file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise MonocapError(f"{path}: not valid TOML ({err})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise MonocapError(f"{path}: cannot read the joint map ({err})") from None
