@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import re
-import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -49,8 +48,7 @@ from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
 from .fitting import _halved, check_mappable, load_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
 from .progress import Bars, quiet_bars
-from .runtime import configure_solver, warm_up
-from .video_job import WARM_UP_GRACE_S
+from .runtime import WarmUps, configure_solver
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
@@ -237,9 +235,9 @@ def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> t
     return results, order[0].id
 
 
-def _detect(job: PeopleJob, bars: Bars, warm: Callable[[Any, Any], None] | None) -> tuple[Any, Any, Any, Any]:
-    """Open the video, choose and load the model, detect and track everyone; returns ``(people, report, reader,
-    model choice)``."""
+def _detect(job: PeopleJob, bars: Bars, warming: WarmUps | None) -> tuple[Any, Any, Any, Any]:
+    """Open the video, choose and load the model, (start ``warming`` up the fit,) detect and track everyone; returns
+    ``(people, report, reader, model choice)``."""
     from capture import open_video
     from capture.detect_people import detect_people
     from capture.models.topdown import MAX_PEOPLE
@@ -257,8 +255,9 @@ def _detect(job: PeopleJob, bars: Bars, warm: Callable[[Any, Any], None] | None)
     model = load_pose_model(
         picked, model_type=job.model_type, detector=detector, threads=job.threads, max_people=MAX_PEOPLE
     )
-    if warm is not None:
-        warm(model.layout, check_mappable(load_target(job.setup), job.setup, model.layout))
+    if warming is not None:
+        joint_map = check_mappable(load_target(job.setup), job.setup, model.layout)
+        warming.start(load_target(job.setup), model.layout, joint_map, fit_config(job.setup))
     with bars("detect", reader.frame_count) as advance:
         people, report = detect_people(reader, model, choice=choice, progress=advance)
     people = [dataclasses.replace(p, track=apply_filter(p.track, job.filter)) for p in people]
@@ -303,32 +302,13 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
     check_people_job(job)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    cancel = threading.Event()
-    warming: list[threading.Thread] = []
-
-    def warm(layout: Any, joint_map: Any) -> None:
-        args = (load_target(job.setup), layout, joint_map, fit_config(job.setup))
-        thread = threading.Thread(target=warm_up, args=args, kwargs={"cancel": cancel}, daemon=True)
-        thread.start()
-        warming.append(thread)
-
-    try:
-        people, report, reader, picked = _detect(job, bars, warm if job.fit else None)
-    except KeyboardInterrupt:
-        cancel.set()
-        for thread in warming:
-            thread.join(timeout=WARM_UP_GRACE_S)
-        raise
-    except BaseException:
-        cancel.set()
-        for thread in warming:
-            thread.join()
-        raise
+    warming = WarmUps()
+    with warming.stopped_on_error():
+        people, report, reader, picked = _detect(job, bars, warming if job.fit else None)
     if report.skipped and warn is not None:
         warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped")
     timings["detect"] = time.perf_counter() - t0
-    for thread in warming:
-        thread.join()
+    warming.join()
     results: dict[int, Any] = {}
     camera_from = None
     if job.fit:

@@ -12,7 +12,6 @@ nothing).
 from __future__ import annotations
 
 import contextlib
-import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -33,10 +32,8 @@ from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import apply_filter, check_filter, model_path
 from .outputs import Named, atomic_output, check_outputs
 from .progress import Bars, ProgressCallback, quiet_bars
-from .runtime import warm_up
+from .runtime import WarmUps
 from .summaries import plural
-
-WARM_UP_GRACE_S = 0.2  # after Ctrl-C, how long detection waits for the solver's warm-up thread to stop
 
 
 @dataclass(frozen=True)
@@ -197,28 +194,11 @@ def run_video(
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
-    cancel = threading.Event()
-    warming = threading.Thread(
-        target=warm_up,
-        args=(target, model.layout, joint_map, fit_config(job.setup)),
-        kwargs={"cancel": cancel},
-        name="solver warm-up",
-        daemon=True,
-    )
-    warming.start()
-    try:
+    warming = WarmUps()
+    with warming.stopped_on_error():
+        warming.start(target, model.layout, joint_map, fit_config(job.setup))
         with bars("detect", reader.frame_count) as advance:
             track, report = detect_video(reader, model, person=person, progress=advance)
-    except KeyboardInterrupt:
-        # Ctrl-C: do not wait for the warm-up, which may be inside an import of JAX or a compilation for seconds;
-        # `monocap.cli.main` ends the process with os._exit, which no native thread can abort
-        cancel.set()
-        warming.join(timeout=WARM_UP_GRACE_S)
-        raise
-    except BaseException:  # an error: stop the warm-up first (exiting while it is inside JAX's native code aborts)
-        cancel.set()
-        warming.join()
-        raise
     if report.skipped and warn is not None:
         shown = ", ".join(str(i) for i in report.skipped[:10]) + (" ..." if len(report.skipped) > 10 else "")
         warn(f"{plural(len(report.skipped), 'frame')} of {job.input} failed to decode and were skipped: {shown}")
