@@ -36,6 +36,11 @@ def uses_subject(setup: Any) -> bool:
     return bool(setup.fit_proportions) or setup.actor is not None
 
 
+def retargets(setup: Any) -> bool:
+    """Whether a fit of ``setup`` solves on the subject's proportions and transfers the motion onto ``--skeleton``."""
+    return uses_subject(setup) and setup.skeleton is not None
+
+
 def fit_body(
     track: Track2D,
     setup: Any,
@@ -45,10 +50,13 @@ def fit_body(
     config: Any,
     focal_px: float | None,
     progress: Any = None,
+    *,
+    rig_map: Any = None,
 ) -> Any:
     """The `solver.FitResult` of ``track`` as ``setup`` says (module docstring): ``target`` is the target skeleton
     file as loaded, ``joint_map`` its map (None: by rules), ``camera`` a calibrated camera or None, ``focal_px``
-    the lens options' focal length or None."""
+    the lens options' focal length or None; ``rig_map``: where the motion is retargeted onto ``target``, the rig's
+    joint map when already checked (`fitting.prepare_target`; None: found here)."""
     import solver
     from solver.target import stature
 
@@ -61,7 +69,7 @@ def fit_body(
     if actor is not None and camera is None and focal_px is None:
         focal_px = actor.focal_for(track.width, track.height)
     base = bvh.default_skeleton()
-    rig = setup.skeleton is not None
+    rig = retargets(setup)
     subject_map = None if rig else joint_map  # a --map names the rig's joints, not the built-in ones
     if actor is None:
         lengths = solver.measure_subject(track, base, subject_map, camera=camera, focal_px=focal_px,
@@ -78,5 +86,5 @@ def fit_body(
     if rig:
         from .retarget_fit import retarget_result
 
-        result = retarget_result(result, target, joint_map, track)
+        result = retarget_result(result, target, joint_map, track, rig_map)
     return result

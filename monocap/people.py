@@ -45,7 +45,7 @@ from . import __version__
 from .errors import MonocapError
 from .fit_outputs import fit_report, write_json
 from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
-from .fitting import _halved, check_mappable, load_target
+from .fitting import FitTarget, _halved, prepare_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
 from .progress import Bars, quiet_bars
 from .runtime import WarmUps, configure_solver
@@ -201,9 +201,9 @@ def padded(result: Any, first: int, frames: int) -> Any:
     return dataclasses.replace(result, motion=motion, diagnostics=diag)
 
 
-def fit_person(person: Any, setup: FitSetup, target: Any, joint_map: Any, camera: Any, progress: Any) -> Any:
-    """Fit ``person`` (a `capture.people.PersonTrack`) over their span with ``camera`` (None: estimated, with the
-    lens options of ``setup``); the result covers the whole clip (`padded`)."""
+def fit_person(person: Any, setup: FitSetup, target: FitTarget, camera: Any, progress: Any) -> Any:
+    """Fit ``person`` (a `capture.people.PersonTrack`) over their span on ``target`` with ``camera`` (None:
+    estimated, with the lens options of ``setup``); the result covers the whole clip (`padded`)."""
     import solver
 
     first, last = person.first, person.last
@@ -212,16 +212,19 @@ def fit_person(person: Any, setup: FitSetup, target: Any, joint_map: Any, camera
     with warnings.catch_warnings():
         # the solver's per-frame diagnostics average over no keypoint on the rows where the person is hidden
         warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
-        result = solver.fit(track, target, camera, joint_map, fit_config(setup), focal_px=focal, progress=progress)
+        result = solver.fit(track, target.motion, camera, target.joint_map, fit_config(setup), focal_px=focal,
+                            progress=progress)  # fmt: skip
     return padded(result, first, person.track.num_frames)
 
 
-def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> tuple[dict[int, Any], int]:
-    """Fit everyone in one camera and one world (see the module); returns the results by identity and the
-    identity whose fit set the camera."""
+def fit_people(
+    people: list[Any], setup: FitSetup, bars: Bars = quiet_bars, target: FitTarget | None = None
+) -> tuple[dict[int, Any], int]:
+    """Fit everyone in one camera and one world (see the module) on ``target`` (the run's, `prepare_target`'s;
+    None: prepared here); returns the results by identity and the identity whose fit set the camera."""
     configure_solver()
-    target = load_target(setup)
-    joint_map = check_mappable(target, setup, people[0].track.layout)
+    if target is None:
+        target = prepare_target(setup, people[0].track.layout, body=False)
     first = people[0].track
     camera = camera_for(setup.camera, first.width, first.height)
     order = sorted(people, key=lambda p: -evidence(p.track))
@@ -229,15 +232,15 @@ def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> t
     for person in order:
         span = person.last - person.first + 1
         with bars(f"fit person {person.id}", span) as advance:
-            results[person.id] = fit_person(person, setup, target, joint_map, camera, _halved(advance))
+            results[person.id] = fit_person(person, setup, target, camera, _halved(advance))
         if camera is None:
             camera = results[person.id].camera  # everyone after the first: in this camera and world
     return results, order[0].id
 
 
-def _detect(job: PeopleJob, bars: Bars, warming: WarmUps | None) -> tuple[Any, Any, Any, Any]:
-    """Open the video, choose and load the model, (start ``warming`` up the fit,) detect and track everyone; returns
-    ``(people, report, reader, model choice)``."""
+def _detect(job: PeopleJob, bars: Bars, warming: WarmUps) -> tuple[Any, Any, Any, Any, FitTarget | None]:
+    """Open the video, choose and load the model, (for a fit: prepare its target and start ``warming`` it up,)
+    detect and track everyone; returns ``(people, report, reader, model choice, target)``."""
     from capture import open_video
     from capture.detect_people import detect_people
     from capture.models.topdown import MAX_PEOPLE
@@ -255,13 +258,14 @@ def _detect(job: PeopleJob, bars: Bars, warming: WarmUps | None) -> tuple[Any, A
     model = load_pose_model(
         picked, model_type=job.model_type, detector=detector, threads=job.threads, max_people=MAX_PEOPLE
     )
-    if warming is not None:
-        joint_map = check_mappable(load_target(job.setup), job.setup, model.layout)
-        warming.start(load_target(job.setup), model.layout, joint_map, fit_config(job.setup))
+    target = None
+    if job.fit:
+        target = prepare_target(job.setup, model.layout, body=False)
+        warming.start(target.motion, model.layout, target.joint_map, fit_config(job.setup))
     with bars("detect", reader.frame_count) as advance:
         people, report = detect_people(reader, model, choice=choice, progress=advance)
     people = [dataclasses.replace(p, track=apply_filter(p.track, job.filter)) for p in people]
-    return people, report, reader, picked
+    return people, report, reader, picked, target
 
 
 def people_report(job: PeopleJob, report: Any, reader: Any, everyone: list[Any], **extra: Any) -> dict[str, Any]:
@@ -304,7 +308,7 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
     t0 = time.perf_counter()
     warming = WarmUps()
     with warming.stopped_on_error():
-        people, report, reader, picked = _detect(job, bars, warming if job.fit else None)
+        people, report, reader, picked, target = _detect(job, bars, warming)
     if report.skipped and warn is not None:
         warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped")
     timings["detect"] = time.perf_counter() - t0
@@ -313,7 +317,7 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
     camera_from = None
     if job.fit:
         t0 = time.perf_counter()
-        results, camera_from = fit_people(people, job.setup, bars)
+        results, camera_from = fit_people(people, job.setup, bars, target)
         timings["fit"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     files = {p.id: person_files(job.output, p.id, job.fit) for p in people}

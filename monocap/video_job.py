@@ -27,7 +27,7 @@ from .actor import actor_profile
 from .errors import MonocapError
 from .fit_outputs import fit_outputs, fit_report, write_json
 from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
-from .fitting import check_mappable, fit_track, load_target
+from .fitting import fit_track, load_target, prepare_target
 from .model_choice import check_model_files, choose_model, load_pose_model
 from .options import apply_filter, check_filter, model_path
 from .outputs import Named, atomic_output, check_outputs
@@ -178,7 +178,7 @@ def run_video(
     person = parse_person(job.person)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    target = load_target(job.setup)
+    motion = load_target(job.setup)  # a broken --skeleton file, before the video is opened
     if job.setup.camera is not None:
         Camera.load(job.setup.camera)  # a missing or broken camera file, before the video is even opened
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
@@ -190,13 +190,13 @@ def run_video(
         detector=None if job.detector is None else str(job.detector),
         threads=job.threads,
     )
-    joint_map = check_mappable(target, job.setup, model.layout)
+    target = prepare_target(job.setup, model.layout, motion)  # checked once, for the warm-up and the fit
     timings["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     # the fit's imports and compiled solves (about 3.5 s in a new process) load while the video is detected
     warming = WarmUps()
     with warming.stopped_on_error():
-        warming.start(target, model.layout, joint_map, fit_config(job.setup))
+        warming.start(target.motion, model.layout, target.joint_map, fit_config(job.setup))
         with bars("detect", reader.frame_count) as advance:
             track, report = detect_video(reader, model, person=person, progress=advance)
     if report.skipped and warn is not None:
@@ -207,7 +207,7 @@ def run_video(
     t0 = time.perf_counter()
     warming.join()
     with bars("fit", track.num_frames) as advance:
-        result = fit_track(track, job.setup, advance, source=str(job.input))
+        result = fit_track(track, job.setup, advance, source=str(job.input), target=target)
     timings["fit"] = time.perf_counter() - t0
     paths = _output_paths(job)
     detection = {
