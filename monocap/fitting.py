@@ -85,9 +85,6 @@ def fit_track(
     (progress total: the track's frames). ``setup`` is taken as checked (`FitSetup.check`: `check_fit_job` and
     `check_video_job` run it with the rest of a job's options); ``target``: the run's, `prepare_target`'s for the
     track's layout (None: prepared here)."""
-    if progress is not None:
-        progress = _halved(progress)
-
     check_usable(track, source)
     target = prepare_target(setup, track.layout) if target is None else target
     camera = camera_for(setup.camera, track.width, track.height)
@@ -95,18 +92,3 @@ def fit_track(
     focal_px = setup.lens.focal_for(track.width, track.height)  # every lens option, as pixels for this image
     return fit_body(track, setup, target.motion, target.joint_map, camera, fit_config(setup), focal_px, progress,
                     rig_map=target.rig_map)  # fmt: skip
-
-
-def _halved(progress: ProgressCallback) -> ProgressCallback:
-    """`solver.fit` reports every frame twice (tracking, then the temporal solve): count a frame once both are
-    done, so a bar counts the clip's frames and its frames/s are the clip's."""
-    counted = [0, 0]  # reported by the fit, passed on
-
-    def advance(n: int) -> None:
-        counted[0] += n
-        due = counted[0] // 2 - counted[1]
-        if due > 0:
-            counted[1] += due
-            progress(due)
-
-    return advance

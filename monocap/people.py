@@ -45,7 +45,7 @@ from . import __version__
 from .errors import MonocapError
 from .fit_outputs import fit_report, write_json
 from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
-from .fitting import FitTarget, _halved, prepare_target
+from .fitting import FitTarget, prepare_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
 from .progress import Bars, quiet_bars
 from .runtime import WarmUps, configure_solver
@@ -232,7 +232,7 @@ def fit_people(
     for person in order:
         span = person.last - person.first + 1
         with bars(f"fit person {person.id}", span) as advance:
-            results[person.id] = fit_person(person, setup, target, camera, _halved(advance))
+            results[person.id] = fit_person(person, setup, target, camera, advance)
         if camera is None:
             camera = results[person.id].camera  # everyone after the first: in this camera and world
     return results, order[0].id

@@ -94,8 +94,9 @@ def fit(
             track does not fix it, `FitDiagnostics.focal_typical`); the world is then estimated: Y up, floor y=0.
         joint_map: which joint each keypoint observes (default: name rules).
         config: weights and options (`FitConfig`).
-        progress: called with the number of frames done, for progress bars (per-frame solutions, then the temporal
-            stage: the total is twice the frame count).
+        progress: called with the number of frames done, for progress bars: each frame once, as the per-frame stage
+            (`solver.tracking`) finishes it (the total is the frame count; the temporal stage after it reports
+            nothing).
 
     Thread-safe: fits from several threads run one after the other. The process's JAX settings (compilation cache,
     CPU devices) and BLAS threads are the caller's: `solver.configure` sets them as the command line does.
@@ -179,8 +180,6 @@ def _fit(
         trans, delta, r_root, planted, held = s.trans, s.delta, s.r_root, s.planted, s.held_share
     else:  # no temporal solve: the per-frame solutions as tracked
         trans, delta, r_root, planted, held = x_all[:, :3], x_all[:, 6:], r_all, {}, 0.0
-    if progress:
-        progress(n)
     timings["temporal"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()

@@ -213,7 +213,7 @@ def test_ctrl_c_during_the_fit_exits_130_and_writes_nothing(cli, capture_dir, tm
 
 
 def test_fit_progress_counts_the_clips_frames(fitted):
-    """The fit's summary line counts each frame once (the solver reports tracking and the temporal solve)."""
+    """The fit's summary line counts each frame once (as the solver reports them)."""
     import re
 
     code, _, err, _ = fitted
