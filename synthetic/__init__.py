@@ -5,8 +5,8 @@
 `write_capture` writes the capture folder (keypoints, video, truth BVH, camera, ground truth, description).
 """
 
-from .body import BodyModel as BodyModel
-from .body import body_model as body_model
+from .body import RenderBody as RenderBody
+from .body import render_body as render_body
 from .capture_files import CAPTURE_FILES as CAPTURE_FILES
 from .capture_files import capture_description as capture_description
 from .capture_files import write_capture as write_capture

@@ -1,4 +1,5 @@
-"""The renderer's body model: capsules along bones, a torso quadrilateral and a head sphere, for any skeleton.
+"""`RenderBody`: the body the renderer draws: capsules along bones, a torso quadrilateral and a head sphere, for any
+skeleton (not the solver's `solver.BodyModel`).
 
 Radii are fractions of the figure's height (``stature``, file units) times ``body_width`` (1.0 = a normal adult;
 the "body fat" slider), chosen per bone from what the joint map says the bone is (thigh, shank, upper arm, ...).
@@ -31,7 +32,7 @@ HEAD_RADIUS = 0.055  # of stature, not scaled by body_width
 
 
 @dataclass(frozen=True, eq=False)
-class BodyModel:
+class RenderBody:
     """Primitives of the rendered body.
 
     Attributes:
@@ -75,8 +76,8 @@ def _ancestors(skeleton: bvh.Skeleton, joint: int) -> list[int]:
     return out
 
 
-def body_model(skeleton: bvh.Skeleton, joint_map: JointMap, stature: float, body_width: float = 1.0) -> BodyModel:
-    """The body primitives of ``skeleton`` (see `BodyModel`); ``stature`` in file units."""
+def render_body(skeleton: bvh.Skeleton, joint_map: JointMap, stature: float, body_width: float = 1.0) -> RenderBody:
+    """The body primitives of ``skeleton`` (see `RenderBody`); ``stature`` in file units."""
     names = skeleton.names
     entries = joint_map.as_dict()
     kp_joint = {k: names.index(e.joint) for k, e in entries.items() if e.joint in names}
@@ -158,7 +159,7 @@ def body_model(skeleton: bvh.Skeleton, joint_map: JointMap, stature: float, body
         j = names.index(e.joint)
         touching = (bone_joints[:, 0] == j) | (bone_joints[:, 1] == j)
         kr[joint_map.layout.index(k)] = bone_radius[touching].max() if np.any(touching) else 0.0
-    return BodyModel(
+    return RenderBody(
         bone_joints=bone_joints,
         bone_radius=bone_radius,
         bone_kind=tuple(kinds),
@@ -172,11 +173,11 @@ def body_model(skeleton: bvh.Skeleton, joint_map: JointMap, stature: float, body
 
 
 def bone_endpoints(
-    model: BodyModel, skeleton: bvh.Skeleton, positions: np.ndarray, rotations: np.ndarray
+    body: RenderBody, skeleton: bvh.Skeleton, positions: np.ndarray, rotations: np.ndarray
 ) -> np.ndarray:
     """World ends of every bone ``[frames, bones, 2, 3]`` from FK ``positions [frames, joints, 3]``/rotations."""
-    start = positions[:, model.bone_joints[:, 0]]
-    ends = model.bone_joints[:, 1]
+    start = positions[:, body.bone_joints[:, 0]]
+    ends = body.bone_joints[:, 1]
     end = np.empty_like(start)
     joint_end = ends >= 0
     end[:, joint_end] = positions[:, ends[joint_end]]

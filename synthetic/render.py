@@ -19,7 +19,7 @@ import bvh
 from capture import Camera, JointMap
 from capture.markers import marker_colors
 
-from .body import BodyModel, body_model, bone_endpoints
+from .body import RenderBody, bone_endpoints, render_body
 from .errors import SyntheticError
 from .noise import torso_occlusion
 from .projection import SubjectFrame, keypoint_positions, project_motion, subject_frame
@@ -59,7 +59,7 @@ class Renderer:
         self.layout = joint_map.layout
         points = keypoint_positions(motion, joint_map)
         self.frame: SubjectFrame = subject_frame(motion, joint_map, points)
-        self.model: BodyModel = body_model(motion.skeleton, joint_map, self.frame.stature, body_width)
+        self.body: RenderBody = render_body(motion.skeleton, joint_map, self.frame.stature, body_width)
         positions, rotations = motion.world_transforms()
         self.num_frames = motion.num_frames
         self.colors_rgb = marker_colors(self.layout)
@@ -84,7 +84,7 @@ class Renderer:
     def _prepare(
         self, skeleton: bvh.Skeleton, positions: np.ndarray, rotations: np.ndarray, points: np.ndarray
     ) -> None:
-        m, cam = self.model, self.camera
+        m, cam = self.body, self.camera
         ends = bone_endpoints(m, skeleton, positions, rotations)  # [F, B, 2, 3]
         self._bone_px, bone_z = self._to_px(ends)  # [F, B, 2, 2], [F, B, 2]
         self._bone_z = bone_z
@@ -113,7 +113,7 @@ class Renderer:
     def _visibility(self, points: np.ndarray) -> np.ndarray:
         """Marker visibility ``[frames, keypoints]``: not behind the torso, not inside a nearer capsule's outline,
         face points turned toward the camera."""
-        m, cam = self.model, self.camera
+        m, cam = self.body, self.camera
         xy = self.keypoints_xy
         pc = cam.to_camera(points)
         z = pc[..., 2]
@@ -229,7 +229,7 @@ class Renderer:
         all_depth = np.concatenate(depth, axis=1)
         order = np.argsort(-all_depth, axis=1, kind="stable")
         count = np.sum(np.isfinite(all_depth), axis=1)
-        bones = len(self.model.bone_radius)
+        bones = len(self.body.bone_radius)
         self._draw: list[list[tuple]] = []
         self._draw_depth: list[list[float]] = []  # the depth of each item of `_draw` (far to near)
         for i in range(n):
@@ -360,7 +360,7 @@ def _covered(
     return np.any(covered, axis=-1)
 
 
-def _own_bones(joint_of: np.ndarray, model: BodyModel) -> np.ndarray:
+def _own_bones(joint_of: np.ndarray, body: RenderBody) -> np.ndarray:
     """``[keypoints, bones]`` True for the bones that touch a keypoint's own joint (they never hide it)."""
     j = np.asarray(joint_of)[:, None]
-    return (model.bone_joints[None, :, 0] == j) | (model.bone_joints[None, :, 1] == j)
+    return (body.bone_joints[None, :, 0] == j) | (body.bone_joints[None, :, 1] == j)

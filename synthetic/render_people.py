@@ -38,22 +38,22 @@ def hidden_by(mine: Renderer, other: Renderer) -> np.ndarray:
     """``[frames, keypoints]`` True where a marker of ``mine`` is behind a part of ``other``'s body (a bone capsule,
     the torso or the head) whose front is nearer the camera than the marker's body surface."""
     xy = mine.keypoints_xy
-    front = mine._kz - mine.model.keypoint_radius[None, :] - 0.01 * mine.frame.stature
-    none = np.zeros((mine.layout.num_keypoints, len(other.model.bone_radius)), dtype=bool)
+    front = mine._kz - mine.body.keypoint_radius[None, :] - 0.01 * mine.frame.stature
+    none = np.zeros((mine.layout.num_keypoints, len(other.body.bone_radius)), dtype=bool)
     hidden = np.zeros(xy.shape[:2], dtype=bool)
     for lo in range(0, mine.num_frames, 256):
         sl = slice(lo, lo + 256)
         hidden[sl] = _covered(xy[sl], other._bone_px[sl], other._bone_z[sl], other._bone_r_px[sl],
-                              other.model.bone_radius, front[sl], none)  # fmt: skip
+                              other.body.bone_radius, front[sl], none)  # fmt: skip
     with np.errstate(invalid="ignore"):
         if other._torso is not None:
             px, z, _, _ = other._torso
-            near = (z.mean(axis=1) - other.model.torso_radius)[:, None] < front
+            near = (z.mean(axis=1) - other.body.torso_radius)[:, None] < front
             hidden |= _inside_quads(xy, px) & near
         if other._head is not None:
             hpx, hz, hr, _ = other._head
             inside = np.linalg.norm(xy - hpx[:, None], axis=-1) < hr[:, None]
-            hidden |= inside & ((hz - other.model.head_radius)[:, None] < front)
+            hidden |= inside & ((hz - other.body.head_radius)[:, None] < front)
     return hidden
 
 
