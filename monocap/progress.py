@@ -57,18 +57,15 @@ def _enabled() -> bool:
     return sys.stderr.isatty()
 
 
-@contextlib.contextmanager
-def progress_bar(description: str, total: int | None, *, unit: str = "frames") -> Iterator[ProgressCallback]:
-    """A progress bar for ``total`` frames; yields the callback to advance it by a number of frames."""
-    console = Console(stderr=True)
-    start = time.perf_counter()
-    done = 0
-    bar = Progress(
+def _counting_bar(console: Console, unit: str, rate: ProgressColumn) -> Progress:
+    """A bar of things counted: description, bar, ``done/total unit``, ``rate``, elapsed time, ETA; hidden unless
+    `_enabled`."""
+    return Progress(
         TextColumn("{task.description:>10}"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn(unit),
-        _RateColumn(),
+        rate,
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
@@ -76,6 +73,15 @@ def progress_bar(description: str, total: int | None, *, unit: str = "frames") -
         transient=False,
         disable=not _enabled(),
     )
+
+
+@contextlib.contextmanager
+def progress_bar(description: str, total: int | None, *, unit: str = "frames") -> Iterator[ProgressCallback]:
+    """A progress bar for ``total`` frames; yields the callback to advance it by a number of frames."""
+    console = Console(stderr=True)
+    start = time.perf_counter()
+    done = 0
+    bar = _counting_bar(console, unit, _RateColumn())
     with bar:
         task = bar.add_task(description, total=total)
 
@@ -172,19 +178,7 @@ def batch_bar(total: int, description: str = "batch") -> Iterator[BatchBar]:
     """One bar for a whole batch of ``total`` clips: clips done, frames/s over the batch, elapsed time and ETA (by
     the clips' rate); notes print above it. Hidden as `progress_bar` is; the notes are printed either way."""
     console = Console(stderr=True)
-    bar = Progress(
-        TextColumn("{task.description:>10}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("clips"),
-        _FramesRateColumn(),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-        console=console,
-        transient=False,
-        disable=not _enabled(),
-    )
+    bar = _counting_bar(console, "clips", _FramesRateColumn())
     with bar:
         task = bar.add_task(description, total=total, frames=0)
         yield BatchBar(bar, task, console)
