@@ -1,5 +1,6 @@
 """`fit_track`: one `Track2D` fitted as a `FitSetup` says (target skeleton, joint map, camera or lens, the subject's
-body): the pipelines `fit` (`fit_job`), `video` (`video_job`) and `monocap demo` run it.
+body), on a target read and checked once per run (`prepare_target`, a `FitTarget`); `fit_job.run_fit` and
+`video_job.run_video` run it.
 """
 
 from __future__ import annotations
