@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import re
-import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -44,22 +43,12 @@ from capture import Track2D
 
 from . import __version__
 from .errors import MonocapError
+from .fit_outputs import fit_report, write_json
+from .fit_setup import FitSetup, camera_for, check_map_file, fit_config
+from .fitting import FitTarget, prepare_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
-from .pipeline import (
-    WARM_UP_GRACE_S,
-    Bars,
-    FitSetup,
-    _halved,
-    _write_json,
-    camera_for,
-    check_map_file,
-    check_mappable,
-    fit_config,
-    fit_report,
-    load_target,
-    quiet_bars,
-)
-from .runtime import configure_solver, warm_up
+from .progress import Bars, quiet_bars
+from .runtime import WarmUps, configure_solver
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
@@ -212,9 +201,9 @@ def padded(result: Any, first: int, frames: int) -> Any:
     return dataclasses.replace(result, motion=motion, diagnostics=diag)
 
 
-def fit_person(person: Any, setup: FitSetup, target: Any, joint_map: Any, camera: Any, progress: Any) -> Any:
-    """Fit ``person`` (a `capture.people.PersonTrack`) over their span with ``camera`` (None: estimated, with the
-    lens options of ``setup``); the result covers the whole clip (`padded`)."""
+def fit_person(person: Any, setup: FitSetup, target: FitTarget, camera: Any, progress: Any) -> Any:
+    """Fit ``person`` (a `capture.people.PersonTrack`) over their span on ``target`` with ``camera`` (None:
+    estimated, with the lens options of ``setup``); the result covers the whole clip (`padded`)."""
     import solver
 
     first, last = person.first, person.last
@@ -223,16 +212,19 @@ def fit_person(person: Any, setup: FitSetup, target: Any, joint_map: Any, camera
     with warnings.catch_warnings():
         # the solver's per-frame diagnostics average over no keypoint on the rows where the person is hidden
         warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
-        result = solver.fit(track, target, camera, joint_map, fit_config(setup), focal_px=focal, progress=progress)
+        result = solver.fit(track, target.motion, camera, target.joint_map, fit_config(setup), focal_px=focal,
+                            progress=progress)  # fmt: skip
     return padded(result, first, person.track.num_frames)
 
 
-def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> tuple[dict[int, Any], int]:
-    """Fit everyone in one camera and one world (see the module); returns the results by identity and the
-    identity whose fit set the camera."""
+def fit_people(
+    people: list[Any], setup: FitSetup, bars: Bars = quiet_bars, target: FitTarget | None = None
+) -> tuple[dict[int, Any], int]:
+    """Fit everyone in one camera and one world (see the module) on ``target`` (the run's, `prepare_target`'s;
+    None: prepared here); returns the results by identity and the identity whose fit set the camera."""
     configure_solver()
-    target = load_target(setup)
-    joint_map = check_mappable(target, setup, people[0].track.layout)
+    if target is None:
+        target = prepare_target(setup, people[0].track.layout, body=False)
     first = people[0].track
     camera = camera_for(setup.camera, first.width, first.height)
     order = sorted(people, key=lambda p: -evidence(p.track))
@@ -240,15 +232,15 @@ def fit_people(people: list[Any], setup: FitSetup, bars: Bars = quiet_bars) -> t
     for person in order:
         span = person.last - person.first + 1
         with bars(f"fit person {person.id}", span) as advance:
-            results[person.id] = fit_person(person, setup, target, joint_map, camera, _halved(advance))
+            results[person.id] = fit_person(person, setup, target, camera, advance)
         if camera is None:
             camera = results[person.id].camera  # everyone after the first: in this camera and world
     return results, order[0].id
 
 
-def _detect(job: PeopleJob, bars: Bars, warm: Callable[[Any, Any], None] | None) -> tuple[Any, Any, Any, Any]:
-    """Open the video, choose and load the model, detect and track everyone; returns ``(people, report, reader,
-    model choice)``."""
+def _detect(job: PeopleJob, bars: Bars, warming: WarmUps) -> tuple[Any, Any, Any, Any, FitTarget | None]:
+    """Open the video, choose and load the model, (for a fit: prepare its target and start ``warming`` it up,)
+    detect and track everyone; returns ``(people, report, reader, model choice, target)``."""
     from capture import open_video
     from capture.detect_people import detect_people
     from capture.models.topdown import MAX_PEOPLE
@@ -266,12 +258,14 @@ def _detect(job: PeopleJob, bars: Bars, warm: Callable[[Any, Any], None] | None)
     model = load_pose_model(
         picked, model_type=job.model_type, detector=detector, threads=job.threads, max_people=MAX_PEOPLE
     )
-    if warm is not None:
-        warm(model.layout, check_mappable(load_target(job.setup), job.setup, model.layout))
+    target = None
+    if job.fit:
+        target = prepare_target(job.setup, model.layout, body=False)
+        warming.start(target.motion, model.layout, target.joint_map, fit_config(job.setup))
     with bars("detect", reader.frame_count) as advance:
         people, report = detect_people(reader, model, choice=choice, progress=advance)
     people = [dataclasses.replace(p, track=apply_filter(p.track, job.filter)) for p in people]
-    return people, report, reader, picked
+    return people, report, reader, picked, target
 
 
 def people_report(job: PeopleJob, report: Any, reader: Any, everyone: list[Any], **extra: Any) -> dict[str, Any]:
@@ -312,37 +306,18 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
     check_people_job(job)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    cancel = threading.Event()
-    warming: list[threading.Thread] = []
-
-    def warm(layout: Any, joint_map: Any) -> None:
-        args = (load_target(job.setup), layout, joint_map, fit_config(job.setup))
-        thread = threading.Thread(target=warm_up, args=args, kwargs={"cancel": cancel}, daemon=True)
-        thread.start()
-        warming.append(thread)
-
-    try:
-        people, report, reader, picked = _detect(job, bars, warm if job.fit else None)
-    except KeyboardInterrupt:
-        cancel.set()
-        for thread in warming:
-            thread.join(timeout=WARM_UP_GRACE_S)
-        raise
-    except BaseException:
-        cancel.set()
-        for thread in warming:
-            thread.join()
-        raise
+    warming = WarmUps()
+    with warming.stopped_on_error():
+        people, report, reader, picked, target = _detect(job, bars, warming)
     if report.skipped and warn is not None:
         warn(f"{len(report.skipped)} frames of {job.input} failed to decode and were skipped")
     timings["detect"] = time.perf_counter() - t0
-    for thread in warming:
-        thread.join()
+    warming.join()
     results: dict[int, Any] = {}
     camera_from = None
     if job.fit:
         t0 = time.perf_counter()
-        results, camera_from = fit_people(people, job.setup, bars)
+        results, camera_from = fit_people(people, job.setup, bars, target)
         timings["fit"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     files = {p.id: person_files(job.output, p.id, job.fit) for p in people}
@@ -361,9 +336,9 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
             if job.fit:
                 result = results[p.id]
                 bvh.dump(result.motion, tmp["bvh"])
-                _write_json(_person_sidecar(job, p, result, camera_from, picked, report, paths), tmp["fit"])
+                write_json(_person_sidecar(job, p, result, camera_from, picked, report, paths), tmp["fit"])
             written += list(paths.values())
-        _write_json(summary, marker)
+        write_json(summary, marker)
         timings["write"] = time.perf_counter() - t0
         if job.preview is not None and job.fit:
             from .people_preview import preview_people

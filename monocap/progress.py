@@ -4,6 +4,7 @@ Library code never prints: it takes an optional ``progress`` callback ``(frames_
 The CLI makes one with `progress_bar` and passes it down. Bars are hidden when stderr is not a terminal unless
 ``MONOCAP_PROGRESS=1`` (so logs and tests stay clean); a final one-line summary is printed either way.
 `download_bar` is the same for a download (bytes, MB/s), whose callback is ``(bytes_so_far, total_or_None)``.
+The pipelines take a `Bars` factory (`progress_bar` is one; `quiet_bars` draws nothing).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 
 from rich.console import Console
 from rich.progress import (
@@ -32,6 +34,14 @@ from rich.text import Text
 
 ProgressCallback = Callable[[int], None]
 DownloadCallback = Callable[[int, int | None], None]
+# a factory of bars, as the pipelines take one: ``bars(description, total)`` -> a context manager of the callback
+Bars = Callable[[str, "int | None"], AbstractContextManager[ProgressCallback]]
+
+
+@contextlib.contextmanager
+def quiet_bars(description: str, total: int | None) -> Iterator[ProgressCallback]:
+    """A `Bars` factory that shows nothing."""
+    yield lambda n=1: None
 
 
 class _RateColumn(ProgressColumn):
@@ -47,18 +57,15 @@ def _enabled() -> bool:
     return sys.stderr.isatty()
 
 
-@contextlib.contextmanager
-def progress_bar(description: str, total: int | None, *, unit: str = "frames") -> Iterator[ProgressCallback]:
-    """A progress bar for ``total`` frames; yields the callback to advance it by a number of frames."""
-    console = Console(stderr=True)
-    start = time.perf_counter()
-    done = 0
-    bar = Progress(
+def _counting_bar(console: Console, unit: str, rate: ProgressColumn) -> Progress:
+    """A bar of things counted: description, bar, ``done/total unit``, ``rate``, elapsed time, ETA; hidden unless
+    `_enabled`."""
+    return Progress(
         TextColumn("{task.description:>10}"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn(unit),
-        _RateColumn(),
+        rate,
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
@@ -66,6 +73,15 @@ def progress_bar(description: str, total: int | None, *, unit: str = "frames") -
         transient=False,
         disable=not _enabled(),
     )
+
+
+@contextlib.contextmanager
+def progress_bar(description: str, total: int | None, *, unit: str = "frames") -> Iterator[ProgressCallback]:
+    """A progress bar for ``total`` frames; yields the callback to advance it by a number of frames."""
+    console = Console(stderr=True)
+    start = time.perf_counter()
+    done = 0
+    bar = _counting_bar(console, unit, _RateColumn())
     with bar:
         task = bar.add_task(description, total=total)
 
@@ -162,19 +178,7 @@ def batch_bar(total: int, description: str = "batch") -> Iterator[BatchBar]:
     """One bar for a whole batch of ``total`` clips: clips done, frames/s over the batch, elapsed time and ETA (by
     the clips' rate); notes print above it. Hidden as `progress_bar` is; the notes are printed either way."""
     console = Console(stderr=True)
-    bar = Progress(
-        TextColumn("{task.description:>10}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("clips"),
-        _FramesRateColumn(),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-        console=console,
-        transient=False,
-        disable=not _enabled(),
-    )
+    bar = _counting_bar(console, "clips", _FramesRateColumn())
     with bar:
         task = bar.add_task(description, total=total, frames=0)
         yield BatchBar(bar, task, console)

@@ -213,7 +213,7 @@ def test_ctrl_c_during_the_fit_exits_130_and_writes_nothing(cli, capture_dir, tm
 
 
 def test_fit_progress_counts_the_clips_frames(fitted):
-    """The fit's summary line counts each frame once (the solver reports tracking and the temporal solve)."""
+    """The fit's summary line counts each frame once (as the solver reports them)."""
     import re
 
     code, _, err, _ = fitted
@@ -235,7 +235,7 @@ def test_the_summary_line_says_when_a_typical_camera_replaced_the_estimate() -> 
     says so and names the options that give the camera; an estimate and a given camera are named as such."""
     from types import SimpleNamespace
 
-    from monocap.pipeline import summary
+    from monocap.summaries import summary
     from solver import FitDiagnostics
 
     def line(estimated: bool, typical: bool) -> str:
@@ -281,7 +281,7 @@ def test_one_frame_is_one_frame() -> None:
     """Issue 26.8: "1 frames fitted"."""
     from types import SimpleNamespace
 
-    from monocap.pipeline import summary
+    from monocap.summaries import summary
     from solver import FitDiagnostics
 
     d = FitDiagnostics((), np.zeros((1, 0)), np.zeros((1, 0)), ((),), 800.0, True, 2.0)
