@@ -132,6 +132,12 @@ def check_people_job(job: PeopleJob) -> None:
     parse_people(job.people)
     if job.fit:
         job.setup.check()
+        if job.setup.fit_proportions or job.setup.actor is not None:
+            given = "--fit-proportions" if job.setup.fit_proportions else "--actor"
+            raise MonocapError(
+                f"{given} is for one person: with --people every person is fitted on the target skeleton; convert "
+                "one person with --person and --fit-proportions (or --actor), or give --height"
+            )
     if job.output.suffix.lower() in (".bvh", ".csv"):
         raise MonocapError(
             f"{job.output}: with --people, -o is a folder (one file per person goes there); e.g. -o {job.output.stem}/"

@@ -1,9 +1,10 @@
 """The keyframes: about every `KEY_STEP`-th usable frame solved from eight facings, the best kept.
 
 Each keyframe starts from `STARTS` facings (`facing_starts`: the root's depth from the torso's size in the image,
-the body turned to each of eight directions about the vertical, the model's neutral pose) solved together in one
-batched solve (`best_of_starts`: `KEY_BATCH` keyframes of eight starts = one `solver.solve.REFINE_BATCH`); the
-cheapest solution of each keyframe is kept. Where the focal length was estimated, the keyframes its search sampled
+the body turned to each of eight directions about the vertical, the model's neutral pose with its limbs swung onto
+the learned prior's directions, `solver.prior_start`) solved together in one batched solve (`best_of_starts`:
+`KEY_BATCH` keyframes of eight starts = one `solver.solve.REFINE_BATCH`); the cheapest solution of each keyframe is
+kept. Where the focal length was estimated, the keyframes its search sampled
 are solved once more at the estimate from their best facing there (`resolve_facings`). The tracking starts from
 the keyframes (`solver.tracking`).
 """
@@ -21,6 +22,7 @@ from capture import Camera
 from .batches import f32, solve_frames
 from .model import BodyModel
 from .objective import Observed, camera_arrays, tile_camera
+from .prior_start import limbs_from_prior
 from .problem import Problem
 
 KEY_STEP = 6  # about every KEY_STEP-th usable frame is a keyframe (`keyframes`)
@@ -83,6 +85,11 @@ def best_of_starts(
     damping = jnp.asarray(solves.obj.config.start_damping, jnp.float32)
     pull = jnp.zeros(dim, jnp.float32)
     starts = [facing_starts(model, t, camera, dim) for t in torso_xy]
+    if starts:  # the limbs on the prior's directions (`solver.prior_start`), every keyframe's starts at once
+        x0 = limbs_from_prior(model, solves.obj.bone_names, np.concatenate([x for x, _ in starts]),
+                              np.concatenate([r for _, r in starts]), np.repeat(np.asarray(obs.dirs), STARTS, 0),
+                              np.repeat(np.asarray(obs.dir_w), STARTS, 0))  # fmt: skip
+        starts = [(x0[i * STARTS : (i + 1) * STARTS], r) for i, (_, r) in enumerate(starts)]
     n = len(starts)
     x_best, r_best = np.zeros((n, dim)), np.zeros((n, 3, 3))
     for s0 in range(0, n, KEY_BATCH):

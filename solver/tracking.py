@@ -1,11 +1,12 @@
 """Per-frame solutions over the whole sequence: every frame solved on its own, then tracked from the keyframes.
 
 First every usable frame is solved independently from the keyframes' root pose interpolated to it and the neutral
-pose (`solve_each_frame`). Then the tracking (`track`): frame to frame from the first keyframe (forward, then back
-to frame 0) and from the last one (backward, then on to the end), each frame warm-started from a constant-velocity
-prediction of the two before it and pulled toward it (`FitConfig.velocity_weight`: the momentum carries each limb
-through the moments where its depth side is undecided); the two passes run side by side, one per CPU device
-(`solver.devices`). Per frame the cheapest of the independent solve and the tracked passes is kept.
+pose, its limbs swung onto the learned prior's directions (`solve_each_frame`, `solver.prior_start`). Then the
+tracking (`track`): frame to frame from the first keyframe (forward, then back to frame 0) and from the last one
+(backward, then on to the end), each frame warm-started from a constant-velocity prediction of the two before it and
+pulled toward it (`FitConfig.velocity_weight`: the momentum carries each limb through the moments where its depth
+side is undecided); the two passes run side by side, one per CPU device (`solver.devices`).
+Per frame the cheapest of the independent solve and the tracked passes is kept.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from . import devices
 from .batches import f32, frame_costs, independent_frames
+from .prior_start import limbs_from_prior
 from .problem import Problem
 from .smoothing import interpolate_rotations
 
@@ -26,13 +28,17 @@ def solve_each_frame(
     problem: Problem, keys: np.ndarray, x_keys: np.ndarray, r_keys: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Every frame solved alone from the keyframes' root (position and rotation interpolated) and the neutral
-    pose: ``(x [frames, dim], R_world_root [frames, 3, 3], cost [frames], converged [frames])``."""
+    pose with the limbs on the prior's directions: ``(x [frames, dim], R_world_root [frames, 3, 3], cost [frames],
+    converged [frames])``."""
     n, dim = problem.frames, problem.dim
     frames = np.arange(n)
     r0 = interpolate_rotations(keys, r_keys, frames)
     x0 = np.zeros((n, dim))
     x0[:, :3] = np.stack([np.interp(frames, keys, x_keys[:, i]) for i in range(3)], axis=1)
     x0[:, 6:] = problem.model.prior_mean.reshape(-1)
+    obs = problem.obs  # the limbs on the prior's directions (`solver.prior_start`)
+    x0 = limbs_from_prior(problem.model, problem.solves.obj.bone_names, x0, r0, np.asarray(obs.dirs),
+                          np.asarray(obs.dir_w))  # fmt: skip
     return independent_frames(problem.solves, x0, r0, problem.obs, problem.cam)
 
 

@@ -239,6 +239,7 @@ def test_options_for_one_person_and_files_for_a_folder_are_refused_before_any_wo
         (["video", video, "--people", "all", "--person", "0", "-o", tmp_path / "o"], "--person picks one person"),
         (["video", video, "--people", "2", "--keypoints-out", tmp_path / "k.csv", "-o", tmp_path / "o"],
          "--keypoints-out"),
+        (["video", video, "--people", "all", "--fit-proportions", "-o", tmp_path / "o"], "--fit-proportions is for"),
         (["detect", video, "--people", "zero", "-o", tmp_path / "o"], "invalid --people"),
         (["detect", video, "--people", "all", "-o", scene], "did not write"),  # a folder of other files
     ):  # fmt: skip

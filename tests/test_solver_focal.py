@@ -28,7 +28,7 @@ class _Solves:
     def __init__(self, cost):
         self.cost = cost
         self.calls = 0
-        self.obj = SimpleNamespace(config=solver.FitConfig())  # the multi-start reads its start damping here
+        self.obj = SimpleNamespace(config=solver.FitConfig(), bone_names=())  # start damping; no prior bones
 
     def independent(self, x0, anchors, obs, pull, cams, damping):
         self.calls += 1
