@@ -27,8 +27,9 @@ class FitDiagnostics:
         weight: weight used ``[frames, keypoints]``.
         flags: per frame, a tuple of flag names: ``swap_fixed``, ``limb_swap_fixed``, ``bridged`` (too few
             keypoints: filled from the neighbours), ``poor_fit`` (reprojection error far above the sequence's),
-            ``not_converged`` (the frame's per-frame solve stopped at its step cap before converging; the temporal
-            stage then solved it with the others).
+            ``not_converged`` (without the temporal stage, ``--smooth 0``: the frame's per-frame solve, which is
+            then the output, stopped at its step cap before converging; with it the sequence solve gives every
+            frame, and the per-frame solves' step caps, reached on most frames, say nothing about the result).
         focal_px: focal length used; focal_estimated: True when it was estimated from the track; focal_typical: True
             when it was to be estimated but the keypoints did not fix it, so a typical camera's was used
             (`solver.focal.TYPICAL_FOV_DEG`): pass the camera's field of view or focal length instead.

@@ -178,6 +178,7 @@ def _fit(
     if config.smoothing > 0 and n >= 3:
         s = smooth_sequence(problem, x_all, r_all, prep.accel_gain)
         trans, delta, r_root, planted, held = s.trans, s.delta, s.r_root, s.planted, s.held_share
+        converged = np.ones(n, dtype=bool)  # the sequence solve gives the output: a per-frame step cap says nothing
     else:  # no temporal solve: the per-frame solutions as tracked
         trans, delta, r_root, planted, held = x_all[:, :3], x_all[:, 6:], r_all, {}, 0.0
     timings["temporal"] = time.perf_counter() - t1

@@ -167,6 +167,14 @@ def test_euler_curves_are_continuous(fitted: solver.FitResult) -> None:
     assert jumps.max() <= 90.0, f"an Euler channel jumps {jumps.max():.1f} degrees between frames"
 
 
+def test_no_frame_is_flagged_not_converged_when_the_sequence_solve_gives_the_output(fitted: solver.FitResult) -> None:
+    """The per-frame solves stop at their step cap on most frames of any clip (their tolerance is float32's), which
+    says nothing once the temporal stage has solved every frame again: such frames are not flagged (every frame was,
+    which made every fit read "99% of frames flagged")."""
+    assert not any("not_converged" in f for f in fitted.diagnostics.flags)
+    assert fitted.diagnostics.flagged_share < 0.5
+
+
 def test_diagnostics_cover_every_frame(capture: synthetic.SyntheticCapture, fitted: solver.FitResult) -> None:
     d = fitted.diagnostics
     assert d.reprojection_px.shape == capture.clean.xy.shape[:2]

@@ -47,10 +47,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 
 import _report
 from _common import SHARED_BVH, film, fmt, jsonable, table
+from real_clip import score
 
 import bvh
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 MOCAP = SHARED / "data" / "mocap" / "cmu_iclone"
 VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
 REF = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
@@ -246,8 +247,39 @@ def real_clip(work: Path, report: dict) -> list:
     err, free = length_errors(got, truth)
     rows = [[k, fmt(truth[k], 3), fmt(got[k], 3), fmt(100 * (got[k] / truth[k] - 1))] for k in truth]
     rows.append(["median |error| (absolute / scale-free)", "", "", f"{100 * err:.1f} / {100 * free:.1f}"])
-    report["real_clip"] = {"lengths": got, "reference": truth, "length_error": err, "length_error_scale_free": free}
+    scored = score(res, dict(ref), known_camera=False)  # as real_clip.py scores its fits
+    floor = own_floor_mm(res, ref)
+    rows.append(["PA-MPJPE mm (real_clip.py's, on these lengths)", "", fmt(scored["pa_mpjpe_mm"]), ""])
+    rows.append(["standing feet above the fit's own floor, mm (median / 95th pct; goal 50)", "",
+                 f"{fmt(floor[0])} / {fmt(floor[1])}", ""])  # fmt: skip
+    report["real_clip"] = {"lengths": got, "reference": truth, "length_error": err, "length_error_scale_free": free,
+                           "pa_mpjpe_mm": scored["pa_mpjpe_mm"], "floor_mm": floor}  # fmt: skip
     return rows
+
+
+def own_floor_mm(res: Any, ref: Any) -> tuple[float, float]:
+    """The fit's lowest foot point (joints and End Sites below the knees) above its own floor (y = 0, metres of the
+    built-in skeleton) on the frames where a reference ankle stands (moves under 1 cm to the next frame): the
+    median and 95th percentile of ``|height|`` in mm."""
+    names = [str(k) for k in ref["keypoints"]]
+    ankles = ref["points_world"][:, [names.index("left_ankle"), names.index("right_ankle")]]
+    stance = np.r_[np.any(np.linalg.norm(np.diff(ankles, axis=0), axis=-1) < 0.01, axis=1), False]
+    sk = res.motion.skeleton
+    jm = res.joint_map.as_dict()
+    knees = {sk.index(jm[k].joint) for k in ("left_knee", "right_knee")}
+
+    def below(j: int) -> bool:
+        while j >= 0:
+            if j in knees:
+                return True
+            j = sk.parents[j]
+        return False
+
+    joints = [j for j in range(sk.num_joints) if below(j) and j not in knees]
+    sites = [i for i, e in enumerate(sk.end_sites) if below(e.parent)]
+    y = np.concatenate([res.motion.world_positions()[:, joints, 1], res.motion.end_site_positions()[:, sites, 1]], 1)
+    h = np.abs(np.min(y, axis=1)[: stance.size][stance[: y.shape[0]]]) * 1000.0
+    return float(np.median(h)), float(np.percentile(h, 95))
 
 
 def calibrate() -> None:
