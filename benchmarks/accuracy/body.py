@@ -103,12 +103,18 @@ def mm(motion: bvh.Motion) -> float:
     return 1000.0 * g.metres_per_unit if np.isfinite(g.metres_per_unit) else 1.0
 
 
-def limb_mpjpe(res: Any, cap: Any) -> float:
+def limb_mpjpe(res: Any, cap: Any, aligned: bool = False) -> float:
+    """MPJPE (mm) on the 12 limb keypoints, in the capture's world (no alignment), or with ``aligned`` after moving
+    each frame's mid-hip onto the truth's (what is left when the root's depth, which a body's size sets for one
+    camera, is taken out)."""
     import synthetic
 
     idx = [cap.layout.index(k) for k in LIMBS]
     pred = synthetic.keypoint_positions(res.motion, res.joint_map)[:, idx] * mm(res.motion)
     truth = cap.points_world[:, idx] * mm(cap.motion)
+    if aligned:
+        hips = [LIMBS.index("left_hip"), LIMBS.index("right_hip")]
+        pred = pred - pred[:, hips].mean(axis=1, keepdims=True) + truth[:, hips].mean(axis=1, keepdims=True)
     return synthetic.mpjpe(pred, truth)
 
 
@@ -158,12 +164,14 @@ def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
         err, free = length_errors(got, truth)
         b_err, b_free = length_errors({k: v * height / 1.75 for k, v in built_in.items()}, truth)
         e_given, e_without = limb_mpjpe(given, cap), limb_mpjpe(without, cap)
+        r_given, r_without = limb_mpjpe(given, cap, True), limb_mpjpe(without, cap, True)
         rows.append([f"{name} (seed {seed})", cap.noisy.num_frames, fmt(100 * err), fmt(100 * free), fmt(100 * b_err),
-                     fmt(100 * b_free), fmt(e_given), fmt(e_without), fmt(e_without / e_given, 2),
-                     fmt(t1 - t0, 0), fmt(t2 - t1, 0)])  # fmt: skip
+                     fmt(100 * b_free), fmt(e_given), fmt(e_without), fmt(e_without / e_given, 2), fmt(r_given),
+                     fmt(r_without), fmt(r_without / r_given, 2), fmt(t1 - t0, 0), fmt(t2 - t1, 0)])  # fmt: skip
         report["proportions"].append({"case": name, "seed": seed, "length_error": err, "length_error_scale_free": free,
                                       "built_in_error": b_err, "built_in_error_scale_free": b_free,
                                       "mpjpe_given_mm": e_given, "mpjpe_without_mm": e_without,
+                                      "hip_aligned_given_mm": r_given, "hip_aligned_without_mm": r_without,
                                       "lengths": got, "truth": truth})  # fmt: skip
         print("  " + " | ".join(str(c) for c in rows[-1]), flush=True)
         if first is None:
@@ -329,10 +337,13 @@ def main() -> None:
     rows: list = []
     first = proportions(args.split, args.quick, rows, report)
     heads = ["case", "frames", "length err %", "scale-free %", "built-in %", "built-in scale-free %",
-             "MPJPE true skel", "MPJPE measured", "ratio", "fit s (true)", "fit s (measured)"]  # fmt: skip
+             "MPJPE true skel", "MPJPE measured", "ratio", "hip-aligned true", "hip-aligned measured", "ratio",
+             "fit s (true)", "fit s (measured)"]  # fmt: skip
     p = report["proportions"]
     goal = (f"Median over cases: length error {100 * np.median([r['length_error'] for r in p]):.1f}% (goal 5), MPJPE "
-            f"ratio {np.median([r['mpjpe_without_mm'] / r['mpjpe_given_mm'] for r in p]):.2f} (goal 1.2).")  # fmt: skip
+            f"ratio {np.median([r['mpjpe_without_mm'] / r['mpjpe_given_mm'] for r in p]):.2f} (goal 1.2), hip-aligned "
+            f"{np.median([r['hip_aligned_without_mm'] / r['hip_aligned_given_mm'] for r in p]):.2f}. Unaligned, a "
+            "measured body a few percent off in size stands a few percent off in depth.")  # fmt: skip
     show(f"1. Proportions ({args.split}; lengths: median |error| over segments, %)", heads, rows, goal)
     show("2. Retargeting the first case onto each rig (directions: degrees; standing feet: cm)",
          ["rig", "dir p95", "dir max", "foot median", "foot p95", ""], retargeting(first, report))  # fmt: skip

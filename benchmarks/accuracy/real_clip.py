@@ -15,6 +15,8 @@ clip's calibrated camera given), with the learned prior and without it (``learne
   lowest foot point above the floor: with the calibrated camera the fit is in the lab's world (floor z = 0); with
   the estimated camera after the clip's similarity into the lab's world.
 - jitter (10 m/s^3, WHAM's and GVHMR's definition) of the fit and of the reference.
+- the learned prior's lift alone (its own 3D keypoints, no skeleton, through the calibrated intrinsics): PA-MPJPE
+  only, what the fits start from.
 
 No setting of the solver or the prior was chosen by these figures (the clip and its reference are held out).
 
@@ -142,6 +144,22 @@ def _apply_similarity(pred: np.ndarray, truth: np.ndarray, points: np.ndarray) -
     return scale * (points - mp) @ rot.T + mt
 
 
+def lifter_alone(track: Any, ref: dict[str, Any]) -> float:
+    """PA-MPJPE (mm) of the learned prior's own 3D (`solver.prior.lift`, through the calibrated camera's
+    intrinsics) on the 12 limb keypoints: what the fit starts from before the skeleton and the image are fitted."""
+    import synthetic
+    from capture import COCO17
+    from solver.prior import lift
+
+    k = ref["K"]
+    valid = np.nan_to_num(track.score) >= 0.3
+    out = lift(np.nan_to_num(track.xy), valid, float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
+    names = list(ref["keypoints"])
+    truth = ref["points_world"][:, [names.index(n) for n in LIMBS]]
+    pred = out.points[:, [list(COCO17.keypoints).index(n) for n in LIMBS]]
+    return 1000.0 * synthetic.pa_mpjpe(pred, truth)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("/tmp/monocap-real-clip"), help="Keeps the detection.")
@@ -180,6 +198,9 @@ def main(argv: list[str] | None = None) -> None:
             results[key] = s
             rows.append([key, s["pa_mpjpe_mm"], s["clip_mpjpe_mm"], s["lean_error_deg"], s["floor_mm"],
                          s["jitter"], s["focal_px"], s["fit_s"]])  # fmt: skip
+    lifted = lifter_alone(track, ref)
+    results["lifter alone, camera given"] = {"pa_mpjpe_mm": lifted}
+    rows.append(["the learned prior's lift alone (no skeleton), camera given", lifted, "", "", "", "", "", ""])
     print(f"real clip (pose2sim cam03, 100 frames, YOLO11n-pose) against its 3D reference; "
           f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f}")  # fmt: skip
     heads = ["fit", "PA-MPJPE mm", "clip MPJPE mm", "lean err deg", "floor mm", "jitter", "focal px", "fit s"]
