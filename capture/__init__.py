@@ -16,12 +16,12 @@ from .filtering import one_euro as one_euro
 from .joint_map import JointMap as JointMap
 from .joint_map import JointMapEntry as JointMapEntry
 from .joint_map import joint_map_by_rules as joint_map_by_rules
-from .keypoint_files import convert_layout as convert_layout
 from .keypoint_files import csv_form as csv_form
 from .keypoint_files import read_keypoints as read_keypoints
-from .keypoint_files import sidecar_path as sidecar_path
 from .keypoint_files import write_keypoints as write_keypoints
-from .keypoint_files import write_sidecar as write_sidecar
+from .keypoint_meta import sidecar_path as sidecar_path
+from .keypoint_meta import write_sidecar as write_sidecar
+from .layout_conversion import convert_layout as convert_layout
 from .layouts import BLAZEPOSE33 as BLAZEPOSE33
 from .layouts import BODY25 as BODY25
 from .layouts import COCO17 as COCO17

@@ -141,7 +141,7 @@ BLAZEPOSE33 = Layout(
 )
 
 # OpenPose's own orders (openpose/doc/02_output.md). Names follow Halpe-26 where the point is the same: OpenPose's
-# "Neck" is Halpe's ``neck`` and "MidHip" is Halpe's mid-hip ``hip``, so converting by name (`capture.keypoint_files`)
+# "Neck" is Halpe's ``neck`` and "MidHip" is Halpe's mid-hip ``hip``, so converting by name (`capture.openpose_files`)
 # is exact.
 _OPENPOSE_UPPER = ("nose", "neck") + tuple(f"right_{n}" for n in ("shoulder", "elbow", "wrist"))
 _OPENPOSE_UPPER += tuple(f"left_{n}" for n in ("shoulder", "elbow", "wrist"))
