@@ -50,7 +50,7 @@ import bvh  # noqa: E402
 # private name of `bvh` is imported here.
 STAGES = [
     ("header and hierarchy", "bvh/parser.py", "_split_header"),
-    ("header and hierarchy", "bvh/parser.py", "parse"),
+    ("header and hierarchy", "bvh/hierarchy.py", "parse"),
     ("tokens (the separators)", "bvh/fixed_point.py", "_tokens"),
     ("digits to integers (words, SWAR)", "bvh/fixed_point.py", "_integers"),
     ("integers to floats (division)", "bvh/fixed_point.py", "_scaled"),
