@@ -106,7 +106,7 @@ def resolve_joint(motion: bvh.Motion, name: str) -> str:
     keypoint = anatomical_keypoint(name)
     if keypoint is not None:
         from capture import COCO17, CaptureError
-        from synthetic.metrics import rules_joint_map
+        from synthetic.motion_comparison import rules_joint_map
 
         try:
             entry = rules_joint_map(motion, COCO17).as_dict().get(keypoint)

@@ -14,10 +14,8 @@ from .dataset import SyntheticCapture as SyntheticCapture
 from .dataset import default_joint_map as default_joint_map
 from .dataset import make_capture as make_capture
 from .errors import SyntheticError as SyntheticError
-from .metrics import MotionComparison as MotionComparison
 from .metrics import acceleration_error as acceleration_error
 from .metrics import clip_aligned_mpjpe as clip_aligned_mpjpe
-from .metrics import compare_motions as compare_motions
 from .metrics import contact_slide as contact_slide
 from .metrics import foot_sliding as foot_sliding
 from .metrics import jitter as jitter
@@ -29,8 +27,10 @@ from .metrics import mpjpe_per_joint as mpjpe_per_joint
 from .metrics import pa_mpjpe as pa_mpjpe
 from .metrics import procrustes_align as procrustes_align
 from .metrics import reprojection_rmse as reprojection_rmse
-from .metrics import rules_joint_map as rules_joint_map
 from .metrics import similarity_align as similarity_align
+from .motion_comparison import MotionComparison as MotionComparison
+from .motion_comparison import compare_motions as compare_motions
+from .motion_comparison import rules_joint_map as rules_joint_map
 from .motions import BUILTIN_MOTIONS as BUILTIN_MOTIONS
 from .motions import DESCRIPTIONS as DESCRIPTIONS
 from .motions import builtin_motion as builtin_motion

@@ -14,7 +14,7 @@ from capture import COCO17, Camera, CaptureError, JointMap, Layout, Track2D
 from capture.markers import marker_colors
 
 from .errors import SyntheticError
-from .metrics import rules_joint_map
+from .motion_comparison import rules_joint_map
 from .noise import NoiseConfig, NoiseTruth, add_noise
 from .placement import place_camera
 from .projection import keypoint_positions, project_points

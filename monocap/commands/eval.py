@@ -25,7 +25,8 @@ import typer
 
 import bvh
 from capture import Camera
-from synthetic.metrics import compare_motions, reprojection_rmse, rules_joint_map
+from synthetic.metrics import reprojection_rmse
+from synthetic.motion_comparison import compare_motions, rules_joint_map
 from synthetic.projection import keypoint_positions
 
 from ..angles import anatomical_keypoint, resolve_joint
