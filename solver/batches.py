@@ -1,7 +1,7 @@
 """Running the compiled per-frame programs over a whole sequence: fixed-size batches of frames, the last padded.
 
 Every compiled program of `solver.solve` is vmapped over a batch of a fixed size (one compilation per size); these
-helpers cut a sequence's per-frame arrays (or `solver.objective.Observed` pytrees) into such batches, call the
+helpers cut a sequence's per-frame arrays (or `solver.objective_inputs.Observed` pytrees) into such batches, call the
 program, and put the outputs back together as float64 numpy arrays ``[frames, ...]``.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 
 from bvh.rotations import axis_angle_to_matrix
 
-from .objective import Observed
+from .objective_inputs import Observed
 
 
 def observed(
@@ -74,7 +74,7 @@ def independent_frames(
     ``x0``): ``(x, R_world_root, cost [frames], converged [frames] bool)``."""
     import jax.numpy as jnp
 
-    from .objective import tile_camera
+    from .objective_inputs import tile_camera
     from .solve import REFINE_BATCH
 
     pull = jnp.asarray(np.zeros(x0.shape[1]) if pull is None else pull, jnp.float32)

@@ -118,7 +118,7 @@ def _fit(
     """`fit`, outside the lock: the stages of the module docstring."""
     from .batches import observed
     from .keyframes import keyframes, solve_keyframes
-    from .objective import camera_arrays
+    from .objective_inputs import camera_arrays
     from .observations import TORSO, prepare
     from .prior_term import prior_directions
     from .problem import Problem

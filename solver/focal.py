@@ -78,7 +78,7 @@ def _grid_costs(
     import jax
     import jax.numpy as jnp
 
-    from .objective import camera_arrays, tile_camera
+    from .objective_inputs import camera_arrays, tile_camera
 
     f0 = camera.fx
     x0 = np.repeat(x[None], focals.size, axis=0)  # [candidates, samples, dim]
@@ -109,7 +109,7 @@ def estimate_focal(
 ) -> FocalEstimate:
     """The camera with its focal length (fx = fy) estimated (principal point at the image centre).
 
-    Args: ``obs`` the observations of every frame (`solver.objective.Observed`); ``torso_xy [frames, 4, 2]`` the
+    Args: ``obs`` the observations of every frame (`solver.objective_inputs.Observed`); ``torso_xy [frames, 4, 2]`` the
     shoulders and hips; ``candidates``: the frames to sample from (indices, sorted; the fit passes its keyframes, so
     that the samples are keyframes). The camera must sit at the world origin (the fit's provisional extrinsics).
     """

@@ -21,7 +21,7 @@ from capture import Camera
 
 from .batches import f32, solve_frames
 from .model import BodyModel
-from .objective import Observed, camera_arrays, tile_camera
+from .objective_inputs import Observed, camera_arrays, tile_camera
 from .prior_start import limbs_from_prior
 from .problem import Problem
 

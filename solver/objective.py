@@ -19,11 +19,13 @@ Residual blocks, in this order (weights in `FitConfig`): robust reprojection, de
 the arm's range (an upper arm may not point straight backward; `limit_weight`), then the rows that depend on one
 unknown each (`Objective.dense_rows` counts the others, for `solver.descent`): pose prior and a pull toward a target
 vector (the tracking prediction or the smoothed trajectory), last.
+
+The inputs (`Observed`, `FrameData`, `CameraArrays`, `camera_arrays`, `tile_camera`) live in
+`solver.objective_inputs` and the SO(3) Jacobians in `solver.so3`; the inputs are re-exported here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import jax
@@ -31,109 +33,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from bvh import forward_kinematics, transform_points
-from bvh.rotations import axis_angle_to_matrix, skew
+from bvh.rotations import axis_angle_to_matrix
 from capture.camera import project_points
 
 from .config import FitConfig
 from .model import REACH_BACK_DEG, BodyModel
+from .objective_inputs import CameraArrays as CameraArrays
+from .objective_inputs import FrameData as FrameData
+from .objective_inputs import Observed as Observed
+from .objective_inputs import camera_arrays as camera_arrays
+from .objective_inputs import tile_camera as tile_camera
 from .prior.bones import bone_matrices
-
-
-@dataclass(frozen=True)
-class Observed:
-    """What a frame's solve fits (a pytree of arrays; batch with leading axes; index it like an array to pick
-    frames).
-
-    Attributes:
-        xy: observed keypoints ``[n, 2]`` px (0 where missing); w: their weights ``[n]`` (0 = ignore).
-        dirs: the learned prior's unit direction of each of the model's prior bones, world frame ``[bones, 3]``
-            (`Objective.bones`); dir_w: their weights ``[bones]`` (0 = no pull).
-    """
-
-    xy: Any
-    w: Any
-    dirs: Any
-    dir_w: Any
-
-    def __getitem__(self, index: Any) -> Observed:
-        return Observed(self.xy[index], self.w[index], self.dirs[index], self.dir_w[index])
-
-
-jax.tree_util.register_dataclass(Observed, data_fields=["xy", "w", "dirs", "dir_w"], meta_fields=[])
-
-
-@dataclass(frozen=True)
-class FrameData:
-    """One frame's solve inputs (a pytree of arrays; batch with a leading axis).
-
-    Attributes:
-        obs: the observations (`Observed`).
-        anchor: ``R_world_root`` the root increment is applied to ``[3, 3]``.
-        target: the vector the pull term pulls toward ``[dim]``; pull: its weight per unknown ``[dim]``.
-    """
-
-    obs: Observed
-    anchor: Any
-    target: Any
-    pull: Any
-
-    @property
-    def xy(self) -> Any:
-        return self.obs.xy
-
-    @property
-    def w(self) -> Any:
-        return self.obs.w
-
-
-jax.tree_util.register_dataclass(FrameData, data_fields=["obs", "anchor", "target", "pull"], meta_fields=[])
-
-
-@dataclass(frozen=True)
-class CameraArrays:
-    """Camera as arrays for jit: ``f [2]`` (fx, fy), ``c [2]``, ``dist [5]``, ``R [3, 3]``, ``t [3]``."""
-
-    f: Any
-    c: Any
-    dist: Any
-    R: Any
-    t: Any
-
-
-jax.tree_util.register_dataclass(CameraArrays, data_fields=["f", "c", "dist", "R", "t"], meta_fields=[])
-
-
-def camera_arrays(camera: Any, dtype: Any = np.float32) -> CameraArrays:
-    """`CameraArrays` from a `capture.Camera`."""
-    dist = np.zeros(5) if camera.distortion is None else np.asarray(camera.distortion)
-    return CameraArrays(
-        f=jnp.asarray([camera.fx, camera.fy], dtype),
-        c=jnp.asarray([camera.cx, camera.cy], dtype),
-        dist=jnp.asarray(dist, dtype),
-        R=jnp.asarray(camera.R_cam_world, dtype),
-        t=jnp.asarray(camera.t_cam_world, dtype),
-    )
-
-
-def tile_camera(cam: CameraArrays, n: int) -> CameraArrays:
-    """``cam`` repeated for a batch of ``n`` frames (every leaf gets a leading axis ``[n, ...]``)."""
-    return jax.tree.map(lambda a: jnp.broadcast_to(a, (n, *a.shape)), cam)
-
-
-def _so3_jacobian(phi: Any, left: bool = False) -> Any:
-    """The right (or left) Jacobian of SO(3)'s exponential at ``phi [..., 3]``: ``d Exp(phi) = Exp(phi)
-    [J_r dphi]x = [J_l dphi]x Exp(phi)``; ``J = I -+ a [phi]x + b [phi]x^2`` with ``a = (1 - cos t) / t^2``,
-    ``b = (t - sin t) / t^3`` (Taylor series near 0)."""
-    t2 = jnp.sum(phi * phi, axis=-1)
-    small = t2 < 1e-6
-    safe = jnp.where(small, 1.0, t2)
-    t = jnp.sqrt(safe)
-    a = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / safe)
-    b = jnp.where(small, 1.0 / 6.0 - t2 / 120.0, (t - jnp.sin(t)) / (safe * t))
-    k = skew(phi)
-    k2 = phi[..., :, None] * phi[..., None, :] - t2[..., None, None] * jnp.eye(3, dtype=phi.dtype)  # [phi]x^2
-    sign = 1.0 if left else -1.0
-    return jnp.eye(3, dtype=phi.dtype) + sign * a[..., None, None] * k + b[..., None, None] * k2
+from .so3 import _so3_jacobian
 
 
 def _turned(q: Any, under: Any, columns: Any) -> Any:

@@ -9,7 +9,7 @@ from capture import Camera
 
 from .config import FitConfig
 from .model import BodyModel
-from .objective import CameraArrays, Observed
+from .objective_inputs import CameraArrays, Observed
 
 
 @dataclass(frozen=True, eq=False)

@@ -34,7 +34,8 @@ import optimistix as optx
 from .cache import StoredFunction
 from .contacts import contact_points
 from .descent import LevenbergMarquardt, structured_normal
-from .objective import CameraArrays, FrameData, Objective, Observed
+from .objective import Objective
+from .objective_inputs import CameraArrays, FrameData, Observed
 
 REFINE_BATCH = 128
 STARTS = 8
@@ -173,7 +174,7 @@ class Solves:
         self, x0: Any, anchors: Any, obs: Observed, pull: Any, cams: CameraArrays, damping: Any, *, steps: int
     ) -> tuple[Any, Any]:
         """Batched per-frame solves, each frame with its own camera (``cams`` leaves ``[batch, ...]``, see
-        `objective.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
+        `objective_inputs.tile_camera`; the focal search gives each frame a different focal length): ``[batch, ...]``
         inputs, ``pull [dim]`` toward ``x0``, ``damping`` (a scalar) Levenberg-Marquardt's damping at the first step
         (1 for a free solve; `FitConfig.start_damping` for the multi-start's facings, one per lane). Returns the
         solutions ``[batch, dim]``, their costs ``[batch]`` (`Objective.data_cost`) and whether each converged
