@@ -4,11 +4,13 @@ and the real clip's segment lengths against its 3D reference.
 
 1. Proportions: CMU trials re-proportioned by random factors (`synthetic.random_proportions`, every segment within
    +-15%, left and right alike), 3 s at 30 fps filmed at 1280x720 from 30 degrees with 1.5 px of noise and torso
-   occlusion, the camera known. Each fitted twice: given the true skeleton (`solver.fit` on the truth file), and
+   occlusion, the camera known. Each fitted three times: given the true skeleton (`solver.fit` on the truth file),
    without it (`monocap.body.fit_body` with ``--fit-proportions --height`` the truth's stature: a single camera
-   cannot tell size). Segment-length error: the median over the 8 segments of ``|measured / true - 1|`` (and
+   cannot tell size), and on the built-in skeleton at that stature (``--height`` alone: what a user gets without
+   ``--fit-proportions``). Segment-length error: the median over the 8 segments of ``|measured / true - 1|`` (and
    scale-free: each set over its own body scale); the built-in skeleton's, for comparison. MPJPE (mm) on the 12
-   limb keypoints, no alignment. Goals: lengths within 5%, MPJPE at most 1.2x the true skeleton's.
+   limb keypoints, no alignment, and hip-aligned (each frame's mid-hip moved onto the truth's: the root's depth
+   taken out). Goals: lengths within 5%, MPJPE at most 1.2x the true skeleton's.
    ``--split test`` (default): CMU subject 7 (held out: figures only); ``--split validation``: subject 6 and the
    built-in motions (what choices may be made on).
 2. Retargeting: the first case's fit (on the measured proportions) onto each rig that a COCO-17 map reaches: the
@@ -128,12 +130,17 @@ def length_errors(got: dict[str, float], truth: dict[str, float]) -> tuple[float
             float(np.median([abs(got[k] / g / (truth[k] / t) - 1) for k in keys])))  # fmt: skip
 
 
-def fit_subject(cap: Any, height: float | None, actor: Path | None = None, camera: Any = "known") -> Any:
+def fit_subject(
+    cap: Any, height: float | None, actor: Path | None = None, camera: Any = "known", measure: bool = True
+) -> Any:
+    """The capture fitted on the built-in hierarchy as `monocap fit` does: with the subject's proportions measured
+    (``--fit-proportions --height``), from ``actor`` (``--actor``), or with ``measure`` False on the built-in
+    skeleton scaled to ``height`` (``--height`` alone)."""
     import solver
     from monocap.body import fit_body
     from monocap.fit_setup import FitSetup
 
-    setup = FitSetup(fit_proportions=actor is None, actor=actor, height_m=None if actor else height)
+    setup = FitSetup(fit_proportions=actor is None and measure, actor=actor, height_m=None if actor else height)
     config = solver.FitConfig(height=setup.height_m)
     cam = camera
     if camera == "known":  # the capture's camera, its world in the truth file's units: in metres for the subject
@@ -159,19 +166,23 @@ def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
         t1 = time.perf_counter()
         without = fit_subject(cap, height)
         t2 = time.perf_counter()
+        plain = fit_subject(cap, height, measure=False)  # the built-in skeleton at the subject's height
         got = without.subject.as_dict()
         built_in = solver.segment_lengths(bvh.default_skeleton(), without.joint_map)
         err, free = length_errors(got, truth)
         b_err, b_free = length_errors({k: v * height / 1.75 for k, v in built_in.items()}, truth)
         e_given, e_without = limb_mpjpe(given, cap), limb_mpjpe(without, cap)
         r_given, r_without = limb_mpjpe(given, cap, True), limb_mpjpe(without, cap, True)
+        e_plain, r_plain = limb_mpjpe(plain, cap), limb_mpjpe(plain, cap, True)
         rows.append([f"{name} (seed {seed})", cap.noisy.num_frames, fmt(100 * err), fmt(100 * free), fmt(100 * b_err),
-                     fmt(100 * b_free), fmt(e_given), fmt(e_without), fmt(e_without / e_given, 2), fmt(r_given),
-                     fmt(r_without), fmt(r_without / r_given, 2), fmt(t1 - t0, 0), fmt(t2 - t1, 0)])  # fmt: skip
+                     fmt(100 * b_free), fmt(e_given), fmt(e_without), fmt(e_plain), fmt(e_without / e_given, 2),
+                     fmt(r_given), fmt(r_without), fmt(r_plain), fmt(r_without / r_given, 2), fmt(t1 - t0, 0),
+                     fmt(t2 - t1, 0)])  # fmt: skip
         report["proportions"].append({"case": name, "seed": seed, "length_error": err, "length_error_scale_free": free,
                                       "built_in_error": b_err, "built_in_error_scale_free": b_free,
                                       "mpjpe_given_mm": e_given, "mpjpe_without_mm": e_without,
                                       "hip_aligned_given_mm": r_given, "hip_aligned_without_mm": r_without,
+                                      "mpjpe_built_in_mm": e_plain, "hip_aligned_built_in_mm": r_plain,
                                       "lengths": got, "truth": truth})  # fmt: skip
         print("  " + " | ".join(str(c) for c in rows[-1]), flush=True)
         if first is None:
@@ -337,8 +348,8 @@ def main() -> None:
     rows: list = []
     first = proportions(args.split, args.quick, rows, report)
     heads = ["case", "frames", "length err %", "scale-free %", "built-in %", "built-in scale-free %",
-             "MPJPE true skel", "MPJPE measured", "ratio", "hip-aligned true", "hip-aligned measured", "ratio",
-             "fit s (true)", "fit s (measured)"]  # fmt: skip
+             "MPJPE true skel", "MPJPE measured", "MPJPE built-in", "ratio", "hip-aligned true",
+             "hip-aligned measured", "hip-aligned built-in", "ratio", "fit s (true)", "fit s (measured)"]  # fmt: skip
     p = report["proportions"]
     goal = (f"Median over cases: length error {100 * np.median([r['length_error'] for r in p]):.1f}% (goal 5), MPJPE "
             f"ratio {np.median([r['mpjpe_without_mm'] / r['mpjpe_given_mm'] for r in p]):.2f} (goal 1.2), hip-aligned "
