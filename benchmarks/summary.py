@@ -29,7 +29,8 @@ def roundtrip(r: dict[str, Any], setting: str) -> str:
 
 
 def heldout(r: dict[str, Any], setting: str) -> str:
-    prior = [v["mpjpe_mm"] for k, v in r.items() if k.startswith("prior|") and k.split("|")[2] == setting]
+    # keys: "<fit>|<motion>|<setting>|<azimuth>", the fit "prior <weight>" or "no prior"
+    prior = [v["mpjpe_mm"] for k, v in r.items() if k.startswith("prior") and k.split("|")[2] == setting]
     bare = [v["mpjpe_mm"] for k, v in r.items() if k.startswith("no prior|") and k.split("|")[2] == setting]
     return f"{_mean(prior):.1f} mm MPJPE ({_mean(bare):.1f} without the learned prior)"
 
