@@ -14,7 +14,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -82,6 +82,23 @@ def write_capture(
     ``progress`` is called with the number of frames rendered. On any failure (or Ctrl-C) no file of the capture
     is left behind, and ``out_dir`` is removed again if this call created it.
     """
+    return write_folder(
+        out_dir,
+        lambda tmp: _write_all(capture, tmp, video=video, body_width=body_width, progress=progress),
+        stale=("video.mp4",),
+    )
+
+
+def write_folder(
+    out_dir: str | os.PathLike[str], write_all: Callable[[Path], list[str]], *, stale: Iterable[str] = ()
+) -> list[Path]:
+    """Write a capture folder atomically; returns the paths written.
+
+    ``write_all(tmp)`` writes the files into a hidden temporary folder inside ``out_dir`` (created if needed) and
+    returns their names; they are then moved into ``out_dir``, and each name in ``stale`` that it did not write is
+    removed there (an earlier capture's file would not match). On any failure (or Ctrl-C) no file of the capture is
+    left behind, and ``out_dir`` is removed again if this call created it.
+    """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise SyntheticError(f"{out}: exists and is not a folder; choose another output folder")
@@ -92,11 +109,12 @@ def write_capture(
         raise SyntheticError(f"{out}: cannot create the output folder ({err.strerror})") from None
     tmp = Path(tempfile.mkdtemp(prefix=".synth-", dir=out))
     try:
-        written = _write_all(capture, tmp, video=video, body_width=body_width, progress=progress)
+        written = write_all(tmp)
         for name in written:
             os.replace(tmp / name, out / name)
-        if not video and (out / "video.mp4").exists():
-            (out / "video.mp4").unlink()  # a stale video of an earlier capture would not match
+        for name in stale:
+            if name not in written and (out / name).exists():
+                (out / name).unlink()
         return [out / name for name in written]
     except BaseException:
         if created:
@@ -104,6 +122,29 @@ def write_capture(
         raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_video_file(
+    renderer: Any,
+    path: Path,
+    layout: str,
+    motion: bvh.Motion,
+    camera: Any,
+    progress: Callable[[int], None] | None = None,
+) -> None:
+    """Render every frame of ``renderer`` (`synthetic.render.Renderer` or `synthetic.render_people.PeopleRenderer`)
+    to the mp4 ``path`` and tag it with the render tag (`synthetic.render_tag`: the layout's name ``layout``, the
+    motion's frames and fps, the camera's image size), what `--model auto` recognises a render by."""
+    renderer.write_video(str(path), motion.fps, progress)
+    tag = RenderTag(layout, motion.num_frames, camera.width, camera.height, float(motion.fps))
+    write_render_tag(path, tag)
+
+
+def write_truth_joints(path: Path, motion: bvh.Motion, extra: dict[str, np.ndarray]) -> None:
+    """Write ``truth_joints.npz`` of ``motion``: ``positions`` (world, file units), ``joints`` (names) and
+    ``extra``'s arrays."""
+    with open(path, "wb") as f:
+        np.savez(f, positions=motion.world_positions(), joints=np.array(motion.skeleton.names), **extra)
 
 
 def _write_all(
@@ -115,19 +156,14 @@ def _write_all(
         from .render import Renderer
 
         renderer = Renderer(capture.motion, capture.camera, capture.joint_map, body_width=body_width)
-        renderer.write_video(str(folder / "video.mp4"), capture.motion.fps, progress)
-        tag = RenderTag(capture.layout.name, capture.motion.num_frames, capture.camera.width, capture.camera.height,
-                        float(capture.motion.fps))  # fmt: skip
-        write_render_tag(folder / "video.mp4", tag)  # what `--model auto` recognises a render by
+        write_video_file(renderer, folder / "video.mp4", capture.layout.name, capture.motion, capture.camera, progress)
         extra["marker_visible"] = renderer.marker_visible
         names.append("video.mp4")
     write_keypoints(capture.noisy, folder / "keypoints.csv", "long")
     names += ["keypoints.csv", "keypoints.json"]
     (folder / "truth.bvh").write_text(bvh.dumps(capture.motion), encoding="utf-8")
     capture.camera.save(folder / "camera.json")
-    positions = capture.motion.world_positions()
-    with open(folder / "truth_joints.npz", "wb") as f:
-        np.savez(f, positions=positions, joints=np.array(capture.motion.skeleton.names), **extra)
+    write_truth_joints(folder / "truth_joints.npz", capture.motion, extra)
     description = capture_description(capture, body_width=body_width if video else None, video=video)
     (folder / "capture.json").write_text(json.dumps(description, indent=2) + "\n", encoding="utf-8")
     names += ["truth.bvh", "camera.json", "truth_joints.npz", "capture.json"]

@@ -13,20 +13,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
 
 import bvh
 from capture.keypoint_files import write_keypoints
 
-from .capture_files import CAPTURE_FILES, capture_description
-from .errors import SyntheticError
+from .capture_files import CAPTURE_FILES, capture_description, write_folder, write_truth_joints, write_video_file
 from .people import MAX_PEOPLE, PeopleCapture
-from .render_tag import RenderTag, write_render_tag
 
 
 def person_files(person: int) -> tuple[str, ...]:
@@ -77,29 +71,11 @@ def write_people_capture(
 ) -> list[Path]:
     """Write the capture folder ``out_dir`` (see the module); returns the paths written. On any failure (or
     Ctrl-C) no file of the capture is left, and ``out_dir`` is removed again if this call created it."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise SyntheticError(f"{out}: exists and is not a folder; choose another output folder")
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise SyntheticError(f"{out}: cannot create the output folder ({err.strerror})") from None
-    tmp = Path(tempfile.mkdtemp(prefix=".synth-", dir=out))
-    try:
-        names = _write_all(capture, tmp, video=video, body_width=body_width, progress=progress)
-        for name in ALL_CAPTURE_FILES:  # an earlier capture's files that this one does not write would not match
-            if name not in names and (out / name).exists():
-                (out / name).unlink()
-        for name in names:
-            os.replace(tmp / name, out / name)
-        return [out / name for name in names]
-    except BaseException:
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return write_folder(
+        out_dir,
+        lambda tmp: _write_all(capture, tmp, video=video, body_width=body_width, progress=progress),
+        stale=ALL_CAPTURE_FILES,  # an earlier capture's files that this one does not write would not match
+    )
 
 
 def _write_all(
@@ -115,10 +91,7 @@ def _write_all(
         bodies = [Renderer(p.motion, p.camera, p.joint_map, body_width=body_width, body_rgb=BODY_TINTS[i])
                   for i, p in enumerate(capture.people)]  # fmt: skip
         renderer = PeopleRenderer(bodies)
-        renderer.write_video(str(folder / "video.mp4"), first.motion.fps, progress)
-        tag = RenderTag(first.layout.name, first.motion.num_frames, capture.camera.width, capture.camera.height,
-                        float(first.motion.fps))  # fmt: skip
-        write_render_tag(folder / "video.mp4", tag)
+        write_video_file(renderer, folder / "video.mp4", first.layout.name, first.motion, capture.camera, progress)
         visible = [r.marker_visible for r in renderer.renderers]
         names.append("video.mp4")
     capture.camera.save(folder / "camera.json")
@@ -128,8 +101,7 @@ def _write_all(
         extra = {"keypoints_clean": p.clean.xy}
         if visible[i - 1] is not None:
             extra["marker_visible"] = visible[i - 1]
-        with open(folder / f"truth_joints_{i}.npz", "wb") as f:
-            np.savez(f, positions=p.motion.world_positions(), joints=np.array(p.motion.skeleton.names), **extra)
+        write_truth_joints(folder / f"truth_joints_{i}.npz", p.motion, extra)
         names += list(person_files(i))
     description = people_description(capture, body_width=body_width if video else None, video=video)
     (folder / "capture.json").write_text(json.dumps(description, indent=2) + "\n", encoding="utf-8")
