@@ -282,20 +282,32 @@ class Renderer:
 
     def write_video(self, path: str, fps: float, progress: Callable[[int], None] | None = None) -> None:
         """Write every frame to ``path`` (mp4v). SyntheticError when OpenCV cannot open the writer."""
-        import cv2
+        write_frames(path, fps, (self.camera.width, self.camera.height), self.num_frames, self.render, progress)
 
-        writer = cv2.VideoWriter(
-            path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (self.camera.width, self.camera.height)
-        )
-        if not writer.isOpened():
-            raise SyntheticError(f"{path}: OpenCV cannot write an mp4v video here; use --no-video")
-        try:
-            for i in range(self.num_frames):
-                writer.write(self.render(i))
-                if progress is not None:
-                    progress(1)
-        finally:
-            writer.release()
+
+def write_frames(
+    path: str,
+    fps: float,
+    size: tuple[int, int],
+    num_frames: int,
+    render: Callable[[int], np.ndarray],
+    progress: Callable[[int], None] | None = None,
+) -> None:
+    """Write ``render(i)`` (BGR ``[height, width, 3]`` uint8, ``size`` = ``(width, height)``) for every frame ``i``
+    to the mp4v video ``path``; ``progress`` is called with 1 after each. SyntheticError when OpenCV cannot open the
+    writer."""
+    import cv2
+
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+    if not writer.isOpened():
+        raise SyntheticError(f"{path}: OpenCV cannot write an mp4v video here; use --no-video")
+    try:
+        for i in range(num_frames):
+            writer.write(render(i))
+            if progress is not None:
+                progress(1)
+    finally:
+        writer.release()
 
 
 def draw_items(img: np.ndarray, items: list[tuple]) -> None:

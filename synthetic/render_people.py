@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .errors import SyntheticError
-from .render import Renderer, _covered, draw_items
+from .render import Renderer, _covered, draw_items, write_frames
 
 BODY_TINTS = ((120.0, 140.0, 200.0), (205.0, 150.0, 110.0), (120.0, 190.0, 120.0))
 """Body colours (RGB, before shading) of person 1, 2, 3: blue, warm and green greys, each well away from the
@@ -107,17 +107,4 @@ class PeopleRenderer:
 
     def write_video(self, path: str, fps: float, progress: Callable[[int], None] | None = None) -> None:
         """Write every frame to ``path`` (mp4v). SyntheticError when OpenCV cannot open the writer."""
-        import cv2
-
-        writer = cv2.VideoWriter(
-            path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (self.camera.width, self.camera.height)
-        )
-        if not writer.isOpened():
-            raise SyntheticError(f"{path}: OpenCV cannot write an mp4v video here; use --no-video")
-        try:
-            for i in range(self.num_frames):
-                writer.write(self.render(i))
-                if progress is not None:
-                    progress(1)
-        finally:
-            writer.release()
+        write_frames(path, fps, (self.camera.width, self.camera.height), self.num_frames, self.render, progress)
