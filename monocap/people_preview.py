@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .preview import PANEL_BGR, _point
+from .preview import PANEL_BGR, _point, write_beside_panel
 
 PERSON_BGR = ((58, 131, 232), (232, 142, 58), (107, 196, 92), (168, 79, 217), (58, 210, 232), (232, 107, 143))
 """BGR of person 1, 2, ... (the RGB colours #e8833a, #3a8ee8, #5cc46b, #d94fa8, #e8d23a, #8f6be8 of the viewer),
@@ -89,53 +89,45 @@ def preview_people(job: Any, people: list[Any], results: dict[int, Any], out: st
     camera = results[people[0].id].camera
     fitted = {p.id: results[p.id].camera.project(worlds[p.id]) for p in people}
     parents = {p.id: results[p.id].motion.skeleton.parents for p in people}
-    written, writer, view = 0, None, None
-    try:
-        for t, frame in enumerate(preview_frames(job, frames)):
-            image = np.ascontiguousarray(frame, dtype=np.uint8)
-            if image.shape[0] % 2:
-                image = np.concatenate([image, np.zeros_like(image[:1])], axis=0)
-            h, w = image.shape[:2]
-            panel = h + (w % 2)
-            if writer is None:
-                view = TopView(list(worlds.values()), camera, panel)
-                writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(people[0].track.fps),
-                                         (w + panel, h))  # fmt: skip
-                if not writer.isOpened():
-                    raise MonocapError(f"{job.preview}: cannot open an mp4 video writer (OpenCV's mp4v codec)")
-            side = np.empty((h, panel, 3), dtype=np.uint8)
-            side[:] = PANEL_BGR
-            view.grid(cv2, side)
-            font = max(0.4, h / 1000)
-            cv2.putText(side, "from above (1 m grid), camera below", (6, int(40 * font)), cv2.FONT_HERSHEY_SIMPLEX,
-                        font, (160, 160, 160), 1, cv2.LINE_AA)  # fmt: skip
-            for n, p in enumerate(people):
-                colour = person_colour(n)
-                sx, sy = w / p.track.width, h / p.track.height
-                xy = p.track.xy[t] * np.array([sx, sy])
-                for a, b in p.track.layout.edge_indices:
-                    if (pa := _point(xy[a])) is not None and (pb := _point(xy[b])) is not None:
-                        cv2.line(image, pa, pb, colour, 1, cv2.LINE_AA)
-                for q in xy:
-                    if (pq := _point(q)) is not None:
-                        cv2.circle(image, pq, 3, colour, -1, cv2.LINE_AA)
-                _skeleton(cv2, image, fitted[p.id][t] * np.array([sx, sy]), parents[p.id], colour, 2)
-                top = fitted[p.id][t] * np.array([sx, sy])
-                head = top[np.argmin(np.where(np.isfinite(top[:, 1]), top[:, 1], np.inf))]
-                label = f"person {p.id}" + ("" if p.seen[t] else " (not seen)")
-                if (at := _point(head - [30, 12])) is not None:
-                    cv2.putText(image, label, at, cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1, cv2.LINE_AA)
-                above = view(worlds[p.id][t])
-                _skeleton(cv2, side, above, parents[p.id], colour, 2)
-                if (at := _point(above[0] + [8, -8])) is not None:
-                    cv2.putText(side, str(p.id), at, cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1, cv2.LINE_AA)
-            writer.write(np.concatenate([image, side], axis=1))
-            written += 1
-            if progress is not None:
-                progress(1)
-    finally:
-        if writer is not None:
-            writer.release()
+    views: list[TopView] = []  # fixed at the first frame, when the panel's size is known
+
+    def draw(t: int, image: np.ndarray, panel: int) -> np.ndarray:
+        if not views:
+            views.append(TopView(list(worlds.values()), camera, panel))
+        view = views[0]
+        h, w = image.shape[:2]
+        side = np.empty((h, panel, 3), dtype=np.uint8)
+        side[:] = PANEL_BGR
+        view.grid(cv2, side)
+        font = max(0.4, h / 1000)
+        cv2.putText(side, "from above (1 m grid), camera below", (6, int(40 * font)), cv2.FONT_HERSHEY_SIMPLEX,
+                    font, (160, 160, 160), 1, cv2.LINE_AA)  # fmt: skip
+        for n, p in enumerate(people):
+            colour = person_colour(n)
+            sx, sy = w / p.track.width, h / p.track.height
+            xy = p.track.xy[t] * np.array([sx, sy])
+            for a, b in p.track.layout.edge_indices:
+                if (pa := _point(xy[a])) is not None and (pb := _point(xy[b])) is not None:
+                    cv2.line(image, pa, pb, colour, 1, cv2.LINE_AA)
+            for q in xy:
+                if (pq := _point(q)) is not None:
+                    cv2.circle(image, pq, 3, colour, -1, cv2.LINE_AA)
+            _skeleton(cv2, image, fitted[p.id][t] * np.array([sx, sy]), parents[p.id], colour, 2)
+            top = fitted[p.id][t] * np.array([sx, sy])
+            head = top[np.argmin(np.where(np.isfinite(top[:, 1]), top[:, 1], np.inf))]
+            label = f"person {p.id}" + ("" if p.seen[t] else " (not seen)")
+            if (at := _point(head - [30, 12])) is not None:
+                cv2.putText(image, label, at, cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1, cv2.LINE_AA)
+            above = view(worlds[p.id][t])
+            _skeleton(cv2, side, above, parents[p.id], colour, 2)
+            if (at := _point(above[0] + [8, -8])) is not None:
+                cv2.putText(side, str(p.id), at, cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1, cv2.LINE_AA)
+        return side
+
+    frames_in = preview_frames(job, frames)
+    written = write_beside_panel(
+        frames_in, out, fps=float(people[0].track.fps), name=job.preview, draw=draw, progress=progress
+    )
     if written == 0:
         raise MonocapError(f"{job.preview}: no frames to write (the video gave none)")
     return written

@@ -16,8 +16,10 @@ Output is an mp4 (``mp4v``) written through `monocap.outputs.atomic_output`; fra
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -140,51 +142,79 @@ def write_preview(
     held = np.zeros(xy.shape[:2], dtype=bool) if planted is None else np.asarray(planted, dtype=bool)
     if held.shape != xy.shape[:2]:
         raise MonocapError(f"preview: planted {held.shape} must be [frames, {joints}] like fitted_xy")
-    written = 0
+    mapping: list[Any] = []  # (scale, floor row, centre z) of the side panel, fixed at the first frame
+
+    def draw(t: int, image: np.ndarray, panel: int) -> np.ndarray:
+        if not mapping:
+            mapping.extend(side_view_mapping(world, panel))
+        scale, floor_row, centre = mapping
+        h, w = image.shape[:2]
+        _draw_keypoints(cv2, image, track, t, w / track.width, h / track.height)
+        _draw_skeleton(cv2, image, xy[t], parents, SKELETON_BGR, 2)
+        _draw_planted(cv2, image, xy[t][held[t]], max(6, h // 80))
+        side = np.empty((h, panel, 3), dtype=np.uint8)
+        side[:] = PANEL_BGR
+        row = int(np.rint(floor_row))
+        cv2.line(side, (0, row), (panel - 1, row), FLOOR_BGR, 1)
+        font = max(0.4, h / 1000)
+        for n, text in enumerate(("side view (Z-Y)", "red: fit", "green: detected", "yellow: planted")):
+            at = (6, int(40 * font * (n + 1)))
+            cv2.putText(side, text, at, cv2.FONT_HERSHEY_SIMPLEX, font, FLOOR_BGR, 1, cv2.LINE_AA)
+        side_xy = np.stack(
+            [panel / 2 + scale * (world[t, :, 2] - centre[t]), floor_row - scale * world[t, :, 1]], axis=-1
+        )
+        _draw_skeleton(cv2, side, side_xy, parents, SKELETON_BGR, 2)
+        _draw_planted(cv2, side, side_xy[held[t]], max(6, h // 80))
+        return side
+
     with atomic_output(out_path) as tmp:
-        writer = None
-        try:
-            for t, frame in enumerate(video_frames):
-                if t >= xy.shape[0]:
-                    break
-                image = np.ascontiguousarray(frame, dtype=np.uint8)
-                if image.ndim == 2:
-                    image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-                if image.shape[0] % 2:  # the mp4 encoder needs even sizes: pad one black row
-                    image = np.concatenate([image, np.zeros_like(image[:1])], axis=0)
-                h, w = image.shape[:2]
-                if writer is None:
-                    panel = h + (w % 2)
-                    scale, floor_row, centre = side_view_mapping(world, panel)
-                    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w + panel, h))
-                    if not writer.isOpened():
-                        raise MonocapError(f"{out_path}: cannot open an mp4 video writer (OpenCV's mp4v codec)")
-                    size = (w, h)
-                elif (w, h) != size:
-                    raise MonocapError(f"preview: frame {t} is {w}x{h}, earlier frames were {size[0]}x{size[1]}")
-                _draw_keypoints(cv2, image, track, t, w / track.width, h / track.height)
-                _draw_skeleton(cv2, image, xy[t], parents, SKELETON_BGR, 2)
-                _draw_planted(cv2, image, xy[t][held[t]], max(6, h // 80))
-                side = np.empty((h, panel, 3), dtype=np.uint8)
-                side[:] = PANEL_BGR
-                row = int(np.rint(floor_row))
-                cv2.line(side, (0, row), (panel - 1, row), FLOOR_BGR, 1)
-                font = max(0.4, h / 1000)
-                for n, text in enumerate(("side view (Z-Y)", "red: fit", "green: detected", "yellow: planted")):
-                    at = (6, int(40 * font * (n + 1)))
-                    cv2.putText(side, text, at, cv2.FONT_HERSHEY_SIMPLEX, font, FLOOR_BGR, 1, cv2.LINE_AA)
-                side_xy = np.stack(
-                    [panel / 2 + scale * (world[t, :, 2] - centre[t]), floor_row - scale * world[t, :, 1]], axis=-1
-                )
-                _draw_skeleton(cv2, side, side_xy, parents, SKELETON_BGR, 2)
-                _draw_planted(cv2, side, side_xy[held[t]], max(6, h // 80))
-                writer.write(np.concatenate([image, side], axis=1))
-                written += 1
-                if progress is not None:
-                    progress(1)
-        finally:
-            if writer is not None:
-                writer.release()
+        frames = itertools.islice(video_frames, xy.shape[0])
+        written = write_beside_panel(frames, tmp, fps=fps, name=out_path, draw=draw, progress=progress)
         if written == 0:
             raise MonocapError(f"{out_path}: no frames to write (the video gave none, or nothing was fitted)")
+    return written
+
+
+def write_beside_panel(
+    video_frames: Iterable[np.ndarray],
+    path: str,
+    *,
+    fps: float,
+    name: str | os.PathLike[str],
+    draw: Callable[[int, np.ndarray, int], np.ndarray],
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Stream ``video_frames`` to the mp4 (``mp4v``) ``path``, each beside a panel; returns the frames written.
+
+    Each frame is made BGR uint8 with an even height (one black row added at the bottom when odd); ``draw(t, image,
+    panel)`` draws on frame ``t``'s ``image`` in place and returns the panel, BGR ``[height, panel, 3]`` uint8, where
+    ``panel`` is the height plus one when the width is odd (so the mp4's sizes are even). MonocapError, naming
+    ``name``, when OpenCV cannot open the writer; likewise when a frame's size differs from the first's.
+    """
+    import cv2
+
+    written, writer, size = 0, None, (0, 0)
+    try:
+        for t, frame in enumerate(video_frames):
+            image = np.ascontiguousarray(frame, dtype=np.uint8)
+            if image.ndim == 2:
+                image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+            if image.shape[0] % 2:  # the mp4 encoder needs even sizes: pad one black row
+                image = np.concatenate([image, np.zeros_like(image[:1])], axis=0)
+            h, w = image.shape[:2]
+            panel = h + (w % 2)
+            if writer is None:
+                writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w + panel, h))
+                if not writer.isOpened():
+                    raise MonocapError(f"{name}: cannot open an mp4 video writer (OpenCV's mp4v codec)")
+                size = (w, h)
+            elif (w, h) != size:
+                raise MonocapError(f"preview: frame {t} is {w}x{h}, earlier frames were {size[0]}x{size[1]}")
+            writer.write(np.concatenate([image, draw(t, image, panel)], axis=1))
+            written += 1
+            if progress is not None:
+                progress(1)
+    finally:
+        if writer is not None:
+            writer.release()
     return written
