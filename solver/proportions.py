@@ -13,8 +13,8 @@ mid-shoulder plus the leg, about 0.78 of the stature).
 pelvis up above the root follows the legs. Human ranges (`HUMAN_RANGE`): each segment's share of the body scale
 within a factor of the built-in adult's (`bvh.default`, after D. A. Winter's tables).
 
-(`synthetic.proportions` measures captures the same way; the packages may not import each other, so the few lines
-of chain-walking are written in both.)
+(`synthetic.proportions` measures captures the same way: both measure and walk the segments with
+`capture.body_segments`.)
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ import numpy as np
 
 import bvh
 from capture import JointMap
+from capture.body_segments import LIMBS as LIMBS
+from capture.body_segments import SEGMENTS as SEGMENTS
+from capture.body_segments import segment_chains as segment_chains
+from capture.body_segments import segment_distances
 
-SEGMENTS: tuple[str, ...] = ("thigh", "shank", "upper_arm", "forearm", "hips", "shoulders", "spine", "neck")
-LIMBS = {"thigh": ("hip", "knee"), "shank": ("knee", "ankle"), "upper_arm": ("shoulder", "elbow"),
-         "forearm": ("elbow", "wrist")}  # fmt: skip
 # a segment's share of the body scale may differ from the built-in adult's by this factor either way
 HUMAN_RANGE = (0.78, 1.28)
 
@@ -48,27 +49,7 @@ def body_points(skeleton: bvh.Skeleton, joint_map: JointMap, reference: np.ndarr
 def point_lengths(at: dict, reduce: str = "median") -> dict[str, float]:
     """Segment lengths of body points ``{COCO-17 name: position [..., 3]}`` (any leading shape: each element
     measured, then the median (``reduce="median"``) taken; ``"none"`` keeps them, as arrays ``[...]``)."""
-
-    def dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
-
-    out = {}
-    for name, (a, b) in LIMBS.items():
-        sides = [
-            dist(at[f"{s}_{a}"], at[f"{s}_{b}"]) for s in ("left", "right") if f"{s}_{a}" in at and f"{s}_{b}" in at
-        ]
-        if sides:
-            out[name] = np.mean(sides, axis=0)
-    hips = "left_hip" in at and "right_hip" in at
-    if hips:
-        out["hips"] = dist(at["left_hip"], at["right_hip"])
-    if "left_shoulder" in at and "right_shoulder" in at:
-        out["shoulders"] = dist(at["left_shoulder"], at["right_shoulder"])
-        mid_sh = 0.5 * (np.asarray(at["left_shoulder"]) + np.asarray(at["right_shoulder"]))
-        if hips:
-            out["spine"] = dist(mid_sh, 0.5 * (np.asarray(at["left_hip"]) + np.asarray(at["right_hip"])))
-        if "nose" in at:
-            out["neck"] = dist(at["nose"], mid_sh)
+    out = segment_distances(at)
     if reduce == "none":
         return out
     return {k: float(np.nanmedian(v)) for k, v in out.items()}
@@ -84,50 +65,6 @@ def segment_lengths(
 def body_scale_of(lengths: dict[str, float]) -> float:
     """The body scale of segment lengths: spine plus thigh plus shank (the prior's unit)."""
     return lengths["spine"] + lengths["thigh"] + lengths["shank"]
-
-
-def _chain(parents: tuple[int, ...], top: int, bottom: int) -> list[int]:
-    out, j = [], bottom
-    while j >= 0 and j != top:
-        out.append(j)
-        j = parents[j]
-    return out[::-1] if j == top else []
-
-
-def _ancestors(parents: tuple[int, ...], j: int) -> list[int]:
-    out = []
-    while j >= 0:
-        out.append(j)
-        j = parents[j]
-    return out
-
-
-def segment_chains(skeleton: bvh.Skeleton, joint_map: JointMap) -> dict[str, list[int]]:
-    """The joints whose OFFSETs make each segment (both sides together), and ``"pelvis_height"``: the chain from
-    the root to where the legs part."""
-    idx = {k: skeleton.index(e.joint) for k, e in joint_map.as_dict().items()}
-    par = skeleton.parents
-    chains: dict[str, list[int]] = {}
-    for name, (a, b) in LIMBS.items():
-        chains[name] = [j for s in ("left", "right") if f"{s}_{a}" in idx and f"{s}_{b}" in idx
-                        for j in _chain(par, idx[f"{s}_{a}"], idx[f"{s}_{b}"])]  # fmt: skip
-    root, pelvis = skeleton.roots[0], skeleton.roots[0]
-    if "left_hip" in idx and "right_hip" in idx:
-        right = set(_ancestors(par, idx["right_hip"]))
-        pelvis = next(j for j in _ancestors(par, idx["left_hip"]) if j in right)
-        chains["hips"] = _chain(par, pelvis, idx["left_hip"]) + _chain(par, pelvis, idx["right_hip"])
-        chains["pelvis_height"] = _chain(par, root, pelvis)
-    if "left_shoulder" in idx and "right_shoulder" in idx:
-        right = set(_ancestors(par, idx["right_shoulder"]))
-        branch = next(j for j in _ancestors(par, idx["left_shoulder"]) if j in right)
-        below = set(_ancestors(par, pelvis))
-        start = next(j for j in _ancestors(par, branch) if j in below)
-        chains["spine"] = _chain(par, start, branch)
-        chains["shoulders"] = _chain(par, branch, idx["left_shoulder"]) + _chain(par, branch, idx["right_shoulder"])
-        head = next((idx[k] for k in ("nose", "left_eye", "left_ear") if k in idx), None)
-        if head is not None:
-            chains["neck"] = _chain(par, branch, head)
-    return {k: v for k, v in chains.items() if v}
 
 
 def bounded(lengths: dict[str, float], reference: dict[str, float]) -> dict[str, float]:

@@ -26,14 +26,11 @@ import numpy as np
 
 import bvh
 from capture import JointMap
+from capture.body_segments import SEGMENTS as SEGMENTS
+from capture.body_segments import segment_chains as segment_chains
+from capture.body_segments import segment_distances
 
 from .errors import SyntheticError
-
-# segment -> (proximal body point, distal body point) per side; "spine", "neck", "shoulders" and "hips" are chains
-# from the pelvis (the root) or the joint where the arms branch off
-SEGMENTS: tuple[str, ...] = ("thigh", "shank", "upper_arm", "forearm", "hips", "shoulders", "spine", "neck")
-_LIMBS = {"thigh": ("hip", "knee"), "shank": ("knee", "ankle"), "upper_arm": ("shoulder", "elbow"),
-          "forearm": ("elbow", "wrist")}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -82,53 +79,6 @@ def random_proportions(rng: np.random.Generator, spread: float = 0.15) -> Propor
     return Proportions(tuple((name, float(rng.uniform(1.0 - spread, 1.0 + spread))) for name in SEGMENTS))
 
 
-def _chain(parents: tuple[int, ...], top: int, bottom: int) -> list[int]:
-    """The joints from ``top`` (excluded) down to ``bottom`` (included); empty unless ``bottom`` descends from it."""
-    out, j = [], bottom
-    while j >= 0 and j != top:
-        out.append(j)
-        j = parents[j]
-    return out[::-1] if j == top else []
-
-
-def _ancestors(parents: tuple[int, ...], j: int) -> list[int]:
-    out = []
-    while j >= 0:
-        out.append(j)
-        j = parents[j]
-    return out
-
-
-def segment_chains(skeleton: bvh.Skeleton, joint_map: JointMap) -> dict[str, list[int]]:
-    """The joints whose OFFSETs make each segment, both sides together (segments the map cannot place are left
-    out), and ``"pelvis_height"``: the chain from the root to where the legs part, which the leg's change scales."""
-    d = joint_map.as_dict()
-    idx = {k: skeleton.index(e.joint) for k, e in d.items()}
-    par = skeleton.parents
-    chains: dict[str, list[int]] = {}
-    for name, (a, b) in _LIMBS.items():
-        chains[name] = [j for s in ("left", "right") if f"{s}_{a}" in idx and f"{s}_{b}" in idx
-                        for j in _chain(par, idx[f"{s}_{a}"], idx[f"{s}_{b}"])]  # fmt: skip
-    root = skeleton.roots[0]
-    pelvis = root
-    if "left_hip" in idx and "right_hip" in idx:
-        right = set(_ancestors(par, idx["right_hip"]))
-        pelvis = next(j for j in _ancestors(par, idx["left_hip"]) if j in right)  # where the legs part
-        chains["hips"] = _chain(par, pelvis, idx["left_hip"]) + _chain(par, pelvis, idx["right_hip"])
-        chains["pelvis_height"] = _chain(par, root, pelvis)  # what holds the pelvis up: follows the legs
-    if "left_shoulder" in idx and "right_shoulder" in idx:
-        right = set(_ancestors(par, idx["right_shoulder"]))
-        branch = next(j for j in _ancestors(par, idx["left_shoulder"]) if j in right)  # where the arms part
-        below = set(_ancestors(par, pelvis))
-        start = next(j for j in _ancestors(par, branch) if j in below)  # where the spine leaves the pelvis's chain
-        chains["spine"] = _chain(par, start, branch)
-        chains["shoulders"] = _chain(par, branch, idx["left_shoulder"]) + _chain(par, branch, idx["right_shoulder"])
-        head = next((idx[k] for k in ("nose", "left_eye", "left_ear") if k in idx), None)
-        if head is not None:
-            chains["neck"] = _chain(par, branch, head)
-    return {k: v for k, v in chains.items() if v}
-
-
 def segment_lengths(
     skeleton: bvh.Skeleton, joint_map: JointMap, reference: np.ndarray | None = None
 ) -> dict[str, float]:
@@ -148,23 +98,7 @@ def lengths_of_points(at: dict[str, np.ndarray]) -> dict[str, float]:
     def dist(a: np.ndarray, b: np.ndarray) -> float:
         return float(np.nanmedian(np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)))
 
-    out: dict[str, float] = {}
-    for name, (a, b) in _LIMBS.items():
-        sides = [
-            dist(at[f"{s}_{a}"], at[f"{s}_{b}"]) for s in ("left", "right") if f"{s}_{a}" in at and f"{s}_{b}" in at
-        ]
-        if sides:
-            out[name] = float(np.mean(sides))
-    if "left_hip" in at and "right_hip" in at:
-        out["hips"] = dist(at["left_hip"], at["right_hip"])
-    if "left_shoulder" in at and "right_shoulder" in at:
-        out["shoulders"] = dist(at["left_shoulder"], at["right_shoulder"])
-        mid_sh = 0.5 * (np.asarray(at["left_shoulder"]) + np.asarray(at["right_shoulder"]))
-        if "left_hip" in at and "right_hip" in at:
-            out["spine"] = dist(mid_sh, 0.5 * (np.asarray(at["left_hip"]) + np.asarray(at["right_hip"])))
-        if "nose" in at:
-            out["neck"] = dist(at["nose"], mid_sh)
-    return out
+    return {k: float(v) for k, v in segment_distances(at, dist).items()}
 
 
 def proportioned(motion: bvh.Motion, proportions: Proportions, joint_map: JointMap) -> bvh.Motion:
