@@ -15,6 +15,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 from conftest import SHARED_VIDEO
+from helpers import read_frames
 
 import synthetic
 from capture import open_video, read_keypoints
@@ -47,24 +48,12 @@ def _untagged(video: Path, out: Path) -> Path:
     return out
 
 
-def _frames(path: Path) -> list[np.ndarray]:
-    cap = cv2.VideoCapture(str(path))
-    frames = []
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        frames.append(frame)
-    cap.release()
-    return frames
-
-
 def test_a_render_carries_its_tag_and_decodes_as_without_it(render, tmp_path):
     tag = synthetic.read_render_tag(render)
     assert tag == synthetic.RenderTag("coco17", 12, 320, 240, 30.0)
     plain = _untagged(render, tmp_path / "plain.mp4")
     assert synthetic.read_render_tag(plain) is None
-    tagged, untagged = _frames(render), _frames(plain)
+    tagged, untagged = read_frames(render), read_frames(plain)
     assert len(tagged) == 12 and len(untagged) == 12
     assert all(np.array_equal(a, b) for a, b in zip(tagged, untagged, strict=True))
     reader = open_video(render)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import onnx
 import pytest
+from helpers import read_frames
 
 from capture import COCO17, HALPE26, load_model
 from capture.markers import marker_colors
@@ -64,14 +65,7 @@ def mp4_frames(tmp_path_factory):
     for fr in frames:
         writer.write(fr)
     writer.release()
-    cap = cv2.VideoCapture(str(path))
-    decoded = []
-    while True:
-        ok, fr = cap.read()
-        if not ok:
-            break
-        decoded.append(fr)
-    cap.release()
+    decoded = read_frames(path)
     assert len(decoded) == len(frames)
     assert np.abs(decoded[1].astype(int) - frames[1]).max() > 20  # the codec really changed the pixels
     return decoded, truth, hidden

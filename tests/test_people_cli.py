@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import read_frames
 from test_video_pipeline import _one_line_error, _run
 
 import bvh
@@ -151,13 +152,7 @@ def test_the_preview_shows_everyone_in_their_colour(fitted):
     from monocap.people_preview import person_colour
 
     *_, out = fitted
-    reader = cv2.VideoCapture(str(out / "p.mp4"))
-    frames = []
-    while True:
-        ok, frame = reader.read()
-        if not ok:
-            break
-        frames.append(frame)
+    frames = read_frames(out / "p.mp4")
     assert len(frames) == FRAMES
     assert frames[0].shape == (SIZE[1], SIZE[0] + SIZE[1], 3)
     for n in (0, 1):

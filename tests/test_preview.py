@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
+from helpers import read_frames as read_back
 
 from capture import COCO17, Track2D
 from monocap.errors import MonocapError
@@ -28,18 +28,6 @@ def track() -> Track2D:
 def frames(n: int = FRAMES, h: int = H, w: int = W):
     for _ in range(n):
         yield np.zeros((h, w, 3), np.uint8)
-
-
-def read_back(path) -> list[np.ndarray]:
-    cap = cv2.VideoCapture(str(path))
-    out = []
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        out.append(frame)
-    cap.release()
-    return out
 
 
 def colour_near(frame: np.ndarray, x: float, y: float, r: int = 1) -> np.ndarray:
