@@ -17,13 +17,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import _report
 import numpy as np
+from _report import jsonable as jsonable
 
 import bvh
 import synthetic
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_BVH = ROOT.parent / "shared" / "data" / "bvh"
+SHARED = ROOT.parent / "shared"
+SHARED_BVH = SHARED / "data" / "bvh"
+REAL_VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
+"""The real clip (pose2sim, camera 3) of `accuracy/real_clip.py` and `accuracy/body.py`."""
+REAL_REFERENCE = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
+"""Its 3D reference (``keypoints`` names, ``points_world [frames, keypoints, 3]``)."""
+YOLO_MODEL = SHARED / "models" / "yolo11n-pose.onnx"
+"""The pose model that detects the real clip's keypoints."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +158,29 @@ def fit_config() -> Any:
     import solver
 
     return solver.FitConfig(**CONFIG_OVERRIDES)
+
+
+def parse_with_set(parser: Any, argv: Sequence[str] | None, script: str) -> tuple[Any, _report.Run]:
+    """Add ``--set`` (`add_set_option`) and ``--no-publish`` (`_report.add_publish_option`) to ``parser``, parse
+    ``argv``, apply ``--set`` (`set_config`) and start the results of ``script`` (its ``__file__``); returns ``(args,
+    the _report.Run)``."""
+    add_set_option(parser)
+    _report.add_publish_option(parser)
+    args = parser.parse_args(argv)
+    set_config(args.set)
+    return args, _report.Run(script, argv)
+
+
+def real_clip_track(work: Path) -> Any:
+    """The real clip's YOLO11n-pose keypoints (`REAL_VIDEO`, `YOLO_MODEL`; detected once, then read from ``work``)."""
+    from capture import detect_video, load_model, open_video, read_keypoints, write_keypoints
+
+    csv = work / "pose2sim_cam03.csv"
+    if not csv.exists():
+        work.mkdir(parents=True, exist_ok=True)
+        track, _ = detect_video(open_video(REAL_VIDEO), load_model(str(YOLO_MODEL)))
+        write_keypoints(track, csv)
+    return read_keypoints(csv)
 
 
 def set_config(pairs: Sequence[str]) -> None:
@@ -282,16 +314,3 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[Any]], markdown: bool)
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
-
-
-def jsonable(x: Any) -> Any:
-    """``x`` with NaN/inf as None and numpy scalars as Python numbers."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

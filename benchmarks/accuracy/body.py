@@ -48,16 +48,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
 import _report
-from _common import SHARED_BVH, film, fmt, jsonable, table
+from _common import REAL_REFERENCE as REF
+from _common import SHARED, SHARED_BVH, film, fmt, jsonable, real_clip_track, table
 from real_clip import score
 
 import bvh
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 MOCAP = SHARED / "data" / "mocap" / "cmu_iclone"
-VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
-REF = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
-MODEL = SHARED / "models" / "yolo11n-pose.onnx"
 LIMBS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip",
          "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle")  # fmt: skip
 SPLITS = {"test": ["007_01.bvh", "007_05.bvh", "007_09.bvh"], "validation": ["006_01.bvh", "006_05.bvh", "walk"]}
@@ -244,15 +241,9 @@ def second_take(first: Any, split: str, work: Path, report: dict) -> list:
 
 
 def real_clip(work: Path, report: dict) -> list:
-    from capture import detect_video, load_model, open_video, read_keypoints, write_keypoints
     from solver.proportions import point_lengths
 
-    csv = work / "pose2sim_cam03.csv"
-    if not csv.exists():
-        work.mkdir(parents=True, exist_ok=True)
-        track, _ = detect_video(open_video(VIDEO), load_model(str(MODEL)))
-        write_keypoints(track, csv)
-    track = read_keypoints(csv)
+    track = real_clip_track(work)
     ref = np.load(REF)
     names = [str(k) for k in ref["keypoints"]]
     truth = point_lengths({k: ref["points_world"][:, i] for i, k in enumerate(names)})

@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
 import _report
-from _common import SHARED_BVH, add_set_option, file_motion, film, fmt, jsonable, run_case, set_config, setting, table
+from _common import SHARED_BVH, file_motion, film, fmt, jsonable, parse_with_set, run_case, setting, table
 
 import bvh
 import solver
@@ -127,11 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--files", help="comma-separated files under ../shared/data/bvh (default: all)")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
-    add_set_option(parser)
-    _report.add_publish_option(parser)
-    args = parser.parse_args(argv)
-    set_config(args.set)
-    run_ = _report.Run(__file__, argv)
+    args, run_ = parse_with_set(parser, argv, __file__)
     if not SHARED_BVH.is_dir():
         raise SystemExit(f"{SHARED_BVH} is absent (the shared test material lives in ../shared beside the project)")
     files = [f.strip() for f in args.files.split(",") if f.strip()] if args.files else _files()

@@ -31,8 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
-import _report
-from _common import add_set_option, fmt, run_case, set_config, setting, table
+from _common import fmt, parse_with_set, run_case, setting, table
 
 import synthetic
 
@@ -82,11 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=2.5, help="seconds of each motion")
     parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
-    add_set_option(parser)
-    _report.add_publish_option(parser)
-    args = parser.parse_args(argv)
-    set_config(args.set)
-    run = _report.Run(__file__, argv)
+    args, run = parse_with_set(parser, argv, __file__)
     motions = [m for m in args.motions.split(",") if m]
     unknown = [m for m in motions if m not in synthetic.BUILTIN_MOTIONS]
     if unknown:

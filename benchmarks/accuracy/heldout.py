@@ -34,8 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
-import _report
-from _common import ROOT, add_set_option, film, fit_config, jsonable, run_case, set_config, setting, table
+from _common import ROOT, film, fit_config, jsonable, parse_with_set, run_case, setting, table
 
 import bvh
 
@@ -84,11 +83,7 @@ def main(argv: list[str] | None = None) -> None:
         default="default,0",
         help="the learned prior's weights to compare (default: the FitConfig default; 0: off)",
     )
-    add_set_option(parser)
-    _report.add_publish_option(parser)
-    args = parser.parse_args(argv)
-    set_config(args.set)
-    run = _report.Run(__file__, argv)
+    args, run = parse_with_set(parser, argv, __file__)
     views = [float(v) for v in args.views.split(",")][: 1 if args.quick else None]
     cases = motions(args.seconds, args.quick, args.split)
     print(f"{len(cases)} {args.split} motions x {len(views)} views; {time.strftime('%Y-%m-%d %H:%M')}, "

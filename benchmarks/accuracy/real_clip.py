@@ -40,27 +40,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
 
-import _report
-from _common import add_set_option, configure_solver, fit_config, fmt, jsonable, set_config, table
+from _common import REAL_REFERENCE as REFERENCE
+from _common import REAL_VIDEO as VIDEO
+from _common import YOLO_MODEL as MODEL
+from _common import configure_solver, fit_config, fmt, jsonable, parse_with_set, real_clip_track, table
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-VIDEO = SHARED / "data" / "video" / "pose2sim_single_cam03.mp4"
-REFERENCE = SHARED / "data" / "video" / "pose2sim_single_cam03_ref3d.npz"
-MODEL = SHARED / "models" / "yolo11n-pose.onnx"
 LIMBS = tuple(f"{s}_{p}" for p in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle") for s in ("left", "right"))
 STILL_M = 0.01  # a reference ankle moving less than this to the next frame stands
-
-
-def _track(work: Path) -> Any:
-    """The clip's YOLO11n-pose keypoints (detected once, then read from ``work``)."""
-    from capture import detect_video, load_model, open_video, read_keypoints, write_keypoints
-
-    csv = work / "pose2sim_cam03.csv"
-    if not csv.exists():
-        work.mkdir(parents=True, exist_ok=True)
-        track, _ = detect_video(open_video(VIDEO), load_model(str(MODEL)))
-        write_keypoints(track, csv)
-    return read_keypoints(csv)
 
 
 def _lean(torso: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -164,11 +150,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("/tmp/monocap-real-clip"), help="Keeps the detection.")
     parser.add_argument("--json", type=Path, default=None)
-    add_set_option(parser)
-    _report.add_publish_option(parser)
-    args = parser.parse_args(argv)
-    set_config(args.set)
-    run = _report.Run(__file__, argv)
+    args, run = parse_with_set(parser, argv, __file__)
     for p in (VIDEO, REFERENCE, MODEL):
         if not p.exists():
             raise SystemExit(f"{p} is absent (the shared material lives in ../shared beside the project)")
@@ -179,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
     configure_solver()
     z = np.load(REFERENCE)
     ref = {k: z[k] for k in z.files}
-    track = _track(args.work)
+    track = real_clip_track(args.work)
     k = ref["K"]
     calibrated = Camera(int(ref["width"]), int(ref["height"]), float(k[0, 0]), float(k[1, 1]), float(k[0, 2]),
                         float(k[1, 2]), R_cam_world=ref["R_cam_world"], t_cam_world=ref["t_cam_world"])  # fmt: skip

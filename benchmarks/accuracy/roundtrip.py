@@ -48,14 +48,13 @@ from _common import (
     REPROJ_RATIO_GOAL,
     SETTINGS,
     Setting,
-    add_set_option,
     film,
     fmt,
     jsonable,
     named_motion,
     nanmean,
+    parse_with_set,
     run_case,
-    set_config,
     setting,
     table,
 )
@@ -275,12 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     parser.add_argument("--json", help="also write every number to this JSON file")
-    add_set_option(parser)
     parser.add_argument("--render", metavar="JSON", help="print the tables of a saved --json run; fit nothing")
-    _report.add_publish_option(parser)
-    args = parser.parse_args(argv)
-    set_config(args.set)
-    run = _report.Run(__file__, argv)
+    args, run = parse_with_set(parser, argv, __file__)
     if args.render:
         with open(args.render, encoding="utf-8") as fh:
             _tables(json.load(fh), args.markdown)
