@@ -110,15 +110,7 @@ class JointMap:
         An optional top-level ``layout = "coco17"`` must match ``layout``.
         """
         p = os.fspath(path)
-        try:
-            with open(p, "rb") as f:
-                data = tomllib.load(f)
-        except FileNotFoundError:
-            raise CaptureError(f"{p}: no such joint map file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise CaptureError(f"{p}: not valid TOML ({err})") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise CaptureError(f"{p}: cannot read the joint map ({err})") from None
+        data = read_map_toml(p)
         declared = data.pop("layout", None)
         try:
             declared_name = None if declared is None else get_layout(str(declared)).name
@@ -144,6 +136,21 @@ class JointMap:
         jt = np.array([names.index(e.joint) for _, e in self.entries], dtype=np.int64)
         off = np.array([e.offset for _, e in self.entries], dtype=np.float64).reshape(-1, 3)
         return kp, jt, off
+
+
+def read_map_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The TOML of the joint map file ``path``, not yet checked against a layout (`JointMap.load_toml` does that).
+    CaptureError when the file is missing, unreadable or not TOML."""
+    p = os.fspath(path)
+    try:
+        with open(p, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise CaptureError(f"{p}: no such joint map file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise CaptureError(f"{p}: not valid TOML ({err})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise CaptureError(f"{p}: cannot read the joint map ({err})") from None
 
 
 def _unknown_keypoint(source: str, key: str, layout: Layout) -> None:

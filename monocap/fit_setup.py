@@ -9,7 +9,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from capture import Camera
+from capture import Camera, CaptureError
+from capture.joint_map import read_map_toml
 
 from .body import check_body_options
 from .errors import MonocapError
@@ -106,13 +107,7 @@ def camera_for(path: Path | None, width: int, height: int, what: str = "the keyp
 def check_map_file(path: Path) -> None:
     """MonocapError when the joint map file is missing or not TOML (its keypoint names are checked against the
     model's layout once the model is loaded)."""
-    import tomllib
-
     try:
-        tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MonocapError(f"{path}: no such joint map file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise MonocapError(f"{path}: not valid TOML ({err})") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise MonocapError(f"{path}: cannot read the joint map ({err})") from None
+        read_map_toml(path)
+    except CaptureError as err:
+        raise MonocapError(str(err)) from None
