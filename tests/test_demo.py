@@ -122,6 +122,21 @@ def test_refuses_a_folder_that_is_not_empty(demo, cli):
     assert sorted(p.name for p in folder.iterdir()) == before
 
 
+def test_force_replaces_an_earlier_demo(demo, cli, tmp_path):
+    """A second ``monocap demo --force`` on the folder an earlier demo wrote runs again (every file the demo writes,
+    the fit's actor profile too, is the demo's own) and leaves the same files."""
+    import shutil
+
+    folder, _ = demo
+    again = tmp_path / "again"
+    shutil.copytree(folder, again)
+    before = sorted(p.name for p in again.iterdir())
+    code, out, err = cli("demo", "-o", again, "--force")
+    assert code == 0, err
+    assert sorted(p.name for p in again.iterdir()) == before
+    assert "actor profile" in out and str(again / "result.actor.json") in out
+
+
 def test_ctrl_c_removes_the_folder_it_created(cli, tmp_path, monkeypatch):
     import monocap.commands.demo as demo_module
 

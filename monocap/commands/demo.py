@@ -31,7 +31,15 @@ DURATION_S = 3.5
 FPS = 30.0
 SIZE = (640, 480)
 KNEES = ("LeftKnee", "RightKnee")
-FILES = ("result.bvh", "result.fit.json", "preview.mp4", "knee_angles.png", "keypoints.csv", "keypoints.json")
+FILES = (
+    "result.bvh",
+    "result.fit.json",
+    "result.actor.json",
+    "preview.mp4",
+    "knee_angles.png",
+    "keypoints.csv",
+    "keypoints.json",
+)
 """What the demo writes into its folder, besides the capture folder ``capture/``."""
 MARKER = "result.fit.json"  # a demo folder holds it (a demo that fails removes what it created)
 
@@ -102,6 +110,7 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
     files = {
         "BVH": job.output,
         "diagnostics": out / "result.fit.json",
+        "actor profile": out / "result.actor.json",
         "preview": out / "preview.mp4",
         "knee plot": plot,
         "keypoints": out / "keypoints.csv",
