@@ -15,7 +15,7 @@ import numpy as np
 import bvh
 from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
-from .model import BodyModel, local_rotations
+from .model import BodyModel, world_pose
 
 LIMB_BONES = tuple(
     f"{s}_{a}_{b}" for a, b in (("shoulder", "elbow"), ("hip", "knee"), ("elbow", "wrist"), ("knee", "ankle"))
@@ -48,7 +48,6 @@ def limbs_from_prior(
     out = np.array(x, dtype=np.float64, copy=True)
     names = list(model.joint_map.as_dict())
     slot = {int(j): n for n, j in enumerate(model.free)}
-    n = out.shape[0]
     for bone in LIMB_BONES:
         if bone not in bone_names:
             continue
@@ -59,10 +58,7 @@ def limbs_from_prior(
         use = (dir_w[:, b] > 0) & np.all(np.isfinite(dirs[:, b]), axis=-1)
         if joint not in slot or not use.any():
             continue
-        local = local_rotations(model, out[:, 6:], r_root)
-        trans = np.broadcast_to(model.offsets, (n, *model.offsets.shape)).copy()
-        trans[:, model.root] = out[:, :3]
-        pos, rot = bvh.forward_kinematics(model.parents, local, trans)
+        _, pos, rot = world_pose(model, out, r_root)
         kp = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
         cur = kp[:, kb] - kp[:, ka]
         cur = cur / np.maximum(np.linalg.norm(cur, axis=-1, keepdims=True), 1e-12)

@@ -11,7 +11,7 @@ import bvh
 import synthetic
 from capture import COCO17
 from solver import build_model
-from solver.model import local_rotations
+from solver.model import world_pose
 from solver.prior.bones import bone_matrices
 from solver.prior_start import LIMB_BONES, limbs_from_prior
 
@@ -32,11 +32,7 @@ def walk():
 
 
 def _directions(model, x, r_root, rows):
-    local = local_rotations(model, x[:, 6:], r_root)
-    n = x.shape[0]
-    trans = np.broadcast_to(model.offsets, (n, *model.offsets.shape)).copy()
-    trans[:, model.root] = x[:, :3]
-    pos, rot = bvh.forward_kinematics(model.parents, local, trans)
+    _, pos, rot = world_pose(model, x, r_root)
     d = np.einsum("bk,fkc->fbc", rows, bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset))
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 

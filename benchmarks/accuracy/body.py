@@ -50,7 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 import _report
 from _common import REAL_REFERENCE as REF
 from _common import SHARED, SHARED_BVH, film, fmt, jsonable, real_clip_track, table
-from real_clip import score
+from real_clip import foot_points, score, stance_frames
 
 import bvh
 
@@ -268,27 +268,12 @@ def real_clip(work: Path, report: dict) -> list:
 
 
 def own_floor_mm(res: Any, ref: Any) -> tuple[float, float]:
-    """The fit's lowest foot point (joints and End Sites below the knees) above its own floor (y = 0, metres of the
-    built-in skeleton) on the frames where a reference ankle stands (moves under 1 cm to the next frame): the
-    median and 95th percentile of ``|height|`` in mm."""
-    names = [str(k) for k in ref["keypoints"]]
-    ankles = ref["points_world"][:, [names.index("left_ankle"), names.index("right_ankle")]]
-    stance = np.r_[np.any(np.linalg.norm(np.diff(ankles, axis=0), axis=-1) < 0.01, axis=1), False]
-    sk = res.motion.skeleton
-    jm = res.joint_map.as_dict()
-    knees = {sk.index(jm[k].joint) for k in ("left_knee", "right_knee")}
-
-    def below(j: int) -> bool:
-        while j >= 0:
-            if j in knees:
-                return True
-            j = sk.parents[j]
-        return False
-
-    joints = [j for j in range(sk.num_joints) if below(j) and j not in knees]
-    sites = [i for i, e in enumerate(sk.end_sites) if below(e.parent)]
-    y = np.concatenate([res.motion.world_positions()[:, joints, 1], res.motion.end_site_positions()[:, sites, 1]], 1)
-    h = np.abs(np.min(y, axis=1)[: stance.size][stance[: y.shape[0]]]) * 1000.0
+    """The fit's lowest foot point (`real_clip.foot_points`) above its own floor (y = 0, metres of the built-in
+    skeleton) on the frames where a reference ankle stands (`real_clip.stance_frames`): the median and 95th
+    percentile of ``|height|`` in mm."""
+    stance = stance_frames(dict(ref))
+    lowest = np.min(foot_points(res)[..., 1], axis=1)
+    h = np.abs(lowest[: stance.size][stance[: lowest.size]]) * 1000.0
     return float(np.median(h)), float(np.percentile(h, 95))
 
 

@@ -89,23 +89,34 @@ def score(res: Any, ref: dict[str, Any], known_camera: bool) -> dict[str, float]
     )
     out["lean_fit_deg"] = float(np.mean(_lean(torso(pred_m)[ok], up_fit)))
     out["lean_reference_deg"] = float(np.mean(_lean(ref_torso[ok], np.r_[0, 0, 1])))
-    # the lowest foot point on stance frames: every joint and End Site below the knees
-    joints = np.concatenate([res.motion.world_positions(), res.motion.end_site_positions()], axis=1) * metres
-    sk = res.motion.skeleton
-    knee_joints = {sk.index(jm.as_dict()[k].joint) for k in ("left_knee", "right_knee")}
-    below = [j for j in range(sk.num_joints) if any(_descends(sk.parents, j, k) for k in knee_joints)]
-    below += [sk.num_joints + i for i, e in enumerate(sk.end_sites) if any(
-        e.parent == k or _descends(sk.parents, e.parent, k) for k in knee_joints)]  # fmt: skip
-    feet = joints[:, below]
+    feet = foot_points(res) * metres
     if not known_camera:  # into the lab's world by the clip's similarity (fitted on the limb keypoints)
         feet = _apply_similarity(pred_m, truth, feet)
-    ankles = truth[:, [LIMBS.index("left_ankle"), LIMBS.index("right_ankle")]]
-    step = np.linalg.norm(np.diff(ankles, axis=0), axis=-1)
-    stance = np.r_[np.any(step < STILL_M, axis=1), False]
+    stance = stance_frames(ref)
     lowest = np.min(feet[..., 2], axis=1)
     out["floor_mm"] = float(1000.0 * np.mean(lowest[stance])) if stance.any() else float("nan")
     out["floor_abs_mm"] = float(1000.0 * np.mean(np.abs(lowest[stance]))) if stance.any() else float("nan")
     return out
+
+
+def foot_points(res: Any) -> np.ndarray:
+    """``[frames, points, 3]`` (skeleton units, the fit's world) of the fit ``res``: every joint and End Site from
+    the knees down, whose lowest is the foot's lowest point."""
+    sk = res.motion.skeleton
+    points = np.concatenate([res.motion.world_positions(), res.motion.end_site_positions()], axis=1)
+    knee_joints = {sk.index(res.joint_map.as_dict()[k].joint) for k in ("left_knee", "right_knee")}
+    below = [j for j in range(sk.num_joints) if any(_descends(sk.parents, j, k) for k in knee_joints)]
+    below += [sk.num_joints + i for i, e in enumerate(sk.end_sites) if any(
+        e.parent == k or _descends(sk.parents, e.parent, k) for k in knee_joints)]  # fmt: skip
+    return points[:, below]
+
+
+def stance_frames(ref: dict[str, Any]) -> np.ndarray:
+    """``[frames]`` True where a reference ankle stands: moves less than `STILL_M` to the next frame."""
+    names = list(ref["keypoints"])
+    ankles = ref["points_world"][:, [names.index("left_ankle"), names.index("right_ankle")]]
+    step = np.linalg.norm(np.diff(ankles, axis=0), axis=-1)
+    return np.r_[np.any(step < STILL_M, axis=1), False]
 
 
 def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:

@@ -22,7 +22,7 @@ import numpy as np
 import typer
 
 from .. import options as opt
-from ..actor import actor_path
+from ..actor import actor_path, actor_profile
 from ..errors import MonocapError
 from ..outputs import check_outputs
 from ..progress import progress_bar
@@ -125,9 +125,7 @@ def calibrate(
         if pose is not None
         else "no A- or T-pose at the start (not required; one helps the limbs be seen at full length)"
     )
-    import json
-
-    profile = json.loads(output.read_text(encoding="utf-8"))
+    profile = actor_profile(result)  # what the fit wrote to the profile
     lengths = ", ".join(f"{k} {v:.3f}" for k, v in profile["segments"].items())
     typer.echo(
         f"wrote {output}: height {profile['height_m']:.2f} m; segments (m): {lengths}; {seen}; reprojection RMSE "
