@@ -36,7 +36,7 @@ def heldout(r: dict[str, Any], setting: str) -> str:
 
 
 def real_clip(r: dict[str, Any]) -> str:
-    s = r["prior, camera estimated"]
+    s = r["proportions measured, camera estimated"]  # `monocap video`'s default fit
     return f"{s['pa_mpjpe_mm']:.1f} mm PA-MPJPE, camera estimated (MediaPipe BlazePose: 109.5)"
 
 

@@ -2,15 +2,20 @@
 on them, and the motion retargeted onto the user's rig when one is given.
 
 `fit_body` is what `fitting.fit_track` runs:
-- no ``--fit-proportions`` and no ``--actor``: the fit on the target skeleton as it is (today's behaviour);
-- otherwise the subject's segment lengths (`solver.measure_subject`, or the profile's) on the built-in hierarchy,
-  the fit on that skeleton (scaled by ``--height`` when given; a profile's lengths are absolute), and, with
-  ``--skeleton`` (unless ``--no-retarget``), the motion transferred onto the rig (`solver.retarget`);
+- ``--skeleton`` without ``--fit-proportions`` or ``--actor``, or ``--no-fit-proportions``: the fit on the target
+  skeleton as it is;
+- otherwise (the default without ``--skeleton``) the subject's segment lengths (`solver.measure_subject`, or the
+  profile's) on the built-in hierarchy (with no camera or focal length given, measured through the focal length
+  `solver.find_focal` finds on the built-in skeleton, which the fit then keeps), the fit on that skeleton (scaled by
+  ``--height`` when given; a profile's lengths are absolute), and, with ``--skeleton`` (unless ``--no-retarget``),
+  the motion transferred onto the rig (`solver.retarget`); keypoints that cannot measure a body (no COCO-17 limbs)
+  fall back to the built-in skeleton's lengths unless ``--fit-proportions`` asked for them;
   ``--skeleton`` with ``--no-retarget`` solves directly on the rig's lengths and measures nothing.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -33,7 +38,11 @@ def uses_subject(setup: Any) -> bool:
     """Whether a fit of ``setup`` solves on the subject's proportions (rather than on the target as it is)."""
     if setup.skeleton is not None and not setup.retarget:
         return False
-    return bool(setup.fit_proportions) or setup.actor is not None
+    if setup.actor is not None:
+        return True
+    if setup.fit_proportions is None:  # the default: measured unless a skeleton is given
+        return setup.skeleton is None
+    return bool(setup.fit_proportions)
 
 
 def retargets(setup: Any) -> bool:
@@ -71,14 +80,32 @@ def fit_body(
     base = bvh.default_skeleton()
     rig = retargets(setup)
     subject_map = None if rig else joint_map  # a --map names the rig's joints, not the built-in ones
+    searched = None  # (seconds, typical) of a focal search on the built-in skeleton
     if actor is None:
-        lengths = solver.measure_subject(track, base, subject_map, camera=camera, focal_px=focal_px,
-                                         min_score=config.min_score)  # fmt: skip
+        if camera is None and focal_px is None:
+            # the focal length first, on the built-in proportions: searched on the measured ones, their errors read
+            # as perspective (the real clip's 1681 px came out 3173 px), and the lifter measures through it
+            t0 = time.perf_counter()
+            focal_px, typical = solver.find_focal(track, base, subject_map, config)
+            searched = (time.perf_counter() - t0, typical)
+        try:
+            lengths = solver.measure_subject(track, base, subject_map, camera=camera, focal_px=focal_px,
+                                             min_score=config.min_score)  # fmt: skip
+        except solver.SolverError:
+            if setup.fit_proportions:  # asked for: say why it cannot be done
+                raise
+            # the default, on keypoints that cannot measure a body (no COCO-17 limbs): the skeleton as it is
+            return solver.fit(track, target, camera, joint_map, config, focal_px=focal_px, progress=progress)
     else:
         lengths = solver.SubjectLengths(actor.segments, "actor")
         config = replace(config, height=None)
     skeleton = solver.subject_skeleton(base, track.layout, subject_map, lengths)
     result = solver.fit(track, skeleton, camera, subject_map, config, focal_px=focal_px, progress=progress)
+    if searched is not None:
+        diag = result.diagnostics
+        timings = {"focal": searched[0], **diag.timings}
+        diag = replace(diag, focal_estimated=not searched[1], focal_typical=searched[1], timings=timings)
+        result = replace(result, diagnostics=diag)
     sk = result.motion.skeleton  # scaled by --height when given
     measured = solver.segment_lengths(sk, result.joint_map)
     subject = solver.SubjectLengths.of(measured, lengths.source, stature(sk)[0])

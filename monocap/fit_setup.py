@@ -50,7 +50,8 @@ class FitSetup:
     fov_h_deg: float | None = None
     fov_v_deg: float | None = None
     focal_35mm: float | None = None
-    fit_proportions: bool = False  # `monocap.body`: measure the subject's proportions (``--fit-proportions``)
+    # `monocap.body`: measure the subject's proportions (``--fit-proportions``); None: when no skeleton is given
+    fit_proportions: bool | None = None
     actor: Path | None = None  # an actor profile to reuse (``--actor``, `monocap.actor`)
     retarget: bool = True  # with a skeleton and the subject's proportions: retarget onto it (``--no-retarget``)
 

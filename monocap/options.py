@@ -276,11 +276,13 @@ def height_option() -> Any:
 
 def fit_proportions_option() -> Any:
     return typer.Option(
-        False,
-        "--fit-proportions",
+        None,
+        "--fit-proportions/--no-fit-proportions",
         help="Measure the subject's segment lengths from the keypoints (one symmetric set for the clip, scaled by "
         "--height when given) and write the BVH on the built-in hierarchy with them; with --skeleton, the motion is "
-        "then retargeted onto it.",
+        "then retargeted onto it. Default: on without --skeleton or --actor (the built-in skeleton's lengths are "
+        "nobody's), off with them; --no-fit-proportions keeps the built-in skeleton's lengths.",
+        show_default=False,
     )
 
 

@@ -10,6 +10,7 @@ from .config import FitConfig as FitConfig
 from .diagnostics import FitDiagnostics as FitDiagnostics
 from .errors import SolverError as SolverError
 from .fit import FitResult as FitResult
+from .fit import find_focal as find_focal
 from .fit import fit as fit
 from .model import BodyModel as BodyModel
 from .model import build_model as build_model

@@ -37,7 +37,9 @@ class FitDiagnostics:
         timings: seconds per stage.
         noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
             data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`); accel_gain: the
-            weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`).
+            weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`);
+            prior_gain: the factor on the learned prior's weights in the whole-sequence solve, from how far the
+            per-frame solutions' reprojection error exceeds that noise (`solver.prior_term.residual_gain`; 1: not).
         contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
             where the ankle keypoint stands still in the image).
         planted: per held keypoint (``left_ankle``, or ``left_heel`` and ``left_big_toe`` where the layout has
@@ -56,6 +58,7 @@ class FitDiagnostics:
     noise_px: float = float("nan")
     data_gain: float = 1.0
     accel_gain: float = 1.0
+    prior_gain: float = 1.0
     focal_typical: bool = False
     contact_share: float = 0.0
     planted: dict[str, np.ndarray] = field(default_factory=dict)
@@ -79,6 +82,7 @@ class FitDiagnostics:
             "noise_px": None if not np.isfinite(self.noise_px) else round(self.noise_px, 3),
             "data_gain": round(self.data_gain, 3),
             "accel_gain": round(self.accel_gain, 3),
+            "prior_gain": round(self.prior_gain, 3),
             "contact_share": round(self.contact_share, 3),
             "planted": {k: frame_runs(v) for k, v in self.planted.items()},
             "flags": {str(t): list(f) for t, f in enumerate(self.flags) if f},
@@ -108,6 +112,7 @@ def build_diagnostics(
     contact_share: float,
     focal_estimated: bool,
     focal_typical: bool,
+    prior_gain: float = 1.0,
 ) -> FitDiagnostics:
     """The diagnostics of a fit: ``errors [frames, n]`` the fitted keypoints' distances to the cleaned track's (px;
     the model's mapped keypoints), ``converged [frames]`` whether each frame's kept per-frame solve converged;
@@ -144,6 +149,7 @@ def build_diagnostics(
         noise_px=prep.noise_px,
         data_gain=prep.gain,
         accel_gain=prep.accel_gain,
+        prior_gain=prior_gain,
         contact_share=contact_share,
         planted=planted,
     )

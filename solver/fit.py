@@ -105,6 +105,38 @@ def fit(
         return _fit(track, skeleton, camera, joint_map, config, fov_deg, focal_px, progress)
 
 
+def find_focal(
+    track: Track2D,
+    skeleton: bvh.Skeleton | bvh.Motion,
+    joint_map: JointMap | None = None,
+    config: FitConfig = FitConfig(),
+) -> tuple[float, bool]:
+    """``(focal length px, typical)``: the focal length a `fit` of ``track`` on ``skeleton`` without a camera would
+    estimate (`solver.focal`; stages 1-3 of the module docstring alone); ``typical`` True when the keypoints did not
+    fix it and a typical camera's was taken. For a fit on another skeleton made for the same track (the subject's
+    measured proportions, `solver.measure_subject`), whose lengths are only estimates: the built-in skeleton's
+    lengths give the search a body whose proportions it does not mistake for perspective."""
+    with _FIT_LOCK:
+        from .batches import observed
+        from .focal import estimate_focal
+        from .keyframes import keyframes
+        from .observations import TORSO, prepare
+        from .target import target
+
+        if track.num_frames == 0:
+            raise SolverError("the keypoint track has no frames")
+        _, model = target(skeleton, track.layout, joint_map, config)
+        prep = prepare(track, model, config)
+        torso = [track.layout.index(k) for k in TORSO]
+        base = Camera.from_fov(track.width, track.height, DEFAULT_FOV_DEG)
+        camera = replace(base, R_cam_world=PROVISIONAL_R, t_cam_world=np.zeros(3))
+        obj, solves = solves_for(model, config, track.layout.name)
+        keys = keyframes(np.nonzero(prep.torso)[0])
+        bare = observed(prep.xy, prep.w_fit, obj.num_bones)
+        found = estimate_focal(solves, model, camera, bare, prep.cleaned.xy[:, torso], keys, obj.dim)
+        return float(found.camera.fx), bool(found.typical)
+
+
 def _fit(
     track: Track2D,
     skeleton: bvh.Skeleton | bvh.Motion,
@@ -118,9 +150,9 @@ def _fit(
     """`fit`, outside the lock: the stages of the module docstring."""
     from .batches import observed
     from .keyframes import keyframes, solve_keyframes
-    from .objective_inputs import camera_arrays
+    from .objective_inputs import Observed, camera_arrays
     from .observations import TORSO, prepare
-    from .prior_term import prior_directions
+    from .prior_term import prior_directions, residual_gain
     from .problem import Problem
     from .temporal import smooth_sequence
     from .tracking import solve_each_frame
@@ -175,7 +207,16 @@ def _fit(
 
     t1 = time.perf_counter()
     n = track.num_frames
+    prior_gain = 1.0
     if config.smoothing > 0 and n >= 3:
+        if config.learned_prior_weight > 0:
+            _, p_all, q_all = world_pose(
+                model, np.concatenate([x_all[:, :3], np.zeros((n, 3)), x_all[:, 6:]], 1), r_all
+            )
+            seen = camera.project(bvh.transform_points(p_all, q_all, model.kp_joint, model.kp_offset))
+            prior_gain = residual_gain(seen, prep.cleaned.xy[:, model.kp_index], prep.w_track, prep.noise_px)
+            o = problem.obs
+            problem = replace(problem, obs=Observed(o.xy, o.w, o.dirs, o.dir_w * prior_gain))
         s = smooth_sequence(problem, x_all, r_all, prep.accel_gain)
         trans, delta, r_root, planted, held = s.trans, s.delta, s.r_root, s.planted, s.held_share
         converged = np.ones(n, dtype=bool)  # the sequence solve gives the output: a per-frame step cap says nothing
@@ -196,6 +237,7 @@ def _fit(
     diag = build_diagnostics(
         track, model, prep, errors, converged, camera, timings, planted=planted, contact_share=held,
         focal_estimated=focal is not None and not focal.typical, focal_typical=focal is not None and focal.typical,
+        prior_gain=prior_gain,
     )  # fmt: skip
     timings["output"] = time.perf_counter() - t1
     return FitResult(motion=motion, camera=camera, diagnostics=diag, joint_map=model.joint_map)

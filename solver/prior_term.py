@@ -5,6 +5,14 @@ The prior (`solver.prior.lift`) sees the track's COCO-17 keypoints through the f
 (`solver.prior.bones`) gets that prediction's direction, turned into the world frame of the fit, and a weight of
 `FitConfig.learned_prior_weight` over its predicted angular variance (radians^2, floored at
 `MIN_PRIOR_SIGMA_RAD`^2): the objective (`solver.objective`) pulls the fitted direction toward it.
+
+The whole-sequence solve weighs the prior once more by how well the skeleton explains the track (`residual_gain`):
+the per-frame solutions' reprojection error (px per axis) against the noise the prefilter measured (at least
+`REFERENCE_NOISE_PX`, what the weights are set for). Where the error is larger than the noise, the keypoints hold
+errors that white noise does not explain (a detector's slow drift, surface landmarks against joint centres, bone
+lengths that are not the subject's), and the data's variance is that error's, not the noise's: the prior's pull
+grows by the ratio of the two variances (clipped to `RESIDUAL_GAIN_RANGE`). Tracks that the skeleton explains to
+within their noise (every clean or white-noise capture) keep the prior's weight as it is.
 """
 
 from __future__ import annotations
@@ -15,8 +23,10 @@ from capture import Camera, Track2D
 
 from .config import FitConfig
 from .objective import Objective
+from .observations import REFERENCE_NOISE_PX
 
 MIN_PRIOR_SIGMA_RAD = 0.03
+RESIDUAL_GAIN_RANGE = (1.0, 16.0)
 
 
 def prior_directions(
@@ -45,3 +55,15 @@ def prior_directions(
     unit = (d_cam @ np.asarray(camera.R_cam_world)) / np.maximum(length, 1e-9)[..., None]  # R^T d per direction
     w = config.learned_prior_weight / np.maximum(sigma, MIN_PRIOR_SIGMA_RAD) ** 2
     return unit, np.where(length > 1e-6, w, 0.0)
+
+
+def residual_gain(projected: np.ndarray, xy: np.ndarray, weight: np.ndarray, noise_px: float) -> float:
+    """The whole-sequence solve's factor on the prior's weights (module docstring): ``projected [frames, n, 2]``, the
+    per-frame solutions' keypoints in the image, against the cleaned track's ``xy [frames, n, 2]`` (px; NaN where
+    missing) where ``weight [frames, n] > 0``; ``noise_px``: the measured noise (px per axis)."""
+    e = projected - xy
+    ok = (weight > 0) & np.all(np.isfinite(e), axis=-1)
+    if not np.any(ok):
+        return 1.0
+    rms = float(np.sqrt(np.mean(e[ok] ** 2)))  # px per axis
+    return float(np.clip((rms / max(noise_px, REFERENCE_NOISE_PX)) ** 2, *RESIDUAL_GAIN_RANGE))

@@ -112,11 +112,38 @@ def test_actor_and_height_contradict(take, fitted, cli, tmp_path):
     assert not (tmp_path / "r.bvh").exists()
 
 
+def test_the_default_measures_the_subject(take, cli, tmp_path):
+    """Without --skeleton, --fit-proportions or a lens option the fit measures the subject, through the focal length
+    that the search finds on the built-in skeleton (`solver.find_focal`, which the fit keeps and reports as
+    estimated); the measured proportions are the person's more than the built-in skeleton's are."""
+    from capture import read_keypoints
+
+    folder, info = take
+    out = tmp_path / "default.bvh"
+    code, _, err = cli("fit", folder / "keypoints.csv", "-o", out, "--smooth", "0")
+    assert code == 0, err
+    profile = json.loads((tmp_path / "default.actor.json").read_text())
+    assert profile["source"] == "prior" and profile["skeleton"] == "default"
+    focal, typical = solver.find_focal(read_keypoints(folder / "keypoints.csv"), bvh.default_motion())
+    assert profile["camera"]["fx"] == pytest.approx(focal, rel=1e-6)
+    assert profile["camera"]["estimated"] is not typical
+    truth = info["segment_lengths"]
+    jm = synthetic.default_joint_map(bvh.default_motion())
+    default = solver.segment_lengths(bvh.default_skeleton(), jm)
+
+    def scale_free(lengths: dict) -> float:  # no --height: only the proportions are the person's
+        r = np.array([lengths[k] / truth[k] for k in truth])
+        return float(np.median(np.abs(r / np.median(r) - 1)))
+
+    assert scale_free(profile["segments"]) < scale_free(default)
+
+
 def test_every_fit_writes_a_profile(take, cli, tmp_path):
-    """Without --fit-proportions the profile holds the target skeleton's own lengths."""
+    """With --no-fit-proportions the profile holds the target skeleton's own lengths."""
     folder, _ = take
     out = tmp_path / "plain.bvh"
-    code, _, err = cli("fit", folder / "keypoints.csv", "-o", out, "--fov", "50", "--smooth", "0")
+    code, _, err = cli("fit", folder / "keypoints.csv", "-o", out, "--fov", "50", "--smooth", "0",
+                       "--no-fit-proportions")  # fmt: skip
     assert code == 0, err
     profile = json.loads((tmp_path / "plain.actor.json").read_text())
     jm = synthetic.default_joint_map(bvh.default_motion())

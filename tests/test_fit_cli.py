@@ -33,7 +33,8 @@ def capture_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def fitted(capture_dir, tmp_path_factory):
-    """One `monocap fit --camera` run (the JAX compile happens once here): (exit code, stdout, stderr, BVH path)."""
+    """One `monocap fit --camera --no-fit-proportions` run (the JAX compile happens once here): (exit code, stdout,
+    stderr, BVH path)."""
     from monocap.cli import main
 
     out = tmp_path_factory.mktemp("fit") / "result.bvh"
@@ -43,8 +44,9 @@ def fitted(capture_dir, tmp_path_factory):
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         code = main(
-            ["fit", str(capture_dir / "keypoints.csv"), "-o", str(out), "--camera", str(capture_dir / "camera.json")]
-        )
+            ["fit", str(capture_dir / "keypoints.csv"), "-o", str(out), "--camera", str(capture_dir / "camera.json"),
+             "--no-fit-proportions"]  # the capture's person is the built-in skeleton: given, like its camera
+        )  # fmt: skip
     return code, stdout.getvalue(), stderr.getvalue(), out
 
 

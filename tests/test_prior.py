@@ -230,3 +230,26 @@ def test_the_shipped_model_lifts_a_held_out_subject_within_its_bound() -> None:
 # the shipped weights (validation 70.1 mm with the training's noise) give 43.5 mm here (depth sides 99.2%): the bound
 # leaves a quarter for other CPUs and library versions, and fails weights that lost more than that
 HELD_OUT_BOUND_MM = 55.0
+
+
+def test_the_residual_gain_is_the_ratio_of_the_error_variance_to_the_noise_variance() -> None:
+    """`solver.prior_term.residual_gain`: per-axis RMS reprojection error over weighted keypoints against the
+    measured noise (at least the reference 2 px), squared, clipped to its range; unweighted or missing keypoints do
+    not count."""
+    from solver.prior_term import RESIDUAL_GAIN_RANGE, residual_gain
+
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(0, 500, (30, 12, 2))
+    signs = rng.choice([-1.0, 1.0], (30, 12, 2))
+    w = np.ones((30, 12))
+    w[:, 0] = 0.0  # an unweighted keypoint with a huge error
+    off = 6.0 * signs
+    off[:, 0] = 1000.0
+    xy_nan = xy.copy()
+    xy_nan[3, 4] = np.nan  # a missing keypoint with a huge error
+    off[3, 4] = 1000.0
+    assert residual_gain(xy + off, xy_nan, w, 3.0) == pytest.approx((6.0 / 3.0) ** 2)
+    assert residual_gain(xy + off, xy_nan, w, 1.0) == pytest.approx((6.0 / 2.0) ** 2)  # noise floored at 2 px
+    assert residual_gain(xy + 0.25 * off, xy_nan, w, 1.0) == 1.0  # explained within the noise: no change
+    assert residual_gain(xy + 10 * off, xy_nan, w, 2.0) == RESIDUAL_GAIN_RANGE[1]
+    assert residual_gain(xy + off, xy_nan, np.zeros_like(w), 2.0) == 1.0

@@ -54,6 +54,7 @@ def converted(synth_dir, tmp_path_factory):
     code, out, err = _run(
         "video", synth_dir / "video.mp4", "-o", folder / "out.bvh", "--camera", synth_dir / "camera.json",
         "--keypoints-out", folder / "k.csv", "--preview", folder / "preview.mp4",
+        "--no-fit-proportions",  # the render's person is the built-in skeleton: given, like its camera
     )  # fmt: skip
     return code, out, err, folder
 

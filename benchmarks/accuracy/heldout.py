@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         args.json.write_text(json.dumps(jsonable(results), indent=1))
     default = args.seconds == 5.0 and args.views == "0,60,135" and args.settings == "clean,realistic,detector"
+    default = default and args.split == "test"  # the validation split chooses settings: never the published table
     if args.publish and default and not args.quick and not args.set:
         note = f"{len(cases)} held-out motions x {len(views)} views (azimuths {args.views}), {args.seconds:g} s each."
         run.publish("heldout", "docs/accuracy.md", table(heads, rows, markdown=True), results, note)

@@ -2,8 +2,10 @@
 other calibrated cameras (``../shared/data/video/pose2sim_single_cam03_ref3d.npz``, see SOURCES.md there).
 
 The clip's keypoints are detected once with YOLO11n-pose (``../shared/models``; kept in ``--work``), then fitted as
-`monocap video` fits them (the built-in skeleton; the camera estimated, as a user's run does, and again with the
-clip's calibrated camera given), with the learned prior and without it (``learned_prior_weight=0``). Scored on the
+`monocap video` fits them by default (the subject's proportions measured, `monocap.body.fit_body`, on the built-in
+hierarchy; the camera estimated, as a user's run does, and again with the clip's calibrated camera given), and on
+the built-in skeleton's own lengths (``--no-fit-proportions``) with the learned prior and without it
+(``learned_prior_weight=0``). Scored on the
 12 limb keypoints (shoulders to ankles) the fit's skeleton carries, against the reference's:
 
 - PA-MPJPE (mm): a similarity per frame (the pose alone); the reference's own accuracy is a few centimetres (its
@@ -179,15 +181,22 @@ def main(argv: list[str] | None = None) -> None:
     skeleton = bvh.default_motion()  # as `monocap video` passes the built-in skeleton (with its reference pose)
     base = fit_config()
     rows, results = [], {}
-    for prior in (True, False):
-        config = base if prior else replace(base, learned_prior_weight=0.0)
+    for variant in ("proportions measured", "prior", "no prior"):
+        config = replace(base, learned_prior_weight=0.0) if variant == "no prior" else base
         for known in (False, True):
             t0 = time.perf_counter()
-            res = solver.fit(track, skeleton, calibrated if known else None, config=config)
+            camera = calibrated if known else None
+            if variant == "proportions measured":  # the default of `monocap video` without --skeleton
+                from monocap.body import fit_body
+                from monocap.fit_setup import FitSetup
+
+                res = fit_body(track, FitSetup(), skeleton, None, camera, config, None)
+            else:
+                res = solver.fit(track, skeleton, camera, config=config)
             s = score(res, ref, known)
             s["fit_s"] = time.perf_counter() - t0
             s["focal_px"] = res.diagnostics.focal_px
-            key = f"{'prior' if prior else 'no prior'}, {'camera given' if known else 'camera estimated'}"
+            key = f"{variant}, {'camera given' if known else 'camera estimated'}"
             results[key] = s
             rows.append([key, s["pa_mpjpe_mm"], s["clip_mpjpe_mm"], s["lean_error_deg"], s["floor_mm"],
                          s["jitter"], s["focal_px"], s["fit_s"]])  # fmt: skip

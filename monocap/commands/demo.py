@@ -89,7 +89,8 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
             input=capture_dir / "video.mp4",
             output=out / "result.bvh",
             model="markers",
-            setup=FitSetup(camera=capture_dir / "camera.json"),
+            # the demo's person is the built-in skeleton, given like its camera (a user's video measures its own)
+            setup=FitSetup(camera=capture_dir / "camera.json", fit_proportions=False),
             keypoints_out=out / "keypoints.csv",
             preview=out / "preview.mp4",
             overwrite=force,

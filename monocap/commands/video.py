@@ -125,7 +125,7 @@ def video(
     height: float | None = opt.height_option(),
     smooth: float = opt.smooth_option(),
     contacts: bool = opt.contacts_option(),
-    fit_proportions: bool = opt.fit_proportions_option(),
+    fit_proportions: bool | None = opt.fit_proportions_option(),
     actor: Path | None = opt.actor_option(),
     retarget: bool = opt.retarget_option(),
     keypoints_out: Path | None = typer.Option(
