@@ -10,10 +10,11 @@
 6. Per-frame solutions (`solver.tracking`): every frame solved alone from the interpolated keyframes, then tracked
    frame to frame from the first and the last keyframe; per frame the cheapest kept.
 7. The temporal stage (`solver.temporal`): the whole sequence solved at once with an acceleration penalty and the
-   feet held where they stand.
-8. The output: a Y-up world with the floor at y = 0 (from the camera's extrinsics when given, else from the body's
-   mean up direction and the lowest foot points, `solver.world`), channels in each joint's own Euler order, and
-   the diagnostics (`solver.diagnostics`).
+   feet held where they stand; the prior's weights there grow where the per-frame solutions miss the track by
+   more than its noise (`solver.prior_term.residual_gain`).
+8. The output: a Y-up world with the floor at y = 0 (from the camera's extrinsics when given, else from the plane
+   through the planted feet or the body's mean up kept level with the camera, `solver.world`), channels in each
+   joint's own Euler order, and the diagnostics (`solver.diagnostics`).
 
 World output: Y up, skeleton units; with a camera that has extrinsics, that camera's world frame.
 """

@@ -6,9 +6,12 @@ planted (`solver.contacts`; the ankle joint, the joints below it and their End S
 `PLANE_TRIM` times the median residual dropped, twice): its normal is the world's up (which fixes the camera's pitch
 and roll) and its height the floor's, less the sole's thickness. Where the planted points do not span a plane (a
 squat on the spot: their spread across the second direction under `MIN_SPREAD` of the stature; or a normal more
-than `MAX_TILT_DEG` from the body's mean up) the up is the body's mean up direction (mid-hip to mid-shoulder; a
-lean shows as a tilt: the feet-to-hips direction was tried and was no better), and the floor still the planted
-feet's median lowest point; with no planted foot at all, the lowest foot points' 10th percentile over frames.
+than `MAX_TILT_DEG` from the body's mean up) the up is the body's mean up direction (mid-hip to mid-shoulder; the
+feet-to-hips direction was tried and was no better) turned to the nearest direction that the camera's x axis is
+level with (`level_camera_up`: a camera without roll, as a tripod or a phone held upright films; a sideways lean of
+the body then shows instead of tilting the world; the lean toward or away from the camera still does), and the floor
+still the planted feet's median lowest point; with no planted foot at all, the lowest foot points' 10th percentile
+over frames.
 """
 
 from __future__ import annotations
@@ -60,8 +63,7 @@ def level_and_floor(
     foot_points = [_foot_points(sk, pos, rot, f) for f in feet]  # each [frames, points, 3]
     plane = _floor_plane(foot_points, planted or {}, up, rest_height)
     stand = _standing(planted or {}, pos.shape[0])
-    if plane is not None:
-        up = plane[0]
+    up = plane[0] if plane is not None else level_camera_up(up, camera)
     target = np.array([0.0, 1.0, 0.0])
     axis = np.cross(up, target)
     s, c = np.linalg.norm(axis), float(up @ target)
@@ -80,6 +82,16 @@ def level_and_floor(
     new_R = camera.R_cam_world @ level.T
     new_t = camera.t_cam_world - new_R @ shift
     return pos, rot, local, replace(camera, R_cam_world=new_R, t_cam_world=new_t)
+
+
+def level_camera_up(up: np.ndarray, camera: Camera) -> np.ndarray:
+    """The unit direction nearest ``up [3]`` (world frame) that is perpendicular to ``camera``'s x axis (the
+    world's up of a camera without roll); ``up`` itself where it nearly lies along that axis (a body lying across
+    the image says nothing about the roll)."""
+    x_axis = np.asarray(camera.R_cam_world, dtype=np.float64)[0]
+    level = up - (up @ x_axis) * x_axis
+    norm = float(np.linalg.norm(level))
+    return up if norm < 0.5 * float(np.linalg.norm(up)) else level / norm
 
 
 def _foot_points(sk: bvh.Skeleton, pos: np.ndarray, rot: np.ndarray, ankle: int) -> np.ndarray:

@@ -1,5 +1,6 @@
 """The output world's floor (`solver.world`): one plane through the planted feet of the whole clip gives the up
-direction and the floor's height; a clip standing on the spot falls back to the feet-to-hips direction."""
+direction and the floor's height; a clip standing on the spot falls back to the body's mean up, level with the
+camera's x axis."""
 
 from __future__ import annotations
 
@@ -68,3 +69,37 @@ def test_without_planted_feet_the_body_gives_up():
     camera = camera.__class__(**{**camera.__dict__, "R_cam_world": np.eye(3), "t_cam_world": np.zeros(3)})
     pos_l, *_ = level_and_floor(model, pos, rot, local, camera, None)
     assert np.isfinite(pos_l).all() and pos_l[:, 0, 1].mean() > 0.5  # hips above the floor
+
+
+def test_a_sideways_lean_on_the_spot_does_not_roll_a_level_cameras_world():
+    """Feet that do not span a plane (a squat on the spot) leave the up to the body's mean up; a body leaning 15
+    degrees sideways then rolls the world by as much, unless the up is kept level with the camera's x axis
+    (`solver.world.level_camera_up`): the recovered up has no sideways part, and its tilt is the squat's own
+    forward lean, as without the sideways lean."""
+    from solver.world import level_camera_up
+
+    m, pos0, rot0, local, planted, _ = _tilted("squat", 0.0, 0.0)
+    lean = np.asarray(axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(15.0)])))  # about the viewing axis
+    pos, rot = pos0 @ lean.T, np.einsum("ij,fkjl->fkil", lean, rot0)
+    local[:, 0] = np.einsum("ij,fjl->fil", lean, local[:, 0])
+    model = build_model(m.skeleton, COCO17)
+    camera = Camera.from_fov(1280, 720, 50.0)
+    camera = camera.__class__(**{**camera.__dict__, "R_cam_world": np.eye(3), "t_cam_world": np.zeros(3)})
+    _, _, _, cam = level_and_floor(model, pos, rot, local, camera, planted)
+    up = np.asarray(cam.R_cam_world) @ np.array([0.0, 1.0, 0.0])
+    assert abs(up[0]) < 1e-9  # level with the camera's x axis
+    sk = m.skeleton
+
+    def body_up(p: np.ndarray) -> np.ndarray:
+        torso = p[:, sk.index("Neck")] - p[:, sk.index("Hips")]
+        u = np.mean(torso / np.linalg.norm(torso, axis=1, keepdims=True), axis=0)
+        return u / np.linalg.norm(u)
+
+    assert np.degrees(np.arctan2(-body_up(pos)[0], body_up(pos)[1])) == pytest.approx(15.0, abs=3.0)
+    forward = body_up(pos0)  # the squat's own lean, toward or away from the camera
+    assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(
+        np.degrees(np.arctan2(forward[2], forward[1])), abs=1.0
+    )
+    # along the camera's x axis the up says nothing of the roll: kept as it is
+    np.testing.assert_allclose(level_camera_up(np.array([0.95, 0.1, 0.0]), camera), [0.95, 0.1, 0.0])
+    np.testing.assert_allclose(level_camera_up(np.array([0.6, 0.8, 0.0]), camera), [0.0, 1.0, 0.0])
