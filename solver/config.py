@@ -30,8 +30,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-# fields read only by host code after the compiled solves (the whole-sequence solve's numpy code): they do not shape
-# the compiled programs, so changing them (``monocap fit --smooth``) compiles nothing (`FitConfig.traced`)
+# fields read only by host code (the whole-sequence solve's numpy code; the target's scaling): they do not shape the
+# compiled programs, so changing them (``monocap fit --smooth``, ``--height``) compiles nothing (`FitConfig.traced`)
 HOST_SIDE = (
     "accel_scale",
     "accel_robust",
@@ -41,6 +41,7 @@ HOST_SIDE = (
     "contact_speed",
     "contact_robust",
     "learned_prior_weight",
+    "height",  # scales the target skeleton's lengths, which the compiled solves take as an argument
 )
 
 

@@ -26,6 +26,8 @@ The inputs (`Observed`, `FrameData`, `CameraArrays`, `camera_arrays`, `tile_came
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import jax
@@ -40,8 +42,10 @@ from .config import FitConfig
 from .model import REACH_BACK_DEG, BodyModel
 from .objective_inputs import CameraArrays as CameraArrays
 from .objective_inputs import FrameData as FrameData
+from .objective_inputs import Lengths as Lengths
 from .objective_inputs import Observed as Observed
 from .objective_inputs import camera_arrays as camera_arrays
+from .objective_inputs import model_lengths as model_lengths
 from .objective_inputs import tile_camera as tile_camera
 from .prior.bones import bone_matrices
 from .so3 import _so3_jacobian
@@ -68,10 +72,9 @@ class Objective:
         self.config = config
         self.dtype = dtype
         self.dim = 6 + 3 * model.num_free
-        self.offsets = jnp.asarray(model.offsets, dtype)
+        self.lengths = model_lengths(model, dtype)  # swapped for traced ones inside the compiled solves (`using`)
         self.reference = jnp.asarray(model.reference, dtype)
         self.has_reference = not np.allclose(model.reference, np.eye(3))
-        self.kp_offset = jnp.asarray(model.kp_offset, dtype)
         self.prior = jnp.asarray(model.prior_scale.reshape(-1) * np.sqrt(config.prior_weight), dtype)
         self.prior_mean = jnp.asarray(model.prior_mean.reshape(-1), dtype)
         hinge_free = np.nonzero(model.hinge_slot >= 0)[0]
@@ -81,7 +84,6 @@ class Objective:
         self.limit_axis = jnp.asarray(model.limit_axis, dtype)
         self.limit_lo = jnp.asarray(model.limit_lo, dtype)
         self.limit_hi = jnp.asarray(model.limit_hi, dtype)
-        self.trans_scale = 1.0 / model.bone_scale
         self.reach_forward = jnp.asarray(model.reach_forward, dtype)
         self.reach_cos = float(np.cos(np.radians(REACH_BACK_DEG)))
         # movers (the root, then the free joints) above each keypoint's joint and each arm-range parent (self included)
@@ -127,11 +129,35 @@ class Objective:
         self._hinge_rows = jnp.asarray(hinge, dtype)
         self._limit_rows = jnp.asarray(limit, dtype)
         self._prior_rows = jnp.asarray(prior, dtype)
-        self._pull_scale = jnp.asarray(np.r_[np.full(3, self.trans_scale), np.ones(dim - 3)], dtype)
         self._points = jax.custom_jvp(self._points_primal)
         self._points.defjvp(self._points_jvp)
         self._image = jax.custom_jvp(self._image_primal)
         self._image.defjvp(self._image_jvp)
+
+    @property
+    def offsets(self) -> Any:
+        """Every joint's offset ``[joints, 3]`` (`Lengths.offsets`)."""
+        return self.lengths.offsets
+
+    @property
+    def kp_offset(self) -> Any:
+        """Each mapped keypoint's offset in its joint's frame ``[n, 3]`` (`Lengths.kp_offset`)."""
+        return self.lengths.kp_offset
+
+    @property
+    def trans_scale(self) -> Any:
+        """Per skeleton unit of root translation, the weight that makes it comparable to a radian: 1 / bone_scale."""
+        return 1.0 / self.lengths.bone_scale
+
+    @contextmanager
+    def using(self, lengths: Lengths) -> Iterator[None]:
+        """Within the block, every residual and Jacobian reads ``lengths`` (traced arrays while a compiled solve is
+        traced: the program then takes the lengths as an argument instead of holding this skeleton's)."""
+        saved, self.lengths = self.lengths, lengths
+        try:
+            yield
+        finally:
+            self.lengths = saved
 
     # --- kinematics ---------------------------------------------------------------------------------------------
     def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
@@ -235,7 +261,7 @@ class Objective:
         c2 = cfg.robust_scale_px**2
         safe = jnp.where(s > 1e-12, s, 1.0)
         scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
-        guard = 100.0 * jax.nn.relu(0.2 * self.model.bone_scale - depth)
+        guard = 100.0 * jax.nn.relu(0.2 * self.lengths.bone_scale - depth)
         return jnp.concatenate([err * (scale * jnp.sqrt(w)), guard])
 
     def _image_primal(self, kp: Any, forward: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
@@ -355,7 +381,8 @@ class Objective:
             proj = (eye - u[:, :, None] * u[:, None, :]) / length[:, None, None]  # d(unit)/d(vector)
             j_u = _mul(proj, j_d) * jnp.sqrt(data.obs.dir_w)[:, None, None]
             rows.append(j_u.reshape(-1, dim))
-        rows += [self._prior_rows, jnp.diag(data.pull * self._pull_scale)]
+        pull_scale = jnp.concatenate([jnp.full(3, self.trans_scale), jnp.ones(self.dim - 3, self.dtype)])
+        rows += [self._prior_rows, jnp.diag(data.pull * pull_scale)]
         return jnp.concatenate(rows)
 
     def data_cost(self, x: Any, data: FrameData, cam: CameraArrays) -> Any:

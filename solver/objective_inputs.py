@@ -1,6 +1,6 @@
 """The per-frame objective's inputs as JAX pytrees (`solver.objective`): what a frame's solve fits (`Observed`),
-one frame's solve inputs (`FrameData`) and the camera as arrays (`CameraArrays`: OpenCV axes,
-``x_cam = R @ x_world + t``; pixels), with batch helpers."""
+one frame's solve inputs (`FrameData`), the camera as arrays (`CameraArrays`: OpenCV axes,
+``x_cam = R @ x_world + t``; pixels) and the skeleton's lengths (`Lengths`), with batch helpers."""
 
 from __future__ import annotations
 
@@ -91,3 +91,31 @@ def camera_arrays(camera: Any, dtype: Any = np.float32) -> CameraArrays:
 def tile_camera(cam: CameraArrays, n: int) -> CameraArrays:
     """``cam`` repeated for a batch of ``n`` frames (every leaf gets a leading axis ``[n, ...]``)."""
     return jax.tree.map(lambda a: jnp.broadcast_to(a, (n, *a.shape)), cam)
+
+
+@dataclass(frozen=True)
+class Lengths:
+    """The skeleton's lengths as the compiled solves take them (an argument, so that skeletons that differ only in
+    their lengths, such as a subject's measured proportions or a ``--height``, share one compiled program).
+
+    Attributes:
+        offsets: every joint's offset from its parent ``[joints, 3]`` (skeleton units; the root's is replaced by the
+            root position); kp_offset: each mapped keypoint's offset in its joint's frame ``[n, 3]``; bone_scale: a
+            typical bone length ``[]`` (`BodyModel.bone_scale`).
+    """
+
+    offsets: Any
+    kp_offset: Any
+    bone_scale: Any
+
+
+jax.tree_util.register_dataclass(Lengths, data_fields=["offsets", "kp_offset", "bone_scale"], meta_fields=[])
+
+
+def model_lengths(model: Any, dtype: Any = np.float32) -> Lengths:
+    """`Lengths` of a `solver.model.BodyModel`."""
+    return Lengths(
+        offsets=jnp.asarray(model.offsets, dtype),
+        kp_offset=jnp.asarray(model.kp_offset, dtype),
+        bone_scale=jnp.asarray(model.bone_scale, dtype),
+    )

@@ -11,7 +11,10 @@ argument, not a second program: a first fit compiled in about 22 s instead of 30
 linearisation is no longer compiled).
 
 Shapes are fixed per skeleton (chunks of `FitConfig.chunk` frames for tracking, `REFINE_BATCH` frames for
-the batched solves, `STARTS` starts), so each skeleton compiles once; the persistent compilation cache
+the batched solves, `STARTS` starts), so each hierarchy compiles once: its lengths are an argument
+(`objective_inputs.Lengths`), so that a subject's measured proportions or a ``--height`` reuse the program compiled
+for the skeleton they were built from (a new --height cost a whole process about 36 s of compilation here before:
+43 s against 7); the persistent compilation cache
 (`solver.cache`) makes a second process skip compilation. `REFINE_BATCH` is a compromise: per frame, a batch of 256
 costs about 8% less than one of 128 (vmapped loops run until the slowest frame of the batch is done either way), but
 a clip shorter than a batch pays for the padding: 128 costs a 100-frame clip half of what 256 does.
@@ -59,44 +62,95 @@ def _solve(
     return sol.value, ok, sol.stats["num_steps"]
 
 
-_CACHE: dict[tuple, Solves] = {}
+_CACHE: dict[tuple, Compiled] = {}
 
 
 def solves_for_model(obj: Objective, layout_name: str) -> Solves:
-    """`solves_for` keyed by what shapes the compiled code: the skeleton (names, offsets, channels), the reference
-    pose, the keypoint layout, the joint map and the config's traced fields (`FitConfig.traced`)."""
+    """`solves_for` keyed by what shapes the compiled code: the skeleton's names, channels and hierarchy, the model's
+    rest pose, axes, limits and priors (everything of `BodyModel` the programs hold, its lengths excepted: they are
+    an argument, `objective_inputs.Lengths`), the keypoint layout, the joint map and the config's traced fields
+    (`FitConfig.traced`). Skeletons that differ only in their lengths (a subject's measured proportions, a
+    ``--height``) share one compiled program."""
     m, sk = obj.model, obj.model.skeleton
+    held = (m.reference, m.free, m.kp_index, m.kp_joint, m.prior_scale, m.prior_mean, m.hinge_slot, m.hinge_axis,
+            m.limit_free, m.limit_axis, m.limit_lo, m.limit_hi, m.reach_kp, m.reach_parent,
+            m.reach_forward)  # fmt: skip
     key = (
         sk.names,
-        sk.offsets.tobytes(),
         sk.channels,
-        m.reference.tobytes(),
+        tuple(m.parents),
+        m.root,
+        tuple(np.round(np.asarray(a, dtype=np.float64), 9).tobytes() for a in held),
         layout_name,
-        repr(m.joint_map.to_json()),
+        tuple((k, e.joint) for k, e in m.joint_map.as_dict().items()),  # its offsets are lengths: `kp_offset`
         obj.config.traced(),
     )
     return solves_for(obj, key)
 
 
 def solves_for(obj: Objective, key: tuple) -> Solves:
-    """The jitted functions for ``obj``, reused within the process for the same skeleton, map and config."""
+    """The jitted functions for ``obj``, compiled once within the process for the same ``key`` and run with
+    ``obj``'s own lengths."""
     if key not in _CACHE:
         if len(_CACHE) > 8:
             _CACHE.clear()
-        _CACHE[key] = Solves(obj, hashlib.sha256(repr(key).encode()).hexdigest())
-    return _CACHE[key]
+        _CACHE[key] = Compiled(obj, hashlib.sha256(repr(key).encode()).hexdigest())
+    return Solves(_CACHE[key], obj)
 
 
 class Solves:
-    """The jitted functions for one `Objective`; ``key`` names what shapes them (the skeleton, map and config), so
-    that their traced programs are stored across processes (`solver.cache.StoredFunction`)."""
+    """The compiled solves (`Compiled`) of one `Objective`: each called like the program it wraps, with ``obj``'s
+    lengths (`objective_inputs.Lengths`) passed as the last argument."""
+
+    def __init__(self, compiled: Compiled, obj: Objective):
+        self.compiled = compiled
+        self.obj = obj
+        self.contact_keypoints = compiled.contact_keypoints
+        self.track = _Bound(compiled.track, obj.lengths)
+        self.independent = _Bound(compiled.independent, obj.lengths)
+        self.costs = _Bound(compiled.costs, obj.lengths)
+        self.linearize = _Bound(compiled.linearize, obj.lengths)
+        self.contact_points = _Bound(compiled.contact_points, obj.lengths)
+
+    def prepare(self, cancel: Any = None) -> int:
+        """`Compiled.prepare`."""
+        return self.compiled.prepare(cancel)
+
+    def __getattr__(self, name: str) -> Any:  # the uncompiled stages (`Compiled._track`, ...), for tests
+        return getattr(self.compiled, name)
+
+
+class _Bound:
+    """A `StoredFunction` of `Compiled` with one objective's lengths as its last argument (its other attributes,
+    e.g. ``signatures``, are the stored function's)."""
+
+    def __init__(self, fn: StoredFunction, lengths: Any):
+        self.fn = fn
+        self.lengths = lengths
+
+    def __call__(self, *args: Any) -> Any:
+        return self.fn(*args, self.lengths)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.fn, name)
+
+
+class Compiled:
+    """The jitted functions for the `Objective`s of one key (`solves_for_model`); ``key`` names what shapes them, so
+    that their traced programs are stored across processes (`solver.cache.StoredFunction`). Each takes the
+    skeleton's lengths as its last argument: ``obj`` reads them while its programs are traced (`Objective.using`)."""
 
     def __init__(self, obj: Objective, key: str):
         self.obj = obj
         cfg = obj.config
 
         def stored(name: str, fn: Any, split: tuple[bool, ...]) -> StoredFunction:
-            return StoredFunction(jax.jit(fn), f"{key}:{name}", split)
+            def with_lengths(*args: Any) -> Any:
+                *rest, lengths = args
+                with obj.using(lengths):
+                    return fn(*rest)
+
+            return StoredFunction(jax.jit(with_lengths), f"{key}:{name}", (*split, False))
 
         frames, whole = True, False  # arguments split over the devices (`solver.devices`) or given whole to each
         per_frame = (frames, frames, frames, whole)  # (x, anchor, observed, camera)

@@ -506,3 +506,40 @@ def test_focal_samples_resolved_from_their_facing_match_every_facing_tried_again
     truth = capture.points_world[keys] @ cam.R_cam_world.T + cam.t_cam_world
     error_mm = 1750.0 * np.linalg.norm(once @ PROVISIONAL_R.T - truth, axis=-1).mean() / height
     assert error_mm < 20.0, error_mm
+
+
+def test_skeletons_that_differ_only_in_lengths_share_one_compiled_program(capture) -> None:
+    """The built-in skeleton at two statures (`FitConfig.height`, as a subject's measured proportions differ too):
+    one compiled program (`solver.solve.Compiled`), each run with its own lengths: the compiled data costs of the
+    same poses equal each skeleton's uncompiled objective (its lengths as constants), and differ between the two."""
+    import jax.numpy as jnp
+
+    from solver.batches import observed
+    from solver.fit import solves_for
+    from solver.objective_inputs import FrameData, camera_arrays
+    from solver.target import target
+
+    track = capture.clean
+    frames = np.arange(4)
+    costs = {}
+    compiled = set()
+    for height in (1.6, 1.9):
+        config = solver.FitConfig(height=height)
+        _, model = target(capture.motion, track.layout, None, config)
+        obj, solves = solves_for(model, config, track.layout.name)
+        compiled.add(id(solves.compiled))
+        xy = np.nan_to_num(track.xy[frames][:, model.kp_index]).astype(np.float32)
+        obs = observed(xy, np.ones(xy.shape[:2], np.float32), obj.num_bones)
+        x = np.zeros((frames.size, obj.dim), np.float32)
+        x[:, :3] = capture.motion.world_positions()[frames, 0]  # the truth's root: in front of the camera
+        anchor = np.broadcast_to(np.eye(3, dtype=np.float32), (frames.size, 3, 3)).copy()
+        cam = camera_arrays(capture.camera)
+        got = np.asarray(solves.costs(jnp.asarray(x), jnp.asarray(anchor), obs, cam))
+        direct = []
+        for i in range(frames.size):
+            x_i, a_i = jnp.asarray(x[i]), jnp.asarray(anchor[i])
+            direct.append(float(obj.data_cost(x_i, FrameData(obs[i], a_i, x_i, jnp.zeros(obj.dim)), cam)))
+        np.testing.assert_allclose(got, direct, rtol=1e-4)
+        costs[height] = got
+    assert len(compiled) == 1
+    assert not np.allclose(costs[1.6], costs[1.9], rtol=1e-3)
