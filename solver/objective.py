@@ -26,6 +26,7 @@ The inputs (`Observed`, `FrameData`, `CameraArrays`, `camera_arrays`, `tile_came
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -72,7 +73,8 @@ class Objective:
         self.config = config
         self.dtype = dtype
         self.dim = 6 + 3 * model.num_free
-        self.lengths = model_lengths(model, dtype)  # swapped for traced ones inside the compiled solves (`using`)
+        self._lengths = model_lengths(model, dtype)
+        self._swapped = threading.local()  # the lengths `using` puts in place, per thread (a trace is one thread's)
         self.reference = jnp.asarray(model.reference, dtype)
         self.has_reference = not np.allclose(model.reference, np.eye(3))
         self.prior = jnp.asarray(model.prior_scale.reshape(-1) * np.sqrt(config.prior_weight), dtype)
@@ -135,6 +137,11 @@ class Objective:
         self._image.defjvp(self._image_jvp)
 
     @property
+    def lengths(self) -> Lengths:
+        """The skeleton's lengths the residuals read: the model's, or within `using` (in that thread) the ones given."""
+        return getattr(self._swapped, "lengths", None) or self._lengths
+
+    @property
     def offsets(self) -> Any:
         """Every joint's offset ``[joints, 3]`` (`Lengths.offsets`)."""
         return self.lengths.offsets
@@ -151,17 +158,20 @@ class Objective:
 
     @contextmanager
     def using(self, lengths: Lengths) -> Iterator[None]:
-        """Within the block, every residual and Jacobian reads ``lengths`` (traced arrays while a compiled solve is
-        traced: the program then takes the lengths as an argument instead of holding this skeleton's)."""
-        saved, self.lengths = self.lengths, lengths
+        """Within the block, every residual and Jacobian this thread evaluates reads ``lengths`` (traced arrays while
+        a compiled solve is traced: the program then takes the lengths as an argument instead of holding this
+        skeleton's); other threads (a warm-up compiling in the background) keep reading the model's."""
+        saved = getattr(self._swapped, "lengths", None)
+        self._swapped.lengths = lengths
         try:
             yield
         finally:
-            self.lengths = saved
+            self._swapped.lengths = saved
 
     # --- kinematics ---------------------------------------------------------------------------------------------
-    def pose(self, x: Any, anchor: Any) -> tuple[Any, Any]:
-        """World joint positions ``[joints, 3]`` and rotations ``[joints, 3, 3]`` of unknowns ``x``."""
+    def pose(self, x: Any, anchor: Any, offsets: Any = None) -> tuple[Any, Any]:
+        """World joint positions ``[joints, 3]`` and rotations ``[joints, 3, 3]`` of unknowns ``x`` (``offsets``:
+        the skeleton's, `Lengths.offsets`; None: `offsets`)."""
         m = self.model
         t, omega = x[:3], x[3:6]
         delta = x[6:].reshape(-1, 3)
@@ -173,7 +183,7 @@ class Objective:
         slot = {int(j): n for n, j in enumerate(m.free)}
         rest = [self.reference[j] if self.has_reference else eye for j in range(len(m.parents))]
         local = [r_root if j == m.root else (r_free[slot[j]] if j in slot else rest[j]) for j in range(len(m.parents))]
-        trans = self.offsets.at[m.root].set(t)
+        trans = (self.offsets if offsets is None else offsets).at[m.root].set(t)
         return forward_kinematics(m.parents, jnp.stack(local), trans)
 
     def keypoints_world(self, x: Any, anchor: Any) -> Any:
@@ -221,11 +231,12 @@ class Objective:
         free = _mul(rot[self.model.free], _so3_jacobian(delta))
         return jnp.concatenate([_so3_jacobian(x[3:6], left=True)[None], free])
 
-    def _points_primal(self, x: Any, anchor: Any) -> tuple[Any, Any]:
-        """World keypoints ``[n, 3]`` and the arm range's forward directions in the world ``[arms, 3]``."""
-        pos, rot = self.pose(x, anchor)
+    def _points_primal(self, x: Any, anchor: Any, lengths: Lengths) -> tuple[Any, Any]:
+        """World keypoints ``[n, 3]`` and the arm range's forward directions in the world ``[arms, 3]``. The lengths
+        are an argument, not read from ``self``: a custom derivative's traced function is kept between traces."""
+        pos, rot = self.pose(x, anchor, lengths.offsets)
         forward = self._forward(rot)
-        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset), forward
+        return transform_points(pos, rot, self.model.kp_joint, lengths.kp_offset), forward
 
     def _points_jvp(self, primals: tuple[Any, Any], tangents: tuple[Any, Any]) -> tuple[Any, Any]:
         """Derivative of `_points_primal` along ``dx`` (the anchor is held fixed: the solves never differentiate it).
@@ -236,11 +247,11 @@ class Objective:
         and a world direction ``d`` below them by ``(sum_m v_m) x d``. Computed from the primal once and applied to
         each tangent; forward mode through the chain of 3x3 products per tangent cost 2-3x more per LM step.
         """
-        x, anchor = primals
-        dx, _ = tangents
+        x, anchor, lengths = primals
+        dx = tangents[0]
         m = self.model
-        pos, rot = self.pose(x, anchor)
-        kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
+        pos, rot = self.pose(x, anchor, lengths.offsets)
+        kp = transform_points(pos, rot, m.kp_joint, lengths.kp_offset)
         forward = self._forward(rot)
         movers = self._mover_jacobians(x, rot)
         dphi = jnp.concatenate([dx[3:6][None], dx[6:].reshape(-1, 3)])
@@ -252,8 +263,9 @@ class Objective:
         return (kp, forward), (dkp, dforward)
 
     # --- the image terms, per keypoint, with a derivative built from per-keypoint Jacobians ------------------------
-    def _keypoint_terms(self, kp: Any, xy: Any, w: Any, cam: CameraArrays) -> Any:
-        """One keypoint's robust reprojection residuals and depth guard ``[3]`` from its world position ``[3]``."""
+    def _keypoint_terms(self, kp: Any, xy: Any, w: Any, cam: CameraArrays, bone_scale: Any) -> Any:
+        """One keypoint's robust reprojection residuals and depth guard ``[3]`` from its world position ``[3]``
+        (``bone_scale``: `Lengths.bone_scale`)."""
         cfg = self.config
         uv, depth = self._project(kp[None], cam)
         err = uv[0] - xy
@@ -261,12 +273,14 @@ class Objective:
         c2 = cfg.robust_scale_px**2
         safe = jnp.where(s > 1e-12, s, 1.0)
         scale = jnp.where(s > 1e-12, jnp.sqrt(c2 * jnp.log1p(safe / c2) / safe), 1.0)
-        guard = 100.0 * jax.nn.relu(0.2 * self.lengths.bone_scale - depth)
+        guard = 100.0 * jax.nn.relu(0.2 * bone_scale - depth)
         return jnp.concatenate([err * (scale * jnp.sqrt(w)), guard])
 
-    def _image_primal(self, kp: Any, forward: Any, xy: Any, w: Any, cam: CameraArrays) -> tuple[Any, Any]:
+    def _image_primal(
+        self, kp: Any, forward: Any, xy: Any, w: Any, cam: CameraArrays, bone_scale: Any
+    ) -> tuple[Any, Any]:
         """Per keypoint ``[n, 3]`` (reprojection u, v and depth guard) and the arm range ``[arms]``."""
-        per_kp = jax.vmap(self._keypoint_terms, in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        per_kp = jax.vmap(self._keypoint_terms, in_axes=(0, 0, 0, None, None))(kp, xy, w, cam, bone_scale)
         return per_kp, self.reach(kp, forward)
 
     def _image_jvp(self, primals: tuple[Any, ...], tangents: tuple[Any, ...]) -> tuple[Any, Any]:
@@ -276,10 +290,10 @@ class Objective:
         on two keypoints and a direction each) are taken once per primal with 3 tangents each, then applied to every
         tangent: forward mode through the projection and the robust loss per tangent cost several times more.
         """
-        kp, forward, xy, w, cam = primals
+        kp, forward, xy, w, cam, bone_scale = primals
         dkp, dforward = tangents[0], tangents[1]
-        out = self._image_primal(kp, forward, xy, w, cam)
-        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        out = self._image_primal(kp, forward, xy, w, cam, bone_scale)
+        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None, None))(kp, xy, w, cam, bone_scale)
         d_kp = jnp.sum(jk * dkp[:, None, :], axis=-1)
         m = self.model
         if not m.reach_kp.shape[0]:
@@ -290,11 +304,20 @@ class Objective:
         return out, (d_kp, d_reach)
 
     # --- residuals ----------------------------------------------------------------------------------------------
-    def residuals(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
-        data, cam = args
+    def _args(self, args: tuple) -> tuple[FrameData, CameraArrays, Lengths]:
+        """``(data, cam)`` or ``(data, cam, lengths)`` (the compiled solves pass the lengths as data, so that no
+        traced function closes over them: optimistix keeps its traced programs between traces) as all three."""
+        if len(args) == 3:
+            return args[0], args[1], args[2]
+        return args[0], args[1], self.lengths
+
+    def residuals(self, x: Any, args: tuple) -> Any:
+        """Every residual ``[rows]`` of unknowns ``x [dim]``; ``args``: ``(FrameData, CameraArrays[, Lengths])``."""
+        data, cam, lengths = self._args(args)
         cfg = self.config
-        kp_world, forward = self._points(x, jax.lax.stop_gradient(data.anchor))
-        fixed = jax.lax.stop_gradient((data.xy, data.w, cam))
+        lengths = jax.lax.stop_gradient(lengths)
+        kp_world, forward = self._points(x, jax.lax.stop_gradient(data.anchor), lengths)
+        fixed = jax.lax.stop_gradient((data.xy, data.w, cam, lengths.bone_scale))
         per_kp, reach = self._image(kp_world, forward, *fixed)
         reproj = per_kp[:, :2].reshape(-1)
         delta = x[6:]
@@ -316,7 +339,7 @@ class Objective:
         # from here on every row depends on one unknown (`dense_rows`, solver.descent)
         parts.append(self.prior * (delta - self.prior_mean))
         diff = x - data.target
-        diff = diff.at[:3].multiply(self.trans_scale)
+        diff = diff.at[:3].multiply(1.0 / lengths.bone_scale)
         parts.append(data.pull * diff)
         return jnp.concatenate(parts)
 
@@ -335,7 +358,7 @@ class Objective:
         columns = jnp.swapaxes(self._mover_jacobians(x, rot), -1, -2)
         return kp, self._kp_jacobian(kp, pos[self._movers], columns, self._kp_under[index])
 
-    def jacobian(self, x: Any, args: tuple[FrameData, CameraArrays]) -> Any:
+    def jacobian(self, x: Any, args: tuple) -> Any:
         """The Jacobian of `residuals` ``[rows, dim]``, assembled in closed form (no tangent is pushed through).
 
         The keypoints' derivatives ``[n, 3, dim]``: ``I`` along the root position and, for every mover ``m`` above
@@ -344,12 +367,12 @@ class Objective:
         them with each keypoint's own 3x3 Jacobian; the hinges, limits, prior and pull are linear per unknown (the
         limits' ``relu`` with derivative 0 at 0, as `jax.nn.relu`). Tested against central differences.
         """
-        data, cam = args
+        data, cam, lengths = self._args(args)
         cfg = self.config
         m = self.model
         dim = self.dim
-        pos, rot = self.pose(x, data.anchor)
-        kp = transform_points(pos, rot, m.kp_joint, self.kp_offset)
+        pos, rot = self.pose(x, data.anchor, lengths.offsets)
+        kp = transform_points(pos, rot, m.kp_joint, lengths.kp_offset)
         delta = x[6:].reshape(-1, 3)
         movers = self._mover_jacobians(x, rot)
         p_movers = pos[self._movers]
@@ -357,7 +380,8 @@ class Objective:
 
         j_kp = self._kp_jacobian(kp, p_movers, columns, self._kp_under)  # [n, 3, dim]
         xy, w = jax.lax.stop_gradient((data.xy, data.w))
-        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None))(kp, xy, w, cam)
+        bone_scale = lengths.bone_scale
+        jk = jax.vmap(jax.jacfwd(self._keypoint_terms), in_axes=(0, 0, 0, None, None))(kp, xy, w, cam, bone_scale)
         j_terms = _mul(jk, j_kp)  # [n, 3 terms, dim]
         rows = [j_terms[:, :2].reshape(-1, dim), j_terms[:, 2], self._hinge_rows]
         if self.limit_free.size:
@@ -381,7 +405,7 @@ class Objective:
             proj = (eye - u[:, :, None] * u[:, None, :]) / length[:, None, None]  # d(unit)/d(vector)
             j_u = _mul(proj, j_d) * jnp.sqrt(data.obs.dir_w)[:, None, None]
             rows.append(j_u.reshape(-1, dim))
-        pull_scale = jnp.concatenate([jnp.full(3, self.trans_scale), jnp.ones(self.dim - 3, self.dtype)])
+        pull_scale = jnp.concatenate([jnp.full(3, 1.0 / lengths.bone_scale), jnp.ones(self.dim - 3, self.dtype)])
         rows += [self._prior_rows, jnp.diag(data.pull * pull_scale)]
         return jnp.concatenate(rows)
 

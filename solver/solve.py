@@ -57,7 +57,8 @@ def _solve(
     lm = LevenbergMarquardt(
         rtol=1e-5, atol=1e-5, dense_rows=obj.dense_rows, jacobian=obj.jacobian, initial_damping=damping
     )
-    sol = optx.least_squares(obj.residuals, lm, x0, args=(data, cam), max_steps=steps, throw=False)
+    args = (data, cam, obj.lengths)  # the lengths as data: optimistix keeps traced programs between traces
+    sol = optx.least_squares(obj.residuals, lm, x0, args=args, max_steps=steps, throw=False)
     ok = sol.result == optx.RESULTS.successful
     return sol.value, ok, sol.stats["num_steps"]
 
@@ -116,8 +117,18 @@ class Solves:
         """`Compiled.prepare`."""
         return self.compiled.prepare(cancel)
 
-    def __getattr__(self, name: str) -> Any:  # the uncompiled stages (`Compiled._track`, ...), for tests
-        return getattr(self.compiled, name)
+    def __getattr__(self, name: str) -> Any:
+        """The uncompiled stages (`Compiled._track`, ...), run with this objective's lengths."""
+        attr = getattr(self.compiled, name)
+        if not callable(attr):
+            return attr
+        template = self.compiled.obj
+
+        def run(*args: Any, **kwargs: Any) -> Any:
+            with template.using(self.obj.lengths):
+                return attr(*args, **kwargs)
+
+        return run
 
 
 class _Bound:
