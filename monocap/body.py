@@ -81,6 +81,7 @@ def fit_body(
     rig = retargets(setup)
     subject_map = None if rig else joint_map  # a --map names the rig's joints, not the built-in ones
     searched = None  # (seconds, typical) of a focal search on the built-in skeleton
+    lens_focal = focal_px
     if actor is None:
         if camera is None and focal_px is None:
             # the focal length first, on the built-in proportions: searched on the measured ones, their errors read
@@ -95,7 +96,7 @@ def fit_body(
             if setup.fit_proportions:  # asked for: say why it cannot be done
                 raise
             # the default, on keypoints that cannot measure a body (no COCO-17 limbs): the skeleton as it is
-            return solver.fit(track, target, camera, joint_map, config, focal_px=focal_px, progress=progress)
+            return solver.fit(track, target, camera, joint_map, config, focal_px=lens_focal, progress=progress)
     else:
         lengths = solver.SubjectLengths(actor.segments, "actor")
         config = replace(config, height=None)

@@ -187,3 +187,28 @@ def test_a_rig_without_legs_is_one_line(take, cli, tmp_path):
                        rig)  # fmt: skip
     assert code == 2 and len(err.strip().splitlines()) == 1 and "left_hip" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["armsonly.bvh"]
+
+
+def test_keypoints_without_legs_keep_the_built_in_lengths_unless_asked(take, cli, tmp_path):
+    """The default measures the subject only where the keypoints can (hips, shoulders, knees and ankles seen): a
+    track whose legs are never detected is fitted on the built-in lengths; asked for with --fit-proportions, it is
+    a one-line error, exit 2, nothing written."""
+    from dataclasses import replace
+
+    from capture import COCO17, read_keypoints, write_keypoints
+
+    folder, _ = take
+    track = read_keypoints(folder / "keypoints.csv")
+    legs = [COCO17.index(f"{s}_{p}") for s in ("left", "right") for p in ("knee", "ankle")]
+    xy, score = track.xy.copy(), track.score.copy()
+    xy[:, legs], score[:, legs] = np.nan, 0.0
+    csv = tmp_path / "upper.csv"
+    write_keypoints(replace(track, xy=xy, score=score), csv)
+    code, _, err = cli("fit", csv, "-o", tmp_path / "upper.bvh", "--fov", "50", "--smooth", "0")
+    assert code == 0, err
+    assert json.loads((tmp_path / "upper.actor.json").read_text())["source"] == "skeleton"
+    asked = tmp_path / "asked"
+    asked.mkdir()
+    code, _, err = cli("fit", csv, "-o", asked / "upper.bvh", "--fov", "50", "--smooth", "0", "--fit-proportions")
+    assert code == 2 and "knees and ankles must be seen" in err and len(err.strip().splitlines()) == 1, err
+    assert list(asked.iterdir()) == []
