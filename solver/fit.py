@@ -118,24 +118,53 @@ def find_focal(
     measured proportions, `solver.measure_subject`), whose lengths are only estimates: the built-in skeleton's
     lengths give the search a body whose proportions it does not mistake for perspective."""
     with _FIT_LOCK:
-        from .batches import observed
-        from .focal import estimate_focal
         from .keyframes import keyframes
-        from .observations import TORSO, prepare
+        from .observations import prepare
         from .target import target
 
         if track.num_frames == 0:
             raise SolverError("the keypoint track has no frames")
         _, model = target(skeleton, track.layout, joint_map, config)
         prep = prepare(track, model, config)
-        torso = [track.layout.index(k) for k in TORSO]
-        base = Camera.from_fov(track.width, track.height, DEFAULT_FOV_DEG)
-        camera = replace(base, R_cam_world=PROVISIONAL_R, t_cam_world=np.zeros(3))
         obj, solves = solves_for(model, config, track.layout.name)
         keys = keyframes(np.nonzero(prep.torso)[0])
-        bare = observed(prep.xy, prep.w_fit, obj.num_bones)
-        found = estimate_focal(solves, model, camera, bare, prep.cleaned.xy[:, torso], keys, obj.dim)
+        found = _search_focal(solves, obj, model, prep, _provisional_camera(track, None, None), keys, track.layout)
         return float(found.camera.fx), bool(found.typical)
+
+
+def _provisional_camera(track: Track2D, focal_px: float | None, fov_deg: float | None) -> Camera:
+    """The camera of a fit without one: a centred pinhole of ``focal_px`` or ``fov_deg`` (else `DEFAULT_FOV_DEG`)
+    at the provisional world's origin (`PROVISIONAL_R`)."""
+    base = (
+        Camera(track.width, track.height, focal_px, focal_px, track.width / 2, track.height / 2)
+        if focal_px
+        else Camera.from_fov(track.width, track.height, fov_deg if fov_deg else DEFAULT_FOV_DEG)
+    )
+    return replace(base, R_cam_world=PROVISIONAL_R, t_cam_world=np.zeros(3))
+
+
+def _search_focal(solves: Any, obj: Any, model: BodyModel, prep: Any, camera: Camera, keys: np.ndarray,
+                  layout: Any) -> Any:  # fmt: skip
+    """The focal search (`solver.focal.estimate_focal`) over the keyframes ``keys``, on the keypoints alone."""
+    from .batches import observed
+    from .focal import estimate_focal
+    from .observations import TORSO
+
+    torso = [layout.index(k) for k in TORSO]
+    bare = observed(prep.xy, prep.w_fit, obj.num_bones)  # the focal search sees the keypoints alone
+    return estimate_focal(solves, model, camera, bare, prep.cleaned.xy[:, torso], keys, obj.dim)
+
+
+def _in_image(
+    model: BodyModel, camera: Camera, trans: np.ndarray, delta: np.ndarray, r_root: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(local, pos, rot, uv)``: the poses of root positions ``trans [frames, 3]``, free-joint rotations ``delta
+    [frames, 3 * free]`` and root rotations ``r_root [frames, 3, 3]`` (`solver.model.world_pose`) and their mapped
+    keypoints in the image ``uv [frames, n, 2]``."""
+    n = trans.shape[0]
+    local, pos, rot = world_pose(model, np.concatenate([trans, np.zeros((n, 3)), delta], axis=1), r_root)
+    uv = camera.project(bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset))
+    return local, pos, rot, uv
 
 
 def _fit(
@@ -170,12 +199,7 @@ def _fit(
     torso = [track.layout.index(k) for k in TORSO]
     calibrated = camera is not None
     if camera is None:
-        base = (
-            Camera(track.width, track.height, focal_px, focal_px, track.width / 2, track.height / 2)
-            if focal_px
-            else Camera.from_fov(track.width, track.height, fov_deg if fov_deg else DEFAULT_FOV_DEG)
-        )
-        camera = replace(base, R_cam_world=PROVISIONAL_R, t_cam_world=np.zeros(3))
+        camera = _provisional_camera(track, focal_px, fov_deg)
     obj, solves = solves_for(model, config, track.layout.name)
     timings["setup"] = time.perf_counter() - t0
 
@@ -183,10 +207,7 @@ def _fit(
     focal = None
     if not calibrated and not focal_px and not fov_deg:
         t1 = time.perf_counter()
-        from .focal import estimate_focal
-
-        bare = observed(prep.xy, prep.w_fit, obj.num_bones)  # the focal search sees the keypoints alone
-        focal = estimate_focal(solves, model, camera, bare, prep.cleaned.xy[:, torso], keys, obj.dim)
+        focal = _search_focal(solves, obj, model, prep, camera, keys, track.layout)
         camera = focal.camera
         timings["focal"] = time.perf_counter() - t1
 
@@ -211,10 +232,7 @@ def _fit(
     prior_gain = 1.0
     if config.smoothing > 0 and n >= 3:
         if config.learned_prior_weight > 0:
-            _, p_all, q_all = world_pose(
-                model, np.concatenate([x_all[:, :3], np.zeros((n, 3)), x_all[:, 6:]], 1), r_all
-            )
-            seen = camera.project(bvh.transform_points(p_all, q_all, model.kp_joint, model.kp_offset))
+            *_, seen = _in_image(model, camera, x_all[:, :3], x_all[:, 6:], r_all)
             prior_gain = residual_gain(seen, prep.cleaned.xy[:, model.kp_index], prep.w_track, prep.noise_px)
             o = problem.obs
             problem = replace(problem, obs=Observed(o.xy, o.w, o.dirs, o.dir_w * prior_gain))
@@ -226,9 +244,8 @@ def _fit(
     timings["temporal"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    local, pos, rot = world_pose(model, np.concatenate([trans, np.zeros((n, 3)), delta], axis=1), r_root)
-    kp_world = bvh.transform_points(pos, rot, model.kp_joint, model.kp_offset)
-    errors = np.linalg.norm(camera.project(kp_world) - prep.cleaned.xy[:, model.kp_index], axis=-1)
+    local, pos, rot, uv = _in_image(model, camera, trans, delta, r_root)
+    errors = np.linalg.norm(uv - prep.cleaned.xy[:, model.kp_index], axis=-1)
     if not calibrated:
         pos, rot, local, camera = level_and_floor(model, pos, rot, local, camera, planted)
         trans = pos[:, model.root]
