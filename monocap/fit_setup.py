@@ -18,6 +18,7 @@ from .options import Lens, check_camera_choice
 from .outputs import Named
 
 MAX_SMOOTH = 100.0  # --smooth: beyond this the fit is a static pose whatever the keypoints
+MAX_SLOW_ERROR = 0.2  # --slow-error: a fifth of the body, beyond any detector that finds the person at all
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,8 @@ class FitSetup:
         smooth: the temporal smoothing's weight relative to the default (`solver.FitConfig.smoothing`; 0: none).
         contacts: hold a foot still where its ankle stands still in the image (`solver.contacts`); False for motion
             whose feet slide on purpose (skating, a dance's spins and slides).
+        slow_error: the keypoints' slow error (`solver.FitConfig.slow_error`; None: the default, a learned
+            detector's): 0 for keypoints without one (``--model markers``, the demo's synthetic projections).
     """
 
     skeleton: Path | None = None
@@ -54,6 +57,7 @@ class FitSetup:
     fit_proportions: bool | None = None
     actor: Path | None = None  # an actor profile to reuse (``--actor``, `monocap.actor`)
     retarget: bool = True  # with a skeleton and the subject's proportions: retarget onto it (``--no-retarget``)
+    slow_error: float | None = None
 
     @property
     def lens(self) -> Lens:
@@ -71,6 +75,12 @@ class FitSetup:
                 f"--smooth {self.smooth:g}: expected a weight between 0 (no smoothing) and {MAX_SMOOTH:g}; 1 is the "
                 "default, more for slow motions, less for fast ones"
             )
+        if self.slow_error is not None and not 0.0 <= self.slow_error <= MAX_SLOW_ERROR:
+            raise MonocapError(
+                f"--slow-error {self.slow_error:g}: expected a fraction of the body's size in the image between 0 "
+                f"(keypoints without a detector's slow error) and {MAX_SLOW_ERROR:g}; the default suits a learned "
+                "detector"
+            )
 
     def inputs(self) -> list[Named]:
         """The input files, labelled as the user named them."""
@@ -85,8 +95,10 @@ def fit_config(setup: FitSetup) -> Any:
     """The `solver.FitConfig` a fit of ``setup`` runs with."""
     import solver
 
-    contact = {} if setup.contacts else {"contact_speed": 0.0}
-    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth, **contact)
+    extra = {} if setup.contacts else {"contact_speed": 0.0}
+    if setup.slow_error is not None:
+        extra["slow_error"] = setup.slow_error
+    return solver.FitConfig(height=setup.height_m, smoothing=setup.smooth, **extra)
 
 
 def camera_for(path: Path | None, width: int, height: int, what: str = "the keypoints") -> Camera | None:

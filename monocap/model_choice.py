@@ -10,7 +10,7 @@ registry name, an ONNX file).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,18 @@ class ModelChoice:
 
     spec: str
     why: str = ""
+
+    @property
+    def markers(self) -> bool:
+        """Whether the model is the built-in marker finder (keypoints projected exactly, no detector's slow error)."""
+        return self.spec.strip().partition(":")[0] == "markers"
+
+    def setup_for(self, setup: Any) -> Any:
+        """``setup`` (a `fit_setup.FitSetup`) for this model's keypoints: the markers' have no slow error
+        (`solver.FitConfig.slow_error` 0) unless the setup says otherwise."""
+        if self.markers and setup.slow_error is None:
+            return replace(setup, slow_error=0.0)
+        return setup
 
 
 def check_model_files(model: str, detector: str | None) -> None:

@@ -137,7 +137,7 @@ def fit_setup(values: Mapping[str, Any]) -> Any:
     """The `fit_setup.FitSetup` of a command's option values, by the parameter names of the ``*_option()``
     declarations below (``skeleton``, ``map_file``, ``camera``, ``fov``, ``fov_h``, ``fov_v``, ``focal``,
     ``focal_35mm``, ``height``, ``smooth``, ``contacts``, and where declared ``fit_proportions``, ``actor``,
-    ``retarget``)."""
+    ``retarget``, ``slow_error``)."""
     from .fit_setup import FitSetup
 
     return FitSetup(
@@ -155,6 +155,7 @@ def fit_setup(values: Mapping[str, Any]) -> Any:
         fit_proportions=values.get("fit_proportions", False),
         actor=values.get("actor"),
         retarget=values.get("retarget", True),
+        slow_error=values.get("slow_error"),
     )
 
 
@@ -310,6 +311,17 @@ def smooth_option() -> Any:
         "--smooth",
         help="Temporal smoothing, relative to the default 1: more (4-16) steadies slow motions (exercises, turning "
         "on the spot), less (0.25-0.5) follows quick limb swings (walking, running) more closely; 0 turns it off.",
+    )
+
+
+def slow_error_option() -> Any:
+    return typer.Option(
+        None,
+        "--slow-error",
+        metavar="FRACTION",
+        help="The keypoints' slow error, as a fraction of the body's size in the image: what a detector gets wrong "
+        "for many frames at once, which the learned prior then outweighs. Default: a learned detector's (0.02); 0 "
+        "for keypoints without it (projected markers, synthetic projections with white noise).",
     )
 
 

@@ -267,7 +267,7 @@ def _detect(job: PeopleJob, bars: Bars, warming: WarmUps) -> tuple[Any, Any, Any
     target = None
     if job.fit:
         target = prepare_target(job.setup, model.layout, body=False)
-        warming.start(target.motion, model.layout, target.joint_map, fit_config(job.setup))
+        warming.start(target.motion, model.layout, target.joint_map, fit_config(picked.setup_for(job.setup)))
     with bars("detect", reader.frame_count) as advance:
         people, report = detect_people(reader, model, choice=choice, progress=advance)
     people = [dataclasses.replace(p, track=apply_filter(p.track, job.filter)) for p in people]
@@ -323,7 +323,7 @@ def run_people(job: PeopleJob, bars: Bars = quiet_bars, warn: Callable[[str], No
     camera_from = None
     if job.fit:
         t0 = time.perf_counter()
-        results, camera_from = fit_people(people, job.setup, bars, target)
+        results, camera_from = fit_people(people, picked.setup_for(job.setup), bars, target)
         timings["fit"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     files = {p.id: person_files(job.output, p.id, job.fit) for p in people}

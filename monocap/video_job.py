@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -184,6 +184,7 @@ def run_video(
     reader = open_video(job.input, start=job.start, end=job.end, step=job.step)
     camera_for(job.setup.camera, reader.width, reader.height, what="the video's frames")
     choice = choose_model(job.model, job.input, reader)
+    job = replace(job, setup=choice.setup_for(job.setup))
     model = (load_model or load_pose_model)(
         choice,
         model_type=job.model_type,

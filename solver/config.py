@@ -18,7 +18,7 @@ The objective per frame is a sum of squared residuals (Levenberg-Marquardt minim
   how much it moves: ``accel_adapt``) over all frames at once;
 - the learned prior: the directions of the limb bones, pelvis, shoulders, torso and head are pulled toward what the
   prior (`solver.prior`) predicts from the keypoints, each weighed by its predicted uncertainty
-  (``learned_prior_weight``);
+  (``learned_prior_weight``), and more where the keypoints carry a detector's slow error (``slow_error``);
 - noise: the reprojection term is weighed by the noise level measured on the track (``noise_weighting``), so that
   clean tracks lean on the data and noisy ones on the priors.
 
@@ -41,6 +41,7 @@ HOST_SIDE = (
     "contact_speed",
     "contact_robust",
     "learned_prior_weight",
+    "slow_error",
     "height",  # scales the target skeleton's lengths, which the compiled solves take as an argument
 )
 
@@ -109,6 +110,12 @@ class FitConfig:
             `solver.prior.bones`) toward the learned prior's (`solver.prior`), per squared unit-vector difference
             (about radians squared) at the prior's own predicted uncertainty of one radian: each direction weighs
             this over its predicted angular variance, so confident predictions pull harder; 0 turns the prior off.
+        slow_error: a keypoint detector's slow error (per axis, as a fraction of the body's size in the image):
+            the part of its error that lingers over many frames, which no low-pass removes and which the per-frame
+            fits absorb as depth, so the noise the prefilter measures misses it. The prior's weights grow by the
+            ratio of the two errors' variances to the measured noise's (`solver.prior_term.data_error_gain`).
+            The default is a learned detector's (chosen on the validation subject's detector-noise captures);
+            0 for keypoints without it (markers, synthetic projections with white noise only).
         prefilter_hz: cutoff of a zero-phase Butterworth low-pass applied to the 2D keypoints before the fit
             (detector noise is white; human motion is mostly below 6 Hz); 0 disables it.
         start_damping: Levenberg-Marquardt's damping at the first step of the solves that start from a hypothesis
@@ -143,6 +150,7 @@ class FitConfig:
     height: float | None = None
     fix_swaps: bool = True
     learned_prior_weight: float = 1.0
+    slow_error: float = 0.02
     prefilter_hz: float = 8.0
     start_damping: float = 1e4
     chunk: int = 16

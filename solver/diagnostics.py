@@ -38,8 +38,9 @@ class FitDiagnostics:
         noise_px: the keypoint noise measured on the track (px per axis; what the 2D prefilter removed);
             data_gain: the weight the reprojection term got from it (`FitConfig.noise_weighting`); accel_gain: the
             weight the whole-sequence solve's acceleration term got from it (`FitConfig.accel_noise_weighting`);
-            prior_gain: the factor on the learned prior's weights in the whole-sequence solve, from how far the
-            per-frame solutions' reprojection error exceeds that noise (`solver.prior_term.residual_gain`; 1: not).
+            prior_gain: the factor on the learned prior's weights in the whole-sequence solve, from the detector's
+            slow error (`FitConfig.slow_error`) and how far the per-frame solutions' reprojection error exceeds
+            that noise (`solver.prior_term.residual_gain`; 1: neither).
         contact_share: share of frame pairs and ankles the whole-sequence solve held still (`solver.contacts`:
             where the ankle keypoint stands still in the image).
         planted: per held keypoint (``left_ankle``, or ``left_heel`` and ``left_big_toe`` where the layout has

@@ -11,7 +11,8 @@
    frame to frame from the first and the last keyframe; per frame the cheapest kept.
 7. The temporal stage (`solver.temporal`): the whole sequence solved at once with an acceleration penalty and the
    feet held where they stand; the prior's weights there grow where the per-frame solutions miss the track by
-   more than its noise (`solver.prior_term.residual_gain`).
+   more than its noise (`solver.prior_term.residual_gain`); in every stage they grow with a detector's slow error
+   (`FitConfig.slow_error`).
 8. The output: a Y-up world with the floor at y = 0 (from the camera's extrinsics when given, else from the plane
    through the planted feet or the body's mean up kept level with the camera, `solver.world`), channels in each
    joint's own Euler order, and the diagnostics (`solver.diagnostics`).
@@ -182,7 +183,7 @@ def _fit(
     from .keyframes import keyframes, solve_keyframes
     from .objective_inputs import Observed, camera_arrays
     from .observations import TORSO, prepare
-    from .prior_term import prior_directions, residual_gain
+    from .prior_term import prior_directions, residual_gain, slow_error_px, slow_gain
     from .problem import Problem
     from .temporal import smooth_sequence
     from .tracking import solve_each_frame
@@ -212,7 +213,9 @@ def _fit(
         timings["focal"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, camera, config)
+    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, camera, config, prep.noise_px)
+    slow_px = slow_error_px(prep.fit_xy, prep.cleaned.weight, config)
+    prior_gain = slow_gain(prep.noise_px, slow_px) if config.learned_prior_weight > 0 else 1.0
     dir_w = np.where(prep.usable[:, None], dir_w, 0.0)
     problem = Problem(solves, model, config, camera, camera_arrays(camera),
                       observed(prep.xy, prep.w_track, obj.num_bones, dirs, dir_w), track.fps, prep.noise_px,
@@ -229,13 +232,13 @@ def _fit(
 
     t1 = time.perf_counter()
     n = track.num_frames
-    prior_gain = 1.0
     if config.smoothing > 0 and n >= 3:
         if config.learned_prior_weight > 0:
             *_, seen = _in_image(model, camera, x_all[:, :3], x_all[:, 6:], r_all)
-            prior_gain = residual_gain(seen, prep.cleaned.xy[:, model.kp_index], prep.w_track, prep.noise_px)
-            o = problem.obs
-            problem = replace(problem, obs=Observed(o.xy, o.w, o.dirs, o.dir_w * prior_gain))
+            gain = residual_gain(seen, prep.cleaned.xy[:, model.kp_index], prep.w_track, prep.noise_px, slow_px)
+            o = problem.obs  # its prior weights hold the slow error's gain already
+            problem = replace(problem, obs=Observed(o.xy, o.w, o.dirs, o.dir_w * (gain / prior_gain)))
+            prior_gain = gain
         s = smooth_sequence(problem, x_all, r_all, prep.accel_gain)
         trans, delta, r_root, planted, held = s.trans, s.delta, s.r_root, s.planted, s.held_share
         converged = np.ones(n, dtype=bool)  # the sequence solve gives the output: a per-frame step cap says nothing

@@ -13,6 +13,11 @@ errors that white noise does not explain (a detector's slow drift, surface landm
 lengths that are not the subject's), and the data's variance is that error's, not the noise's: the prior's pull
 grows by the ratio of the two variances (clipped to `RESIDUAL_GAIN_RANGE`). Tracks that the skeleton explains to
 within their noise (every clean or white-noise capture) keep the prior's weight as it is.
+
+A learned detector's error has a slow part too (`FitConfig.slow_error`, a fraction of the body's size in the image,
+`slow_error_px`): it lingers over many frames, so the prefilter's noise misses it and the per-frame fits absorb it as
+depth rather than show it as a residual. Its variance adds to the data's in every stage (`slow_gain`: the prior's
+pull grows by ``1 + slow^2 / noise^2``) and to the residual's in the whole-sequence solve.
 """
 
 from __future__ import annotations
@@ -30,12 +35,19 @@ RESIDUAL_GAIN_RANGE = (1.0, 16.0)
 
 
 def prior_directions(
-    obj: Objective, track: Track2D, xy: np.ndarray, weight: np.ndarray, camera: Camera, config: FitConfig
+    obj: Objective,
+    track: Track2D,
+    xy: np.ndarray,
+    weight: np.ndarray,
+    camera: Camera,
+    config: FitConfig,
+    noise_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(directions [frames, bones, 3] world frame, weights [frames, bones])`` for ``obj``'s prior bones from the
     cleaned track's keypoints ``xy [frames, keypoints, 2]`` (every keypoint of its layout, NaN where missing) and
     weights ``[frames, keypoints]``; all weights 0 without the prior (`FitConfig.learned_prior_weight` 0, or a
-    layout without COCO-17's limbs). SolverError when the prior's weights file is missing or corrupt."""
+    layout without COCO-17's limbs); ``noise_px``: the noise the prefilter measured (px per axis), against which the
+    slow error raises the weights (`slow_gain`). SolverError when the prior's weights file is missing or corrupt."""
     from .prior.bones import bone_matrices
     from .prior.features import coco17_from
 
@@ -53,17 +65,44 @@ def prior_directions(
     length = np.linalg.norm(d_cam, axis=-1)
     sigma = np.sqrt(np.einsum("bk,fk->fb", rows**2, lifted.sigma**2)) / np.maximum(length, 1e-6)
     unit = (d_cam @ np.asarray(camera.R_cam_world)) / np.maximum(length, 1e-9)[..., None]  # R^T d per direction
-    w = config.learned_prior_weight / np.maximum(sigma, MIN_PRIOR_SIGMA_RAD) ** 2
+    gain = slow_gain(noise_px, slow_error_px(xy, weight, config))
+    w = config.learned_prior_weight * gain / np.maximum(sigma, MIN_PRIOR_SIGMA_RAD) ** 2
     return unit, np.where(length > 1e-6, w, 0.0)
 
 
-def residual_gain(projected: np.ndarray, xy: np.ndarray, weight: np.ndarray, noise_px: float) -> float:
+def slow_error_px(xy: np.ndarray, weight: np.ndarray, config: FitConfig) -> float:
+    """`FitConfig.slow_error` in px per axis for the track ``xy [frames, keypoints, 2]`` (px, NaN where missing)
+    with weights ``[frames, keypoints]``: the fraction times the body's size in the image, the median over frames of
+    the larger side of the weighted keypoints' bounding box (0 without frames of two keypoints or more)."""
+    if config.slow_error <= 0:
+        return 0.0
+    ok = (weight > 0) & np.all(np.isfinite(xy), axis=-1)
+    rows = np.sum(ok, axis=1) >= 2
+    if not np.any(rows):
+        return 0.0
+    pts = np.where(ok[..., None], xy, np.nan)[rows]
+    side = np.max(np.nanmax(pts, axis=1) - np.nanmin(pts, axis=1), axis=-1)
+    return float(config.slow_error * np.median(side))
+
+
+def slow_gain(noise_px: float, slow_px: float) -> float:
+    """The prior's factor in every stage from the slow error (module docstring): the data's variance, the measured
+    noise's (at least `REFERENCE_NOISE_PX`) plus the slow error's, over the noise's; clipped to
+    `RESIDUAL_GAIN_RANGE`."""
+    n2 = max(noise_px, REFERENCE_NOISE_PX) ** 2
+    return float(np.clip((n2 + slow_px**2) / n2, *RESIDUAL_GAIN_RANGE))
+
+
+def residual_gain(
+    projected: np.ndarray, xy: np.ndarray, weight: np.ndarray, noise_px: float, slow_px: float = 0.0
+) -> float:
     """The whole-sequence solve's factor on the prior's weights (module docstring): ``projected [frames, n, 2]``, the
     per-frame solutions' keypoints in the image, against the cleaned track's ``xy [frames, n, 2]`` (px; NaN where
-    missing) where ``weight [frames, n] > 0``; ``noise_px``: the measured noise (px per axis)."""
+    missing) where ``weight [frames, n] > 0``; ``noise_px``: the measured noise (px per axis); ``slow_px``: the slow
+    error (`slow_error_px`), whose variance adds to the residual's."""
     e = projected - xy
     ok = (weight > 0) & np.all(np.isfinite(e), axis=-1)
     if not np.any(ok):
-        return 1.0
-    rms = float(np.sqrt(np.mean(e[ok] ** 2)))  # px per axis
-    return float(np.clip((rms / max(noise_px, REFERENCE_NOISE_PX)) ** 2, *RESIDUAL_GAIN_RANGE))
+        return slow_gain(noise_px, slow_px)
+    ms = float(np.mean(e[ok] ** 2))  # px^2 per axis
+    return float(np.clip((ms + slow_px**2) / max(noise_px, REFERENCE_NOISE_PX) ** 2, *RESIDUAL_GAIN_RANGE))

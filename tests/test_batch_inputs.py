@@ -59,7 +59,7 @@ def test_batch_takes_every_option_of_video_and_fit_as_declared_there() -> None:
                 param.help,
             ), param.name
             checked.add(param.name)
-    assert len(checked) == 26  # video's 23 (model ... contacts, the body options) and fit's --fps, --size, --layout
+    assert len(checked) == 27  # video's 23 (model ... contacts, body options), fit's --fps --size --layout --slow-error
     for name in ("keypoints_out", "preview", "force", "resume"):
         assert batch[name].is_flag, name
     assert batch["address"].opts == ["--address"] and batch["workers"].opts == ["--workers"]

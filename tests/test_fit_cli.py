@@ -94,6 +94,7 @@ def test_sidecar_holds_diagnostics_camera_map_inputs_and_options(fitted, capture
     assert data["inputs"]["keypoints"] == str(capture_dir / "keypoints.csv")
     assert data["options"]["camera"] == str(capture_dir / "camera.json")
     assert data["options"]["smooth"] == 1.0
+    assert data["options"]["slow_error"] is None  # a learned detector's, FitConfig's default
     assert data["options"]["contacts"] is True and 0.0 < data["contact_share"] <= 1.0  # the walk's planted feet
     runs = data["planted"]  # the stance phases: [first, last] frame runs per ankle, in order, inside the clip
     assert set(runs) == {"left_ankle", "right_ankle"} and all(runs.values())
@@ -164,6 +165,14 @@ def test_smooth_out_of_range_is_one_line_error_and_no_output(cli, capture_dir, t
     code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--smooth", value)
     _one_line_error(code, err)
     assert f"--smooth {value}" in err and "between 0" in err
+    _no_outputs(tmp_path)
+
+
+@pytest.mark.parametrize("value", ["-0.01", "0.5", "nan"])
+def test_slow_error_out_of_range_is_one_line_error_and_no_output(cli, capture_dir, tmp_path, value):
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--slow-error", value)
+    _one_line_error(code, err)
+    assert f"--slow-error {value}" in err and "between 0" in err
     _no_outputs(tmp_path)
 
 

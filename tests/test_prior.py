@@ -253,3 +253,35 @@ def test_the_residual_gain_is_the_ratio_of_the_error_variance_to_the_noise_varia
     assert residual_gain(xy + 0.25 * off, xy_nan, w, 1.0) == 1.0  # explained within the noise: no change
     assert residual_gain(xy + 10 * off, xy_nan, w, 2.0) == RESIDUAL_GAIN_RANGE[1]
     assert residual_gain(xy + off, xy_nan, np.zeros_like(w), 2.0) == 1.0
+
+
+def test_the_slow_error_adds_its_variance_to_the_data_s_in_every_stage() -> None:
+    """`solver.prior_term.slow_error_px`: `FitConfig.slow_error` times the median over frames of the weighted
+    keypoints' bounding box's larger side; `slow_gain` and `residual_gain`: its variance added to the noise's (every
+    stage) and to the residual's (the whole-sequence solve), over the noise's."""
+    import solver
+    from solver.prior_term import residual_gain, slow_error_px, slow_gain
+
+    rng = np.random.default_rng(3)
+    sides = np.array([300.0, 400.0, 500.0, 420.0, 410.0])  # the box's larger side per frame: median 410
+    xy = np.zeros((5, 6, 2))
+    xy[:, 1, 1] = sides  # keypoint 1 straight above keypoint 0
+    xy[:, 2:, :] = rng.uniform(0.1, 0.9, (5, 4, 2)) * sides[:, None, None] * np.array([0.5, 1.0])
+    w = np.ones((5, 6))
+    xy[2, 3] = [5000.0, 5000.0]
+    w[2, 3] = 0.0  # an unweighted keypoint far away does not count
+    xy[4, 5] = np.nan  # nor does a missing one
+    config = solver.FitConfig(slow_error=0.01)
+    assert slow_error_px(xy, w, config) == pytest.approx(4.10)
+    assert slow_error_px(xy, w, solver.FitConfig(slow_error=0.0)) == 0.0
+    assert slow_error_px(xy, np.zeros_like(w), config) == 0.0
+    assert slow_gain(2.0, 4.0) == pytest.approx(1 + (4.0 / 2.0) ** 2)
+    assert slow_gain(1.0, 4.0) == pytest.approx(5.0)  # the noise floored at 2 px, as the weights are set for it
+    assert slow_gain(3.0, 0.0) == 1.0
+    assert slow_gain(2.0, 100.0) == 16.0  # clipped
+    e = np.zeros((4, 3, 2))
+    e[..., 0] = 3.0
+    e[..., 1] = -3.0  # 3 px per axis
+    ok = np.ones((4, 3))
+    assert residual_gain(e, np.zeros_like(e), ok, 2.0, 4.0) == pytest.approx((9.0 + 16.0) / 4.0)
+    assert residual_gain(e, np.zeros_like(e), np.zeros_like(ok), 2.0, 4.0) == pytest.approx(slow_gain(2.0, 4.0))

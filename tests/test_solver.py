@@ -6,6 +6,8 @@ and fitted once per module: the JAX compilation is the cost.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import SHARED_BVH, require
@@ -18,6 +20,9 @@ import synthetic
 # measured 11.3 mm on 2026-12-22 (8.2 without it: the prior fixes the arms' depth, 24-32 -> 12-16 mm, but a left-leg
 # depth flip on frames 4-11 that the solver's starts fall into stays; the validation subject improves 32.5 -> 25.8)
 CLEAN_GOAL_MM = 15.0
+# the captures here are projections with white noise at most, not a detector's output: no slow error (a user who
+# knows where their keypoints come from says so too: `monocap fit --slow-error 0`)
+PROJECTED = solver.FitConfig(slow_error=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +33,7 @@ def capture() -> synthetic.SyntheticCapture:
 
 @pytest.fixture(scope="module")
 def fitted(capture: synthetic.SyntheticCapture) -> solver.FitResult:
-    return solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    return solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera, config=PROJECTED)
 
 
 # --- gradients --------------------------------------------------------------------------------------------------
@@ -187,7 +192,7 @@ def test_diagnostics_cover_every_frame(capture: synthetic.SyntheticCapture, fitt
 def noisy_fit(capture: synthetic.SyntheticCapture) -> solver.FitResult:
     """The capture with 4 px of Gaussian noise per axis, fitted."""
     noisy, _ = synthetic.add_noise(capture.clean, synthetic.NoiseConfig(pixel_sigma=4.0, occlusion=False))
-    return solver.fit(noisy, capture.motion.skeleton, camera=capture.camera)
+    return solver.fit(noisy, capture.motion.skeleton, camera=capture.camera, config=PROJECTED)
 
 
 def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
@@ -220,7 +225,7 @@ def standing() -> tuple[synthetic.SyntheticCapture, object]:
 @pytest.fixture(scope="module")
 def standing_fit(standing) -> solver.FitResult:
     cap, noisy = standing
-    return solver.fit(noisy, cap.motion.skeleton, camera=cap.camera)
+    return solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=PROJECTED)
 
 
 def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints(standing, standing_fit) -> None:
@@ -234,7 +239,7 @@ def test_smoothing_trades_the_outputs_jitter_for_following_the_keypoints(standin
     jitter, accel_err, rmse = {}, {}, {}
     compiled = [set(solve._CACHE)]
     for s in (0.0, 1.0, 4.0):
-        config = solver.FitConfig(smoothing=s)
+        config = replace(PROJECTED, smoothing=s)
         res = standing_fit if s == 1.0 else solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=config)
         compiled.append(set(solve._CACHE))
         pred = synthetic.keypoint_positions(res.motion, cap.joint_map)
@@ -255,7 +260,7 @@ def test_feet_that_stand_still_in_the_image_stand_still_in_the_fit(standing, sta
     ankles is held, and the fitted ankles move less than half as far per frame as without the term, with the
     joints as close to the truth."""
     cap, noisy = standing
-    free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=solver.FitConfig(contact_speed=0.0))
+    free = solver.fit(noisy, cap.motion.skeleton, camera=cap.camera, config=replace(PROJECTED, contact_speed=0.0))
     assert standing_fit.diagnostics.contact_share > 0.9 and free.diagnostics.contact_share == 0.0
     planted = standing_fit.diagnostics.planted
     assert set(planted) == {"left_ankle", "right_ankle"} and all(v.mean() > 0.9 for v in planted.values())
@@ -319,7 +324,7 @@ def test_fits_from_two_threads_both_finish_with_the_single_thread_result(
     results: list[solver.FitResult] = []
 
     def run() -> None:
-        results.append(solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera))
+        results.append(solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera, config=PROJECTED))
 
     threads = [threading.Thread(target=run, daemon=True) for _ in range(2)]
     for t in threads:
@@ -359,12 +364,12 @@ def test_a_fit_leaves_blas_alone_and_configure_runs_it_on_one_thread(
 
     monkeypatch.setattr(sequence, "solveh_banded", spy)
     before = counts()
-    solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+    solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera, config=PROJECTED)
     assert seen and all(inside == before for inside in seen)
     seen.clear()
     try:
         runtime.configure(cache=False, blas_threads=1)
-        result = solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera)
+        result = solver.fit(capture.clean, capture.motion.skeleton, camera=capture.camera, config=PROJECTED)
     finally:
         for limit in runtime._BLAS_LIMIT:
             limit.restore_original_limits()

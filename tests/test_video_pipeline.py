@@ -68,6 +68,8 @@ def test_writes_every_asked_output(converted):
     side = json.loads((folder / "out.fit.json").read_text())
     assert side["detection"]["frames"] == FRAMES and side["detection"]["found"] == FRAMES
     assert side["inputs"]["model"] == "markers"
+    # the marker finder's keypoints are projections: no detector's slow error raised the prior's weights
+    assert side["options"]["slow_error"] == 0.0
     assert bvh.load(folder / "out.bvh").num_frames == FRAMES
 
 

@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 
 import _report
 from _common import REAL_REFERENCE as REF
-from _common import SHARED, SHARED_BVH, film, fmt, jsonable, real_clip_track, table
+from _common import SHARED, SHARED_BVH, film, fmt, jsonable, real_clip_track, table, told
 from real_clip import foot_points, score, stance_frames
 
 import bvh
@@ -138,7 +138,7 @@ def fit_subject(
     from monocap.fit_setup import FitSetup
 
     setup = FitSetup(fit_proportions=actor is None and measure, actor=actor, height_m=None if actor else height)
-    config = solver.FitConfig(height=setup.height_m)
+    config = told(cap, solver.FitConfig(height=setup.height_m))
     cam = camera
     if camera == "known":  # the capture's camera, its world in the truth file's units: in metres for the subject
         cam = replace(cap.camera, t_cam_world=np.asarray(cap.camera.t_cam_world) * mm(cap.motion) / 1000.0)
@@ -159,7 +159,7 @@ def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
         truth = {k: v * metres for k, v in truth.items()}
         height = stature(cap.motion.skeleton, bvh.reference_rotations(cap.motion))[0] * metres
         t0 = time.perf_counter()
-        given = solver.fit(cap.noisy, cap.motion, cap.camera, None, solver.FitConfig())
+        given = solver.fit(cap.noisy, cap.motion, cap.camera, None, told(cap, solver.FitConfig()))
         t1 = time.perf_counter()
         without = fit_subject(cap, height)
         t2 = time.perf_counter()

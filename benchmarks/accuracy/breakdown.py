@@ -140,7 +140,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     sk, model = target(cap.motion, cap.layout, None, config)
     obj, solves = solves_for(model, config, cap.layout.name)
     prep = prepare(cap.noisy, model, config)
-    dirs, dir_w = prior_directions(obj, cap.noisy, prep.fit_xy, prep.cleaned.weight, cap.camera, config)
+    dirs, dir_w = prior_directions(obj, cap.noisy, prep.fit_xy, prep.cleaned.weight, cap.camera, config, prep.noise_px)
     obs = observed(prep.xy, prep.w_track, obj.num_bones, dirs, np.where(prep.usable[:, None], dir_w, 0.0))
     cam = camera_arrays(cap.camera)
     x_true, r_true = parameters_from_motion(model, cap.motion)

@@ -105,7 +105,7 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
     prep = prepare(track, model, config)  # what the fit fits: the track cleaned, low-passed, weighed
     xy = prep.xy.astype(np.float32)
     w = prep.w_track.astype(np.float32)
-    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, cap.camera, config)
+    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, cap.camera, config, prep.noise_px)
     dirs, dir_w = dirs.astype(np.float32), np.where(prep.usable[:, None], dir_w, 0.0).astype(np.float32)
     cam = camera_arrays(cap.camera)
     pull = jnp.full(obj.dim, np.sqrt(config.velocity_weight), jnp.float32)

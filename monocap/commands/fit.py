@@ -51,6 +51,7 @@ def fit(
     height: float | None = opt.height_option(),
     smooth: float = opt.smooth_option(),
     contacts: bool = opt.contacts_option(),
+    slow_error: float | None = opt.slow_error_option(),
     fit_proportions: bool | None = opt.fit_proportions_option(),
     actor: Path | None = opt.actor_option(),
     retarget: bool = opt.retarget_option(),
