@@ -163,8 +163,10 @@ def fit_config() -> Any:
 def told(cap: synthetic.SyntheticCapture, config: Any) -> Any:
     """``config`` told what the capture's keypoints are, as a user knows where theirs come from: without drift
     (clean, white noise, outliers: projections, not a detector's output) they carry no detector's slow error
-    (`solver.FitConfig.slow_error` 0); with drift, the default's (a learned detector's)."""
-    return config if cap.noise.drift_sigma > 0 else replace(config, slow_error=0.0)
+    (`solver.FitConfig.slow_error` 0); with drift, and a real clip's detection (no noise model), the default's (a
+    learned detector's)."""
+    noise = getattr(cap, "noise", None)
+    return config if noise is None or noise.drift_sigma > 0 else replace(config, slow_error=0.0)
 
 
 def parse_with_set(parser: Any, argv: Sequence[str] | None, script: str) -> tuple[Any, _report.Run]:

@@ -233,9 +233,9 @@ def second_take(first: Any, split: str, work: Path, report: dict) -> list:
     for label, res in (("without (--fit-proportions --height)", fit_subject(cap, height)),
                        ("with the first take's --actor", fit_subject(cap, height, actor=profile))):  # fmt: skip
         err, _ = length_errors(res.subject.as_dict(), truth)
-        e = limb_mpjpe(res, cap)
-        rows.append([label, cap.noisy.num_frames, fmt(100 * err), fmt(e)])
-        report["actor"].append({"fit": label, "length_error": err, "mpjpe_mm": e})
+        e, e_hip = limb_mpjpe(res, cap), limb_mpjpe(res, cap, aligned=True)
+        rows.append([label, cap.noisy.num_frames, fmt(100 * err), fmt(e), fmt(e_hip)])
+        report["actor"].append({"fit": label, "length_error": err, "mpjpe_mm": e, "hip_aligned_mm": e_hip})
         print("  " + " | ".join(str(c) for c in rows[-1]), flush=True)
     return rows
 
@@ -334,7 +334,8 @@ def main() -> None:
     show(f"1. Proportions ({args.split}; lengths: median |error| over segments, %)", heads, rows, goal)
     show("2. Retargeting the first case onto each rig (directions: degrees; standing feet: cm)",
          ["rig", "dir p95", "dir max", "foot median", "foot p95", ""], retargeting(first, report))  # fmt: skip
-    show("3. Second take of the same person, 90 frames", ["fit", "frames", "length err %", "MPJPE mm"],
+    show("3. Second take of the same person, 90 frames",
+         ["fit", "frames", "length err %", "MPJPE mm", "hip-aligned mm"],
          second_take(first, args.split, args.work, report))  # fmt: skip
     show("4. The real clip's segment lengths (m) against the reference", ["segment", "reference", "measured",
          "error %"], real_clip(args.work, report))  # fmt: skip
