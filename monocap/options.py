@@ -6,8 +6,9 @@ help) the same way. Parsers turn option text into values and raise `MonocapError
 
 from __future__ import annotations
 
+import inspect
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -235,6 +236,37 @@ def skeleton_option() -> Any:
 
 def map_option() -> Any:
     return typer.Option(None, "--map", help="Joint map MAP.toml: keypoint -> joint (default: by joint names).")
+
+
+LensOptions = Callable[..., Any]
+
+
+def with_lens_options(after: str) -> Callable[[LensOptions], LensOptions]:
+    """Declare the lens options (``--camera``, ``--fov``, ``--fov-h``, ``--fov-v``, ``--focal``, ``--focal-35mm``,
+    as the ``*_option()`` below) of a command after its parameter ``after``: the command's function takes them as
+    ``**lens``; every command that fits has them from this one declaration (typer, and `monocap batch`, read the
+    function's signature)."""
+
+    def declare(command: LensOptions) -> LensOptions:
+        signature = inspect.signature(command, eval_str=True)
+        params = [p for p in signature.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+        at = [p.name for p in params].index(after) + 1
+        kind = inspect.Parameter.POSITIONAL_OR_KEYWORD
+        lens = [
+            inspect.Parameter(name, kind, default=make(), annotation=annotation)
+            for name, annotation, make in (
+                ("camera", Path | None, camera_option),
+                ("fov", float | None, fov_option),
+                ("fov_h", float | None, fov_h_option),
+                ("fov_v", float | None, fov_v_option),
+                ("focal", float | None, focal_option),
+                ("focal_35mm", float | None, focal_35mm_option),
+            )
+        ]
+        command.__signature__ = signature.replace(parameters=[*params[:at], *lens, *params[at:]])  # type: ignore[attr-defined]
+        return command
+
+    return declare
 
 
 def camera_option() -> Any:

@@ -17,6 +17,7 @@ import shutil
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -79,6 +80,7 @@ def capture_pose(xy: np.ndarray, score: np.ndarray, names: tuple[str, ...], fps:
     return None
 
 
+@opt.with_lens_options(after="threads")
 def calibrate(
     input: Path = typer.Argument(..., metavar="VIDEO", help="A calibration take: the whole body seen."),
     output: Path = typer.Option(..., "-o", "--output", help="The actor profile to write (a .json file)."),
@@ -90,19 +92,14 @@ def calibrate(
     end: str | None = opt.end_option(),
     step: int = opt.step_option(),
     threads: int | None = opt.threads_option(),
-    camera: Path | None = opt.camera_option(),
-    fov: float | None = opt.fov_option(),
-    fov_h: float | None = opt.fov_h_option(),
-    fov_v: float | None = opt.fov_v_option(),
-    focal: float | None = opt.focal_option(),
-    focal_35mm: float | None = opt.focal_35mm_option(),
     height: float | None = opt.height_option(),
     force: bool = opt.force_option(),
+    **lens: Any,
 ) -> None:
     """Measure a person's actor profile (segment lengths, height, camera) from a calibration take, for --actor."""
     if output.suffix.lower() != ".json":
         raise MonocapError(f"{output}: the profile must be a .json file (e.g. -o {output.stem}.actor.json)")
-    values = {**locals(), "skeleton": None, "map_file": None, "smooth": 1.0, "contacts": True}
+    values = {**locals(), **lens, "skeleton": None, "map_file": None, "smooth": 1.0, "contacts": True}
     setup = replace(opt.fit_setup(values), fit_proportions=True)
     inputs = [("the video", input), ("--detector", detector), ("--model", opt.model_path(model)), *setup.inputs()]
     check_outputs([("-o", output)], inputs, force=force)

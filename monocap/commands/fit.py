@@ -32,6 +32,7 @@ def fit_job(values: Mapping[str, Any]) -> FitJob:
     )
 
 
+@opt.with_lens_options(after="map_file")
 def fit(
     keypoints: Path = typer.Argument(
         ..., metavar="KEYPOINTS", help="Keypoint file: long or wide CSV, or an OpenPose JSON folder."
@@ -39,12 +40,6 @@ def fit(
     output: Path = typer.Option(..., "-o", "--output", help="BVH to write (+ OUT.fit.json diagnostics)."),
     skeleton: Path | None = opt.skeleton_option(),
     map_file: Path | None = opt.map_option(),
-    camera: Path | None = opt.camera_option(),
-    fov: float | None = opt.fov_option(),
-    fov_h: float | None = opt.fov_h_option(),
-    fov_v: float | None = opt.fov_v_option(),
-    focal: float | None = opt.focal_option(),
-    focal_35mm: float | None = opt.focal_35mm_option(),
     fps: float | None = typer.Option(None, "--fps", help="Frame rate, when the keypoint file has no sidecar."),
     size: str | None = typer.Option(None, "--size", help="Image size WIDTHxHEIGHT, when there is no sidecar."),
     layout: str | None = typer.Option(None, "--layout", help="Keypoint layout (coco17, halpe26, ...)."),
@@ -56,9 +51,10 @@ def fit(
     actor: Path | None = opt.actor_option(),
     retarget: bool = opt.retarget_option(),
     force: bool = opt.force_option(),
+    **lens: Any,
 ) -> None:
     """Fit the target skeleton's motion to 2D keypoints and write it as BVH with a .fit.json sidecar."""
-    outcome = run_fit(fit_job(locals()), lambda description, total: progress_bar(description, total))
+    outcome = run_fit(fit_job({**locals(), **lens}), lambda description, total: progress_bar(description, total))
     typer.echo(summary(outcome.result, list(outcome.written)))
 
 

@@ -99,6 +99,7 @@ def people_job(values: Mapping[str, Any]) -> PeopleJob:
     )
 
 
+@opt.with_lens_options(after="map_file")
 def video(
     input: Path = typer.Argument(..., metavar="VIDEO", help="A video file (MP4, MOV, AVI, WebM, ...)."),
     output: Path = typer.Option(
@@ -116,12 +117,6 @@ def video(
     threads: int | None = opt.threads_option(),
     skeleton: Path | None = opt.skeleton_option(),
     map_file: Path | None = opt.map_option(),
-    camera: Path | None = opt.camera_option(),
-    fov: float | None = opt.fov_option(),
-    fov_h: float | None = opt.fov_h_option(),
-    fov_v: float | None = opt.fov_v_option(),
-    focal: float | None = opt.focal_option(),
-    focal_35mm: float | None = opt.focal_35mm_option(),
     height: float | None = opt.height_option(),
     smooth: float = opt.smooth_option(),
     contacts: bool = opt.contacts_option(),
@@ -135,9 +130,10 @@ def video(
         None, "--preview", help="Also write a preview .mp4: keypoints and fit on the video, and a side view."
     ),
     force: bool = opt.force_option(),
+    **lens: Any,
 ) -> None:
     """Convert a video of one person (or several, --people) to BVH (detection, then the fit), with sidecars."""
-    values = locals()
+    values = {**locals(), **lens}
     if several(people, person, keypoints_out):
         report_people(run_people(people_job(values), _bars, warn=_warn))
         return
