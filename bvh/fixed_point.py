@@ -12,8 +12,8 @@ gives None, and the caller's float reader and its errors take over.
 
 No text parser is involved (CPython's ``float()``, which ``np.loadtxt`` calls, differs threefold in speed between
 builds, and so does every reader built on it): the block is cut into pieces of about `PIECE_BYTES` at line ends
-(temporaries stay small: a load's peak memory is near the file's bytes plus the values) and each piece takes a
-fixed number of numpy passes:
+(temporaries stay small; `fixed_point_stream` reads the pieces from the file, so that a load's peak memory is
+the values plus one piece's temporaries, not the file's bytes) and each piece takes a fixed number of numpy passes:
 
 1. tokens (`_tokens`): the edges of the runs of non-separators, one ``np.flatnonzero`` over a byte mask; an ``e``
    separates a mantissa from its exponent.
@@ -31,7 +31,9 @@ fixed number of numpy passes:
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterable, Iterator
 from functools import cache
+from typing import BinaryIO
 
 import numpy as np
 
@@ -72,16 +74,57 @@ def fixed_point_values(raw: bytes, start: int, channels: int, frames: int) -> np
     if sys.byteorder != "little":
         return None  # the point's place is read from a bool mask viewed as little-endian words
     if start <= MAX_WIDTH or raw[start - 1] not in b" \t\r\n":
-        raw, start = b"\n" * (MAX_WIDTH + 1) + raw[start:], MAX_WIDTH + 1  # windows reach back MAX_WIDTH bytes
+        raw, start = _PAD + raw[start:], len(_PAD)  # windows reach back MAX_WIDTH bytes
+    return _collect(_spans(raw, start), channels, frames)
+
+
+def fixed_point_stream(head: bytes, rest: BinaryIO, channels: int, frames: int) -> np.ndarray | None:
+    """As `fixed_point_values` for a block that starts with ``head`` and goes on in the file ``rest`` (read from
+    its position to its end in pieces of `PIECE_BYTES`): the file's text is never held whole, so a load's peak
+    memory is the values and one piece's temporaries."""
+    if sys.byteorder != "little":
+        return None
+    return _collect(_stream_spans(head, rest), channels, frames)
+
+
+_PAD = b"\n" * (MAX_WIDTH + 1)
+
+
+def _spans(raw: bytes, start: int) -> Iterator[tuple[bytes, np.ndarray, int, int]]:
+    """``(text, text as uint8, pos, stop)`` of each piece of whole lines of ``raw[start:]`` (about `PIECE_BYTES`)."""
     whole = np.frombuffer(raw, dtype=np.uint8)
-    out = np.empty((frames, channels))
-    row = 0
     pos, end = start, len(raw)
     while pos < end:
         cut = raw.find(b"\n", min(pos + PIECE_BYTES, end))
         stop = end if cut < 0 else cut + 1
-        values = _piece_values(raw, whole, pos, stop, channels)
+        yield raw, whole, pos, stop
         pos = stop
+
+
+def _stream_spans(head: bytes, rest: BinaryIO) -> Iterator[tuple[bytes, np.ndarray, int, int]]:
+    """As `_spans` over ``head`` and then the rest of the file ``rest``: each piece's whole lines after `_PAD`."""
+    carry = head
+    while True:
+        more = rest.read(PIECE_BYTES)
+        text = carry + more if carry else more
+        if not more:  # the end of the file: what is left is the last piece
+            if text:
+                piece = _PAD + text
+                yield piece, np.frombuffer(piece, dtype=np.uint8), len(_PAD), len(piece)
+            return
+        cut = text.rfind(b"\n")
+        piece, carry = _PAD + text[: cut + 1], text[cut + 1 :]  # no line end yet (cut -1): all of it carried
+        if cut >= 0:
+            yield piece, np.frombuffer(piece, dtype=np.uint8), len(_PAD), len(piece)
+
+
+def _collect(spans: Iterable[tuple[bytes, np.ndarray, int, int]], channels: int, frames: int) -> np.ndarray | None:
+    """The ``[frames, channels]`` values of the pieces, or None where a piece does not read or the rows do not add
+    up to ``frames``."""
+    out = np.empty((frames, channels))
+    row = 0
+    for raw, whole, pos, stop in spans:
+        values = _piece_values(raw, whole, pos, stop, channels)
         if values is None or row + values.shape[0] > frames:
             return None
         out[row : row + values.shape[0]] = values

@@ -22,11 +22,12 @@ import io
 import os
 import re
 import warnings
+from typing import BinaryIO
 
 import numpy as np
 
 from .errors import BVHError
-from .fixed_point import fixed_point_values
+from .fixed_point import fixed_point_stream, fixed_point_values
 from .hierarchy import _Header, _HierarchyParser, _is_count
 from .motion import Motion
 
@@ -169,12 +170,19 @@ def _fast_values(raw: bytes, data_at: int, channels: int, frames: int) -> np.nda
     return values
 
 
-def _parse(raw: bytes, strict: bool) -> Motion:
+def _parse(raw: bytes, strict: bool, rest: BinaryIO | None = None) -> Motion:
+    """The motion of ``raw``, the whole file; or with ``rest``, of ``raw`` (its text up to past the Frame Time
+    line) and then the rest of the open file ``rest``, read in pieces by the fast path (`fixed_point_stream`);
+    where that does not read it, the file is read whole from its start and parsed again."""
     lines, frames, data_at, frame_time, data_line = _split_header(raw)
     skeleton = _HierarchyParser(_Header(lines, motion_line=len(lines) + 1)).parse()
     channels = skeleton.num_channels
-    values = None
-    if channels == 0:
+    if rest is not None:
+        values = fixed_point_stream(raw[data_at:], rest, channels, frames) if channels and frames else None
+        if values is None:
+            rest.seek(0)
+            return _parse(rest.read(), strict)
+    elif channels == 0:
         if raw[data_at:].strip():
             warnings.warn(
                 f"the hierarchy has no channels; the values after Frame Time (line {data_line}) were ignored",
@@ -200,19 +208,33 @@ def loads(text: str, *, strict: bool = True) -> Motion:
     return _parse(text.encode("utf-8"), strict)
 
 
+_HEADER_END = re.compile(rb"^[ \t]*MOTION[ \t\r]*\n.*?^[ \t]*Frame[ \t]+Time[ \t]*:[^\n]*\n", re.I | re.M | re.S)
+HEADER_BYTES = 1 << 16  # read at a time until the header (through its Frame Time line) is in
+MAX_HEADER_BYTES = 1 << 24  # beyond this without one, the file is read whole (and its error found there)
+
+
 def load(path: str | os.PathLike[str], *, strict: bool = True) -> Motion:
-    """Read a BVH file. Errors are `BVHError` located as ``path:line:column``."""
+    """Read a BVH file. Errors are `BVHError` located as ``path:line:column``.
+
+    The header is read first; the motion block then goes from the file to the values in pieces (`_parse`), so
+    that the file's text is never in memory whole unless the fast path cannot read it."""
     p = os.fspath(path)
     try:
         with open(p, "rb") as f:
-            raw = f.read()
+            head = f.read(HEADER_BYTES)
+            found = _HEADER_END.search(head) is not None
+            while not found and len(head) < MAX_HEADER_BYTES and (more := f.read(HEADER_BYTES)):
+                head += more
+                found = _HEADER_END.search(head) is not None
+            if not found:  # no header that the motion block could follow: the whole file, for the errors
+                head += f.read()
+            try:
+                return _parse(head, strict, f if found else None)
+            except BVHError as err:
+                raise err.with_path(p) from None
     except FileNotFoundError:
         raise BVHError("no such file", path=p) from None
     except IsADirectoryError:
         raise BVHError("is a directory, not a BVH file", path=p) from None
     except OSError as err:
         raise BVHError(f"cannot read: {err.strerror}", path=p) from None
-    try:
-        return _parse(raw, strict)
-    except BVHError as err:
-        raise err.with_path(p) from None

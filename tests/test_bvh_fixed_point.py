@@ -320,3 +320,55 @@ def test_written_files_take_the_fast_path() -> None:
     assert got is not None
     assert np.abs(got - values).max() <= 5e-7
     assert _same_bits(bvh.loads(raw.decode()).values, got)
+
+
+@pytest.mark.parametrize(("piece", "header"), [(97, 50), (4096, 1 << 16)])
+def test_a_file_streamed_in_pieces_reads_as_its_text(tmp_path, monkeypatch, piece: int, header: int) -> None:
+    """`bvh.load` reads the header, then the motion block from the file in pieces (`fixed_point_stream`): the same
+    bits as `bvh.loads` of the whole text, with pieces shorter than a line, a header longer than one read, CRLF and
+    a last line without its line end; a block the fast path does not read (extra lines, a ``nan``) is read again
+    whole, with the same warning or error as from the text."""
+    monkeypatch.setattr(fixed_point, "PIECE_BYTES", piece)
+    monkeypatch.setattr(bvh.parser, "HEADER_BYTES", header)
+    rng = np.random.default_rng(5)
+    rows = [[_decimal(rng) for _ in range(3)] for _ in range(300)]
+    text = HEADER + "Frames: 300\r\nFrame Time: 0.0333\r\n" + _block(rows, "\r\n").decode()[:-2]
+    path = tmp_path / "a.bvh"
+    path.write_bytes(text.encode())
+    got = bvh.load(path)
+    assert _same_bits(got.values, bvh.loads(text).values) and _same_bits(got.values, _expected(rows))
+    path.write_bytes((text + "\r\n1 2 3\r\n").encode())  # a line more than declared
+    with pytest.warns(bvh.BVHWarning, match="1 data lines after the 300 declared frames"):
+        assert _same_bits(bvh.load(path).values, _expected(rows))
+    bad = text.replace(rows[200][1], "nan", 1)
+    path.write_bytes(bad.encode())
+    with pytest.raises(bvh.BVHError) as load_err:
+        bvh.load(path)
+    with pytest.raises(bvh.BVHError) as text_err:
+        bvh.loads(bad)
+    assert str(load_err.value) == f"{path}:{text_err.value}"
+
+
+def test_a_load_never_holds_the_file_s_text_whole(tmp_path, monkeypatch) -> None:
+    """The streamed motion block: a load's peak memory (tracemalloc, which sees numpy's buffers) stays below the
+    values plus a quarter of the file, where holding the text would take the whole file plus the values (pieces
+    of 16 KiB here, so that one piece's temporaries are small beside the file)."""
+    import tracemalloc
+
+    monkeypatch.setattr(fixed_point, "PIECE_BYTES", 1 << 14)
+    rng = np.random.default_rng(2)
+    values = rng.uniform(-180.0, 180.0, (20000, 12))
+    header = HEADER
+    skeleton = bvh.loads(header + "Frames: 0\nFrame Time: 0.04\n").skeleton
+    body = "\n".join(" ".join(f"{v:.9e}" for v in row) for row in values.reshape(-1, 3))
+    path = tmp_path / "big.bvh"
+    path.write_text(header + f"Frames: {values.size // 3}\nFrame Time: 0.04\n" + body + "\n")
+    size = path.stat().st_size
+    tracemalloc.start()
+    motion = bvh.load(path)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert motion.skeleton.names == skeleton.names
+    np.testing.assert_allclose(motion.values, values.reshape(-1, 3), rtol=1e-9)
+    assert size > 2 * motion.values.nbytes
+    assert peak < motion.values.nbytes + size / 4, (peak, size, motion.values.nbytes)

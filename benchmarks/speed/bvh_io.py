@@ -57,7 +57,8 @@ STAGES = [
     ("integers to floats (division)", "bvh/fixed_point.py", "_scaled_exponents"),
     ("integers to floats (division)", "bvh/fixed_point.py", "_times_exponents"),
     ("line check", "bvh/fixed_point.py", "_rows_ok"),
-    ("motion block, all of it", "bvh/fixed_point.py", "fixed_point_values"),
+    ("motion block, all of it", "bvh/fixed_point.py", "_collect"),
+    ("reading the file in pieces", "bvh/fixed_point.py", "_stream_spans"),
     ("float reader (np.loadtxt)", "bvh/parser.py", "_fast_values"),
 ]
 
