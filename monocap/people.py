@@ -32,7 +32,7 @@ import re
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ from .fitting import FitTarget, prepare_target
 from .outputs import Named, atomic_output, check_output_folder, check_outputs
 from .progress import Bars, quiet_bars
 from .runtime import WarmUps, configure_solver
+from .video_job import VideoOptions
 
 MARKER = "people.json"
 PERSON_FILE = re.compile(r"person_[0-9]+\.(csv|json|bvh|fit\.json)")
@@ -64,7 +65,7 @@ def person_files(folder: Path, pid: int, fit: bool) -> dict[str, Path]:
 
 
 @dataclass(frozen=True)
-class PeopleJob:
+class PeopleJob(VideoOptions):
     """A ``monocap video --people`` (``fit=True``) or ``monocap detect --people`` run; options as the commands'.
 
     ``output`` is the folder; ``people`` the ``--people`` text (`capture.people.parse_people`).
@@ -74,16 +75,6 @@ class PeopleJob:
     output: Path
     people: str
     fit: bool = True
-    model: str = "auto"
-    model_type: str | None = None
-    detector: Path | None = None
-    start: str | None = None
-    end: str | None = None
-    step: int = 1
-    filter: str = "none"
-    threads: int | None = None
-    setup: FitSetup = field(default_factory=FitSetup)
-    preview: Path | None = None
     overwrite: bool = False
 
     @property
@@ -91,8 +82,7 @@ class PeopleJob:
         return "video" if self.fit else "detect"
 
     def to_json(self) -> dict[str, Any]:
-        data = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
-        return {**data, **(self.setup.to_json() if self.fit else {})}
+        return {**self.options_json(), **(self.setup.to_json() if self.fit else {})}
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,29 @@ from .runtime import WarmUps
 from .summaries import plural
 
 
+@dataclass(frozen=True, kw_only=True)
+class VideoOptions:
+    """The options of a run that detects and fits a video's people, shared by `VideoJob` and
+    `monocap.people.PeopleJob` (see the commands' help for each)."""
+
+    model: str = "auto"
+    model_type: str | None = None
+    detector: Path | None = None
+    start: str | None = None
+    end: str | None = None
+    step: int = 1
+    filter: str = "none"
+    threads: int | None = None
+    setup: FitSetup = field(default_factory=FitSetup)
+    preview: Path | None = None
+
+    def options_json(self) -> dict[str, Any]:
+        """Every field but the setup, paths as text (the sidecars' ``options`` add the setup's)."""
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
+
+
 @dataclass(frozen=True)
-class VideoJob:
+class VideoJob(VideoOptions):
     """A `monocap video` run: input, output and every option (see the command's help for each).
 
     ``overwrite``: replace outputs that exist already (as library callers always could); `monocap video` passes its
@@ -46,23 +67,12 @@ class VideoJob:
 
     input: Path
     output: Path
-    model: str = "auto"
-    model_type: str | None = None
-    detector: Path | None = None
     person: str | None = None
-    start: str | None = None
-    end: str | None = None
-    step: int = 1
-    filter: str = "none"
-    threads: int | None = None
-    setup: FitSetup = field(default_factory=FitSetup)
     keypoints_out: Path | None = None
-    preview: Path | None = None
     overwrite: bool = True
 
     def to_json(self) -> dict[str, Any]:
-        data = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items() if k != "setup"}
-        return {**data, **self.setup.to_json()}
+        return {**self.options_json(), **self.setup.to_json()}
 
 
 @dataclass(frozen=True)
