@@ -4,10 +4,8 @@ local HTTP server here (no test reaches the internet); offline, a one-line error
 
 from __future__ import annotations
 
-import http.server
 import io
 import socket
-import threading
 import zipfile
 from pathlib import Path
 from typing import ClassVar
@@ -15,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 from conftest import SHARED_VIDEO
-from helpers import read_frames
+from helpers import FileHandler, local_server, read_frames
 
 import synthetic
 from capture import open_video, read_keypoints
@@ -96,34 +94,24 @@ def test_detect_without_model_on_a_halpe26_render_runs_its_markers(cli, tmp_path
 
 
 # --- downloads from a local server ------------------------------------------------------------------------------
-class _Files(http.server.BaseHTTPRequestHandler):
+class _Files(FileHandler):
     files: ClassVar[dict[str, bytes]] = {}
     hits: ClassVar[list[str]] = []
 
     def do_GET(self):
-        self.hits.append(self.path)
-        data = self.files.get(self.path)
+        data = self.requested()
         if data is None:
-            self.send_error(404, "Not Found")
             return
         self.send_response(200)
         self.send_header("Content-Length", str(len(data)))
         self.end_headers()
         self.wfile.write(data)
 
-    def log_message(self, *args):
-        pass
-
 
 @pytest.fixture(scope="module")
 def server():
-    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Files)
-    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
-    thread.start()
-    yield f"http://127.0.0.1:{httpd.server_address[1]}"
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
+    with local_server(_Files) as url:
+        yield url
 
 
 def _zip(name: str, data: bytes) -> bytes:

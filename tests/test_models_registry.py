@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import hashlib
-import http.server
 import io
-import threading
 import zipfile
 from itertools import pairwise
 from typing import ClassVar
 
 import numpy as np
 import pytest
+from helpers import FileHandler, local_server
 
 from capture import CaptureError, load_model
 from capture.models import registry
@@ -19,16 +18,14 @@ from capture.models.markers import build_marker_graph
 from capture.models.registry import RegistryEntry, download, fetch
 
 
-class _Handler(http.server.BaseHTTPRequestHandler):
+class _Handler(FileHandler):
     files: ClassVar[dict[str, bytes]] = {}
     hits: ClassVar[list[str]] = []
     cut_after: ClassVar[dict[str, int]] = {}  # path -> bytes sent before the connection drops
 
     def do_GET(self):
-        self.hits.append(self.path)
-        data = self.files.get(self.path)
+        data = self.requested()
         if data is None:
-            self.send_error(404, "Not Found")
             return
         start = 0
         rng = self.headers.get("Range")
@@ -46,19 +43,11 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         if cut is not None:
             self.close_connection = True
 
-    def log_message(self, *args):  # keep pytest output clean
-        pass
-
 
 @pytest.fixture(scope="module")
 def server():
-    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
-    thread.start()
-    yield f"http://127.0.0.1:{httpd.server_address[1]}", _Handler
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
+    with local_server(_Handler) as url:
+        yield url, _Handler
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,9 @@ and choosing people (`capture.people`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
+from helpers import FIGURE, Det
 
 from capture import COCO17, CaptureError, Track2D
 from capture.contested import FLICKER_ROWS, drop_contested, run_lengths
@@ -15,20 +14,7 @@ from capture.people import PeopleChoice, PersonTrack, choose_people, parse_peopl
 from capture.people_tracker import PeopleTracker
 from capture.tracking import keypoint_box
 
-# A standing figure, 17 COCO keypoints, in units of its height, origin at the hips' midpoint.
-TEMPLATE = np.array(
-    [[0.0, -0.45], [-0.03, -0.47], [0.03, -0.47], [-0.06, -0.45], [0.06, -0.45], [-0.12, -0.33], [0.12, -0.33],
-     [-0.18, -0.15], [0.18, -0.15], [-0.2, 0.0], [0.2, 0.0], [-0.08, 0.0], [0.08, 0.0], [-0.09, 0.25],
-     [0.09, 0.25], [-0.1, 0.5], [0.1, 0.5]]
-)  # fmt: skip
-
-
-@dataclass(frozen=True, eq=False)
-class Det:
-    box: np.ndarray
-    score: float
-    xy: np.ndarray
-    kp_score: np.ndarray
+TEMPLATE = FIGURE
 
 
 def det(xy: np.ndarray, keep: np.ndarray | None = None) -> Det:

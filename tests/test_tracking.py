@@ -2,45 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
+from helpers import FIGURE, Det
 
 from capture import CaptureError
 from capture.tracking import PersonChoice, SubjectTracker, box_iou, keypoint_box, parse_person, scale_box
 
-# A standing figure, 17 COCO keypoints, in units of its height, origin at the hips' midpoint.
-TEMPLATE = np.array(
-    [
-        [0.0, -0.45],  # nose
-        [-0.03, -0.47],
-        [0.03, -0.47],
-        [-0.06, -0.45],
-        [0.06, -0.45],
-        [-0.12, -0.33],  # shoulders
-        [0.12, -0.33],
-        [-0.18, -0.15],  # elbows
-        [0.18, -0.15],
-        [-0.2, 0.0],  # wrists
-        [0.2, 0.0],
-        [-0.08, 0.0],  # hips
-        [0.08, 0.0],
-        [-0.09, 0.25],  # knees
-        [0.09, 0.25],
-        [-0.1, 0.5],  # ankles
-        [0.1, 0.5],
-    ]
-)
-
-
-@dataclass(frozen=True, eq=False)
-class Det:
-    box: np.ndarray
-    score: float
-    xy: np.ndarray
-    kp_score: np.ndarray
-    who: str
+TEMPLATE = FIGURE
 
 
 def person(who: str, cx: float, cy: float, height: float, arms: float = 0.0) -> Det:
