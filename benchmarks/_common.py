@@ -96,7 +96,12 @@ def film(motion: bvh.Motion, name: str, azimuth: float, noise: synthetic.NoiseCo
     placement warnings silenced): the capture every solver benchmark fits."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
-        return synthetic.make_capture(motion, azimuth_deg=azimuth, noise=noise, width=1280, height=720, name=name)
+        return synthetic.make_capture(
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=azimuth, width=1280, height=720),
+            noise=noise,
+            name=name,
+        )
 
 
 def mm_per_unit(motion: bvh.Motion) -> float:

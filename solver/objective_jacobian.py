@@ -4,21 +4,19 @@ Every mover ``m`` (the root, then each free joint) turns its subtree by a world 
 `Objective._points_jvp`); a keypoint ``p`` below it moves by ``-[p - p_m]x M_m`` per unknown of ``m``, and the image
 terms, limits, arm range and learned-prior directions chain those derivatives with their own small Jacobians. Small
 stacked matrix products are broadcast products (`_mul`): XLA on CPU runs a batched ``dot`` of 3x3 blocks about 5x
-slower. Tested against central differences and ``jax.jacfwd`` of the residuals.
+slower. Tested against central differences and ``jax.jacfwd`` of the residuals. ``obj`` is the
+`solver.objective.Objective` whose residuals are derived (not imported here: the objective imports this module).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from bvh import transform_points
-
-if TYPE_CHECKING:
-    from .objective import Objective
 
 
 def _turned(q: Any, under: Any, columns: Any) -> Any:
@@ -41,7 +39,7 @@ def _kp_jacobian(kp: Any, p_movers: Any, columns: Any, under: Any) -> Any:
     return jnp.concatenate([eye, _turned(kp[:, None, :] - p_movers[None], under, columns)], axis=-1)
 
 
-def keypoints_world_jacobian(obj: Objective, x: Any, anchor: Any, index: np.ndarray) -> tuple[Any, Any]:
+def keypoints_world_jacobian(obj: Any, x: Any, anchor: Any, index: np.ndarray) -> tuple[Any, Any]:
     """World positions ``[k, 3]`` of the mapped keypoints ``index [k]`` and their Jacobian ``[k, 3, dim]`` with
     respect to ``x``, in closed form as in `jacobian` (the anchor held fixed)."""
     m = obj.model
@@ -51,7 +49,7 @@ def keypoints_world_jacobian(obj: Objective, x: Any, anchor: Any, index: np.ndar
     return kp, _kp_jacobian(kp, pos[obj._movers], columns, obj._kp_under[index])
 
 
-def jacobian(obj: Objective, x: Any, args: tuple) -> Any:
+def jacobian(obj: Any, x: Any, args: tuple) -> Any:
     """The Jacobian of `residuals` ``[rows, dim]``, assembled in closed form (no tangent is pushed through).
 
     The keypoints' derivatives ``[n, 3, dim]``: ``I`` along the root position and, for every mover ``m`` above

@@ -38,6 +38,7 @@ from .noise import NoiseConfig as NoiseConfig
 from .noise import NoiseTruth as NoiseTruth
 from .noise import add_noise as add_noise
 from .noise import torso_occlusion as torso_occlusion
+from .placement import CameraPlacement as CameraPlacement
 from .placement import Framing as Framing
 from .placement import SyntheticWarning as SyntheticWarning
 from .placement import framing as framing

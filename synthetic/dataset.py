@@ -16,7 +16,7 @@ from capture.markers import marker_colors
 from .errors import SyntheticError
 from .motion_comparison import rules_joint_map
 from .noise import NoiseConfig, NoiseTruth, add_noise
-from .placement import place_camera
+from .placement import CameraPlacement, place_camera
 from .projection import keypoint_positions, project_points
 from .proportions import Proportions, proportioned
 
@@ -73,24 +73,18 @@ def make_capture(
     *,
     layout: Layout = COCO17,
     joint_map: JointMap | None = None,
-    azimuth_deg: float = 0.0,
-    distance: float | None = None,
-    camera_height: float | None = None,
-    fov_deg: float = 50.0,
-    width: int = 1280,
-    height: int = 720,
-    distortion: np.ndarray | tuple[float, ...] | None = None,
+    placement: CameraPlacement = CameraPlacement(),
     noise: NoiseConfig | None = None,
     name: str = "",
     camera: Camera | None = None,
     proportions: Proportions | None = None,
 ) -> SyntheticCapture:
-    """Place a camera (`synthetic.place_camera`, same options), project, add noise (`synthetic.add_noise`).
+    """Place a camera (`synthetic.place_camera` where ``placement`` says), project, add noise (`synthetic.add_noise`).
 
     ``joint_map`` defaults to `default_joint_map` for ``layout``. ``proportions``: the motion is first
     re-proportioned (`synthetic.proportioned`: the same channel values on a body built otherwise), and that is the
     truth. The motion is passed through BVH text once, so ``capture.motion`` (and every keypoint) is exactly what
-    ``truth.bvh`` holds. ``camera``: film with this camera instead of placing one (the placement options are then
+    ``truth.bvh`` holds. ``camera``: film with this camera instead of placing one (``placement`` is then
     unused; several people seen by one camera).
     """
     if motion.num_frames == 0:
@@ -99,21 +93,7 @@ def make_capture(
     if proportions is not None:
         motion = proportioned(motion, proportions, jm)
     motion = bvh.loads(bvh.dumps(motion))  # the truth is exactly what truth.bvh will hold
-    camera = (
-        camera
-        if camera is not None
-        else place_camera(
-            motion,
-            jm,
-            azimuth_deg=azimuth_deg,
-            distance=distance,
-            camera_height=camera_height,
-            fov_deg=fov_deg,
-            width=width,
-            height=height,
-            distortion=distortion,
-        )
-    )
+    camera = camera if camera is not None else place_camera(motion, jm, placement)
     points = keypoint_positions(motion, jm)
     xy, _ = project_points(points, camera)
     score = np.where(np.isfinite(xy[..., 0]), 1.0, np.nan)

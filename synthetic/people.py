@@ -29,7 +29,7 @@ from capture import COCO17, Camera, Layout
 from .dataset import SyntheticCapture, default_joint_map, make_capture
 from .errors import SyntheticError
 from .noise import NoiseConfig
-from .placement import DEFAULT_MARGIN, SyntheticWarning, _camera_at, _fitting_distance, framing
+from .placement import CameraPlacement, SyntheticWarning, _camera_at, _fitting_distance, framing
 from .projection import keypoint_positions, subject_frame
 
 SCENES = ("cross", "apart")
@@ -112,21 +112,15 @@ def make_people_capture(
     scene: str = "cross",
     spacing_m: float = 1.5,
     layout: Layout = COCO17,
-    azimuth_deg: float = 0.0,
-    distance: float | None = None,
-    camera_height: float | None = None,
-    fov_deg: float = 50.0,
-    width: int = 1280,
-    height: int = 720,
+    placement: CameraPlacement = CameraPlacement(),
     noise: NoiseConfig | None = None,
-    margin: float = DEFAULT_MARGIN,
 ) -> PeopleCapture:
     """Two or three motions placed in one scene (see the module) and filmed by one camera.
 
-    The camera looks at the centre of everyone's keypoints over the clip from ``azimuth_deg`` (0: the scene's
-    front), ``camera_height`` above the floor (default 0.72 of the first person's height), at ``distance`` (file
-    units; default: the nearest at which every keypoint of everyone stays inside the image with ``margin``);
-    ``fov_deg`` across the width. Noise as `synthetic.make_capture`, person ``i`` drawn with ``seed + i``.
+    The camera (``placement``, `synthetic.CameraPlacement`) looks at the centre of everyone's keypoints over the
+    clip from its azimuth (0: the scene's front), at its height above the floor (default 0.72 of the first person's
+    height) and distance (default: the nearest at which every keypoint of everyone stays inside the image with its
+    margin); its distortion is not applied. Noise as `synthetic.make_capture`, person ``i`` drawn with ``seed + i``.
     SyntheticError for fewer than two or more than `MAX_PEOPLE` motions, an unknown scene, motions of different
     lengths, rates, units or up axes.
     """
@@ -156,11 +150,12 @@ def make_people_capture(
         floor=min(f.floor for f in frames),
         centre=0.5 * (lo + hi),
     )
-    base = Camera.from_fov(width, height, fov_deg)
-    h = 0.72 * frame.stature if camera_height is None else float(camera_height)
+    base = placement.lens()
+    h = placement.height_above_floor(frame.stature)
+    distance = placement.distance
     if distance is None:
-        distance = _fitting_distance(base, frame, points, azimuth_deg, h, margin)
-    camera = _camera_at(base, frame, azimuth_deg, float(distance), h)
+        distance = _fitting_distance(base, frame, points, placement.azimuth_deg, h, placement.margin)
+    camera = _camera_at(base, frame, placement.azimuth_deg, float(distance), h)
     seen = framing(points, camera)
     if seen.sees_nothing:
         raise SyntheticError("the camera sees none of the people; leave --distance and --camera-height out")

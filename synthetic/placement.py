@@ -23,6 +23,54 @@ from .projection import SubjectFrame, keypoint_positions, project_points, subjec
 DEFAULT_MARGIN = 0.05
 
 
+@dataclass(frozen=True)
+class CameraPlacement:
+    """Where a synthetic camera stands and what it sees (`place_camera`, `synthetic.make_capture`,
+    `synthetic.make_people_capture`); lengths in the motion's file units.
+
+    Attributes:
+        azimuth_deg: degrees around the up axis; 0 = in front of the subject's initial facing, 90 = its left.
+        distance: horizontal distance from the motion's centre. Default: the smallest distance at which every
+            keypoint of every frame stays inside the image with ``margin`` to spare.
+        camera_height: height of the camera centre above the floor; default 0.72 of the figure's height (about
+            chest height).
+        fov_deg: horizontal field of view in degrees; width, height: image size in pixels.
+        distortion: optional OpenCV ``(k1, k2, p1, p2, k3)``.
+        margin: fraction of the image width/height kept free on each side by the default distance.
+    """
+
+    azimuth_deg: float = 0.0
+    distance: float | None = None
+    camera_height: float | None = None
+    fov_deg: float = 50.0
+    width: int = 1280
+    height: int = 720
+    distortion: np.ndarray | tuple[float, ...] | None = None
+    margin: float = DEFAULT_MARGIN
+
+    def lens(self) -> Camera:
+        """The camera's intrinsics (at the origin): SyntheticError for values no camera has."""
+        for label, value in (("distance", self.distance), ("camera height", self.camera_height)):
+            if value is not None and not np.isfinite(value):
+                raise SyntheticError(f"{label} must be a finite number, got {value!r}")
+        if self.distance is not None and self.distance <= 0:
+            raise SyntheticError(f"distance must be positive (file units), got {self.distance}")
+        if not 1.0 <= self.fov_deg < 179.0:
+            raise SyntheticError(f"field of view must be between 1 and 179 degrees, got {self.fov_deg}")
+        if self.width < 16 or self.height < 16:
+            raise SyntheticError(f"image size must be at least 16x16 pixels, got {self.width}x{self.height}")
+        base = Camera.from_fov(self.width, self.height, self.fov_deg)
+        if self.distortion is None:
+            return base
+        return Camera(
+            self.width, self.height, base.fx, base.fy, base.cx, base.cy, distortion=np.asarray(self.distortion)
+        )
+
+    def height_above_floor(self, stature: float) -> float:
+        """The camera centre's height for a figure ``stature`` tall (``camera_height``, or 0.72 of the stature)."""
+        return 0.72 * stature if self.camera_height is None else float(self.camera_height)
+
+
 class SyntheticWarning(UserWarning):
     """A synthetic capture is usable but not what was asked for (keypoints leave the frame)."""
 
@@ -82,49 +130,21 @@ def _camera_at(base: Camera, frame: SubjectFrame, azimuth_deg: float, distance: 
 def place_camera(
     motion: bvh.Motion,
     joint_map: JointMap,
-    *,
-    azimuth_deg: float = 0.0,
-    distance: float | None = None,
-    camera_height: float | None = None,
-    fov_deg: float = 50.0,
-    width: int = 1280,
-    height: int = 720,
-    distortion: np.ndarray | tuple[float, ...] | None = None,
-    margin: float = DEFAULT_MARGIN,
+    placement: CameraPlacement = CameraPlacement(),
 ) -> Camera:
-    """A camera around the subject, looking at the motion's centre.
-
-    Args:
-        motion, joint_map: what is filmed (the keypoints of ``joint_map`` over all frames).
-        azimuth_deg: degrees around the up axis; 0 = in front of the subject's initial facing, 90 = its left.
-        distance: horizontal distance from the motion's centre, file units. Default: the smallest distance at which
-            every keypoint of every frame stays inside the image with ``margin`` to spare.
-        camera_height: height of the camera centre above the floor, file units; default 0.72 of the figure's
-            height (about chest height).
-        fov_deg: horizontal field of view in degrees; width, height: image size in pixels.
-        distortion: optional OpenCV ``(k1, k2, p1, p2, k3)``.
-        margin: fraction of the image width/height kept free on each side by the default distance.
+    """A camera around the subject where ``placement`` says, looking at the motion's centre (``motion``,
+    ``joint_map``: what is filmed, the keypoints of ``joint_map`` over all frames).
 
     Warns `SyntheticWarning` (saying how many frames and keypoints) when, with the given options, keypoints leave
     the image; raises SyntheticError when the camera sees no keypoint at all, or for bad values.
     """
-    for label, value in (("distance", distance), ("camera height", camera_height)):
-        if value is not None and not np.isfinite(value):
-            raise SyntheticError(f"{label} must be a finite number, got {value!r}")
-    if distance is not None and distance <= 0:
-        raise SyntheticError(f"distance must be positive (file units), got {distance}")
-    if not 1.0 <= fov_deg < 179.0:
-        raise SyntheticError(f"field of view must be between 1 and 179 degrees, got {fov_deg}")
-    if width < 16 or height < 16:
-        raise SyntheticError(f"image size must be at least 16x16 pixels, got {width}x{height}")
-    base = Camera.from_fov(width, height, fov_deg)
-    if distortion is not None:
-        base = Camera(width, height, base.fx, base.fy, base.cx, base.cy, distortion=np.asarray(distortion))
+    base = placement.lens()
+    azimuth_deg, distance, fov_deg = placement.azimuth_deg, placement.distance, placement.fov_deg
     points = keypoint_positions(motion, joint_map)
     frame = subject_frame(motion, joint_map, points)
-    h = 0.72 * frame.stature if camera_height is None else float(camera_height)
+    h = placement.height_above_floor(frame.stature)
     if distance is None:
-        distance = _fitting_distance(base, frame, points, azimuth_deg, h, margin)
+        distance = _fitting_distance(base, frame, points, azimuth_deg, h, placement.margin)
     camera = _camera_at(base, frame, azimuth_deg, float(distance), h)
     seen = framing(points, camera)
     if seen.sees_nothing:

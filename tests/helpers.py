@@ -87,3 +87,14 @@ class Det:
     xy: np.ndarray
     kp_score: np.ndarray
     who: str = ""
+
+
+def walk_capture():  # -> synthetic.SyntheticCapture
+    """The built-in walk, 50 frames at 30 fps, filmed from azimuth 45 without noise or occlusion (the solver
+    tests' capture; the camera is known)."""
+    import synthetic
+
+    motion = synthetic.builtin_motion("walk", duration=50 / 30.0, fps=30.0)
+    return synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=45.0), noise=synthetic.NoiseConfig(occlusion=False)
+    )

@@ -25,7 +25,9 @@ def take(tmp_path_factory) -> tuple[Path, dict, float]:
     out = tmp_path_factory.mktemp("calibration")
     motion = synthetic.builtin_motion("walk", duration=FRAMES / 30.0, fps=30.0, seed=3)
     props = synthetic.random_proportions(np.random.default_rng([7, 25]))
-    cap = synthetic.make_capture(motion, width=480, height=360, azimuth_deg=30.0, proportions=props)
+    cap = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(width=480, height=360, azimuth_deg=30.0), proportions=props
+    )
     synthetic.write_capture(cap, out, video=True)
     return out, json.loads((out / "capture.json").read_text()), stature(cap.motion.skeleton)[0]
 

@@ -23,7 +23,8 @@ def take(tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("take")
     motion = synthetic.builtin_motion("walk", duration=FRAMES / 30.0, fps=30.0, seed=2)
     props = synthetic.random_proportions(np.random.default_rng([4, 25]))
-    cap = synthetic.make_capture(motion, width=640, height=480, azimuth_deg=30.0, proportions=props,
+    placement = synthetic.CameraPlacement(width=640, height=480, azimuth_deg=30.0)
+    cap = synthetic.make_capture(motion, placement=placement, proportions=props,
                                  noise=synthetic.NoiseConfig(pixel_sigma=1.0, seed=1))  # fmt: skip
     synthetic.write_capture(cap, out, video=False)
     return out, json.loads((out / "capture.json").read_text())

@@ -26,7 +26,7 @@ REGRESSION_BOUND_MM = 45.0
 def capture_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("walk")
     motion = synthetic.builtin_motion("walk", duration=FRAMES / 30.0, fps=30.0)
-    cap = synthetic.make_capture(motion, width=640, height=480, name="walk")
+    cap = synthetic.make_capture(motion, placement=synthetic.CameraPlacement(width=640, height=480), name="walk")
     synthetic.write_capture(cap, out, video=False)
     return out
 

@@ -72,7 +72,9 @@ def test_bad_lens_options(camera, lens, needle):
 def portrait_keypoints(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("portrait")
     motion = synthetic.builtin_motion("walk", duration=0.5, fps=30.0)
-    cap = synthetic.make_capture(motion, width=PORTRAIT[0], height=PORTRAIT[1], name="walk")
+    cap = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(width=PORTRAIT[0], height=PORTRAIT[1]), name="walk"
+    )
     synthetic.write_capture(cap, out, video=False)
     return out / "keypoints.csv"
 

@@ -28,7 +28,11 @@ cv2 = pytest.importorskip("cv2")
 
 def _render(folder: Path, layout: str = "coco17", frames: int = 12) -> Path:
     motion = synthetic.builtin_motion("walk", duration=frames / 30.0, fps=30.0)
-    cap = synthetic.make_capture(motion, layout=__import__("capture").get_layout(layout), width=320, height=240)
+    cap = synthetic.make_capture(
+        motion,
+        layout=__import__("capture").get_layout(layout),
+        placement=synthetic.CameraPlacement(width=320, height=240),
+    )
     synthetic.write_capture(cap, folder, video=True)
     return folder / "video.mp4"
 

@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from conftest import SHARED_BVH, require
+from helpers import walk_capture
 
 import bvh
 import solver
@@ -28,8 +29,7 @@ PROJECTED = solver.FitConfig(slow_error=0.0)
 
 @pytest.fixture(scope="module")
 def capture() -> synthetic.SyntheticCapture:
-    motion = synthetic.builtin_motion("walk", duration=50 / 30.0, fps=30.0)
-    return synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    return walk_capture()
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,9 @@ def test_the_noise_measured_on_the_track_weighs_the_acceleration_penalty(
 def standing() -> tuple[synthetic.SyntheticCapture, object]:
     """A slow motion standing on both feet (arm raises, 50 frames, azimuth 45) and its track with 2 px of noise."""
     motion = synthetic.builtin_motion("arm_raises", duration=50 / 30.0, fps=30.0)
-    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    cap = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=45.0), noise=synthetic.NoiseConfig(occlusion=False)
+    )
     noisy, _ = synthetic.add_noise(cap.clean, synthetic.NoiseConfig(pixel_sigma=2.0, occlusion=False))
     return cap, noisy
 

@@ -98,10 +98,8 @@ def test_held_ankles_of_a_synthetic_capture_stand_still_in_the_truth(motion: str
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
         cap = synthetic.make_capture(
             synthetic.builtin_motion(motion, duration=3.5, fps=FPS),
-            azimuth_deg=90.0,
+            placement=synthetic.CameraPlacement(azimuth_deg=90.0, width=1280, height=720),
             noise=synthetic.NoiseConfig(pixel_sigma=2.0, dropout=0.0),
-            width=1280,
-            height=720,
         )
     track = butterworth(cap.noisy, cutoff_hz=8.0)
     names = list(track.layout.keypoints)

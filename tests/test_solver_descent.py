@@ -20,7 +20,9 @@ def frame_problem():
     from solver.objective import FrameData, Objective, Observed, camera_arrays
 
     motion = synthetic.builtin_motion("walk", duration=0.5, fps=30.0)
-    capture = synthetic.make_capture(motion, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))
+    capture = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=30.0), noise=synthetic.NoiseConfig(occlusion=False)
+    )
     rng = np.random.default_rng(5)
     with jax.enable_x64(True):
         model = solver.build_model(motion.skeleton, capture.layout)

@@ -47,7 +47,9 @@ def walk():
     from solver.fit import solves_for
 
     motion = synthetic.builtin_motion("walk", duration=40 / 30.0, fps=30.0)
-    capture = synthetic.make_capture(motion, azimuth_deg=30.0, noise=synthetic.NoiseConfig(occlusion=False))
+    capture = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=30.0), noise=synthetic.NoiseConfig(occlusion=False)
+    )
     config = solver.FitConfig()
     model = solver.build_model(motion.skeleton, capture.layout)
     _, solves = solves_for(model, config, capture.layout.name)

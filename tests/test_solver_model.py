@@ -97,7 +97,9 @@ def test_a_bandai_namco_walk_comes_back_on_its_own_skeleton() -> None:
     motion = bvh.load(require(SHARED_BVH / "bandai_namco" / "dataset-2_walk-turn-right_normal_014.bvh"))
     step = max(1, round(motion.fps / 30.0))
     motion = motion.slice(30, 30 + 40 * step, step)
-    cap = synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    cap = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=45.0), noise=synthetic.NoiseConfig(occlusion=False)
+    )
     result = solver.fit(cap.clean, cap.motion, camera=cap.camera)
     mm = 1000.0 * bvh.guess_units(cap.motion).metres_per_unit
     pred = synthetic.keypoint_positions(result.motion, cap.joint_map) * mm

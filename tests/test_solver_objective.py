@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import walk_capture
 
 import bvh
 import solver
@@ -15,8 +16,7 @@ import synthetic
 
 @pytest.fixture(scope="module")
 def capture() -> synthetic.SyntheticCapture:
-    motion = synthetic.builtin_motion("walk", duration=50 / 30.0, fps=30.0)
-    return synthetic.make_capture(motion, azimuth_deg=45.0, noise=synthetic.NoiseConfig(occlusion=False))
+    return walk_capture()
 
 
 # --- gradients --------------------------------------------------------------------------------------------------

@@ -63,7 +63,8 @@ def test_measured_lengths_are_nearer_the_truth_than_the_built_in_skeleton():
     for seed, (motion, azimuth) in enumerate((("walk", 20.0), ("squat", 50.0), ("arm_raises", -30.0))):
         m = synthetic.builtin_motion(motion, duration=2.0, fps=30.0, seed=seed)
         props = synthetic.random_proportions(np.random.default_rng([seed, 99]))
-        cap = synthetic.make_capture(m, azimuth_deg=azimuth, noise=synthetic.NoiseConfig(pixel_sigma=1.0, seed=seed),
+        noise = synthetic.NoiseConfig(pixel_sigma=1.0, seed=seed)
+        cap = synthetic.make_capture(m, placement=synthetic.CameraPlacement(azimuth_deg=azimuth), noise=noise,
                                      proportions=props)  # fmt: skip
         truth = solver.segment_lengths(cap.motion.skeleton, cap.joint_map)
         got = solver.measure_subject(cap.noisy, bvh.default_skeleton()).as_dict()

@@ -13,7 +13,11 @@ from capture import COCO17
 @pytest.fixture(scope="module")
 def clean():
     motion = synthetic.builtin_motion("walk", duration=10.0, fps=30.0)  # 300 frames x 17 keypoints
-    return synthetic.make_capture(motion, azimuth_deg=30.0, width=640, height=480, noise=synthetic.NoiseConfig())
+    return synthetic.make_capture(
+        motion,
+        placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=640, height=480),
+        noise=synthetic.NoiseConfig(),
+    )
 
 
 def _noisy(capture, **kw):
@@ -87,7 +91,10 @@ def test_self_occlusion_behind_the_torso():
     motion = synthetic.builtin_motion("walk", duration=2.0, fps=15.0)
     names = COCO17.keypoints
     for azimuth, far in ((90.0, "right_"), (-90.0, "left_")):
-        side = synthetic.make_capture(motion, azimuth_deg=azimuth, width=640, height=480)
+        side = synthetic.make_capture(
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=azimuth, width=640, height=480),
+        )
         truth = side.noise_truth
         assert truth.occluded.any()
         occ_scores = side.noisy.score[truth.occluded]
@@ -99,12 +106,15 @@ def test_self_occlusion_behind_the_torso():
         corners = [names.index(n) for n in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")]
         assert not truth.occluded[:, corners].any()
     front = synthetic.make_capture(
-        synthetic.builtin_motion("arm_raises", duration=2.0, fps=10.0), width=640, height=480
+        synthetic.builtin_motion("arm_raises", duration=2.0, fps=10.0),
+        placement=synthetic.CameraPlacement(width=640, height=480),
     )
     assert not front.noise_truth.occluded.any()  # seen from the front nothing is behind the torso
     # with pixel noise, occluded keypoints get twice the noise
     config = synthetic.NoiseConfig(pixel_sigma=1.0, seed=2)
-    cap = synthetic.make_capture(motion, azimuth_deg=90.0, width=640, height=480, noise=config)
+    cap = synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=90.0, width=640, height=480), noise=config
+    )
     err = cap.noise_truth.error
     occ = cap.noise_truth.occluded & cap.clean.valid
     vis = ~cap.noise_truth.occluded & cap.clean.valid

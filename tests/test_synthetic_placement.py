@@ -23,7 +23,10 @@ def test_default_camera_frames_the_whole_motion(name, azimuth):
     motion = synthetic.builtin_motion(name, duration=2.0, fps=8.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        capture = synthetic.make_capture(motion, azimuth_deg=azimuth, width=320, height=240)
+        capture = synthetic.make_capture(
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=azimuth, width=320, height=240),
+        )
     xy = capture.clean.xy
     assert np.all(np.isfinite(xy))
     assert np.all((xy[..., 0] > 0.04 * 320) & (xy[..., 0] < 0.96 * 320))
@@ -38,8 +41,16 @@ def test_azimuth_distance_and_height(walk):
     frame = synthetic.subject_frame(motion, jm)
     np.testing.assert_allclose(frame.up, [0, 1, 0])
     np.testing.assert_allclose(frame.forward, [0, 0, 1], atol=0.05)  # the default skeleton faces +Z
-    front = synthetic.place_camera(motion, jm, azimuth_deg=0.0, distance=8.0, camera_height=1.2)
-    left = synthetic.place_camera(motion, jm, azimuth_deg=90.0, distance=8.0, camera_height=1.2)
+    front = synthetic.place_camera(
+        motion,
+        jm,
+        placement=synthetic.CameraPlacement(azimuth_deg=0.0, distance=8.0, camera_height=1.2),
+    )
+    left = synthetic.place_camera(
+        motion,
+        jm,
+        placement=synthetic.CameraPlacement(azimuth_deg=90.0, distance=8.0, camera_height=1.2),
+    )
     for cam, direction in ((front, frame.forward), (left, frame.left)):
         offset = cam.position - frame.centre
         horizontal = offset - frame.up * (offset @ frame.up)
@@ -59,11 +70,23 @@ def test_azimuth_distance_and_height(walk):
 def test_keypoints_outside_warn_and_nothing_seen_raises(walk):
     motion, jm = walk
     with pytest.warns(synthetic.SyntheticWarning, match=r"keypoints in \d+ of 30 frames are outside"):
-        synthetic.place_camera(motion, jm, distance=1.0)
+        synthetic.place_camera(
+            motion,
+            jm,
+            placement=synthetic.CameraPlacement(distance=1.0),
+        )
     with pytest.raises(synthetic.SyntheticError, match="sees none of the keypoints"):
-        synthetic.place_camera(motion, jm, distance=1.0, camera_height=1.0, fov_deg=1.0)
+        synthetic.place_camera(
+            motion,
+            jm,
+            placement=synthetic.CameraPlacement(distance=1.0, camera_height=1.0, fov_deg=1.0),
+        )
     with pytest.raises(synthetic.SyntheticError, match="distance must be positive"):
-        synthetic.place_camera(motion, jm, distance=-2.0)
+        synthetic.place_camera(
+            motion,
+            jm,
+            placement=synthetic.CameraPlacement(distance=-2.0),
+        )
 
 
 def test_z_up_file_in_inches(tmp_path):
@@ -81,6 +104,12 @@ def test_z_up_file_in_inches(tmp_path):
     z_up = bvh.Motion.from_rotations(sk.scaled(scale), root, local, motion.frame_time)
     guess = bvh.guess_units(z_up)
     assert guess.up_axis == "+Z" and guess.unit == "in"
-    a = synthetic.make_capture(motion, azimuth_deg=30.0, width=320, height=240)
-    b = synthetic.make_capture(z_up, azimuth_deg=30.0, width=320, height=240)
+    a = synthetic.make_capture(
+        motion,
+        placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=320, height=240),
+    )
+    b = synthetic.make_capture(
+        z_up,
+        placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=320, height=240),
+    )
     np.testing.assert_allclose(a.clean.xy, b.clean.xy, atol=1e-3)

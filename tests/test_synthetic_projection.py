@@ -112,7 +112,12 @@ def _read_long_csv(path) -> dict[tuple[int, str], tuple[float, float]]:
 def clean_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean")
     motion = synthetic.builtin_motion("golf_swing", duration=1.0, fps=15.0, seed=3)
-    capture = synthetic.make_capture(motion, layout=HALPE26, azimuth_deg=35.0, width=320, height=240, name="golf")
+    capture = synthetic.make_capture(
+        motion,
+        layout=HALPE26,
+        placement=synthetic.CameraPlacement(azimuth_deg=35.0, width=320, height=240),
+        name="golf",
+    )
     synthetic.write_capture(capture, out, video=False)
     return out
 
@@ -152,7 +157,10 @@ def test_distorted_projection_matches_opencv():
     cv2 = pytest.importorskip("cv2")
     motion = synthetic.builtin_motion("jumping_jacks", duration=0.5, fps=10.0)
     dist = (-0.25, 0.08, 0.001, -0.0015, -0.01)
-    capture = synthetic.make_capture(motion, width=400, height=300, distortion=dist, fov_deg=70.0)
+    capture = synthetic.make_capture(
+        motion,
+        placement=synthetic.CameraPlacement(width=400, height=300, distortion=dist, fov_deg=70.0),
+    )
     cam = capture.camera
     pts = capture.points_world.reshape(-1, 3)
     rvec, _ = cv2.Rodrigues(cam.R_cam_world)

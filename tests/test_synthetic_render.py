@@ -20,7 +20,10 @@ W, H, FPS = 640, 480, 24.0
 def folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("video")
     motion = synthetic.builtin_motion("walk", duration=0.5, fps=FPS)
-    capture = synthetic.make_capture(motion, azimuth_deg=50.0, width=W, height=H)
+    capture = synthetic.make_capture(
+        motion,
+        placement=synthetic.CameraPlacement(azimuth_deg=50.0, width=W, height=H),
+    )
     synthetic.write_capture(capture, out, video=True)
     return out, capture
 

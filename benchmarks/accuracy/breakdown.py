@@ -103,7 +103,12 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     motion = named_motion(name, seconds)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
-        cap = synthetic.make_capture(motion, azimuth_deg=azimuth, noise=setting(setting_name).noise, name=name)
+        cap = synthetic.make_capture(
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=azimuth),
+            noise=setting(setting_name).noise,
+            name=name,
+        )
     config = fit_config()
     res = solver.fit(cap.noisy, cap.motion, cap.camera, None, config)
     scale = mm_per_unit(cap.motion)

@@ -45,7 +45,10 @@ def focal_case(name: str, fov: float, azimuth: float, seconds: float) -> dict[st
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
         cap = synthetic.make_capture(
-            motion, azimuth_deg=azimuth, fov_deg=fov, noise=setting("realistic").noise, name=name
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=azimuth, fov_deg=fov),
+            noise=setting("realistic").noise,
+            name=name,
         )
     r = run_case(cap, camera_known=False)
     return {

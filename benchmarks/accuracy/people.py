@@ -137,7 +137,12 @@ def run_case(name: str, scene: str, motions: list[str], frames: int, work: Path)
           for i, m in enumerate(motions)]  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", synthetic.SyntheticWarning)
-        cap = make_people_capture(ms, names=motions, scene=scene, azimuth_deg=30.0, width=1280, height=720)
+        cap = make_people_capture(
+            ms,
+            names=motions,
+            scene=scene,
+            placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=1280, height=720),
+        )
     folder = work / name.replace(" ", "_")
     write_people_capture(cap, folder)
     truths = [dict(np.load(folder / f"truth_joints_{i}.npz")) for i in range(1, len(ms) + 1)]

@@ -104,7 +104,10 @@ def csv_speed(frames: int, repeats: int) -> dict[str, float]:
 def _render(frames: int) -> tuple[list[np.ndarray], np.ndarray]:
     """Frames of a synthetic walk at 640x480 (BGR) and the true 2D keypoints ``[frames, 17, 2]``."""
     motion = synthetic.builtin_motion("walk", duration=frames / 30.0, fps=30.0)
-    cap = synthetic.make_capture(motion, azimuth_deg=30.0, width=640, height=480)
+    cap = synthetic.make_capture(
+        motion,
+        placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=640, height=480),
+    )
     renderer = Renderer(cap.motion, cap.camera, cap.joint_map)
     return [renderer.render(i) for i in range(motion.num_frames)], cap.clean.xy
 

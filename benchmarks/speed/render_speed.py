@@ -34,7 +34,10 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for name in synthetic.BUILTIN_MOTIONS:
         motion = synthetic.builtin_motion(name, duration=args.frames / 30.0, fps=30.0)
-        capture = synthetic.make_capture(motion, azimuth_deg=30.0, width=width, height=height)
+        capture = synthetic.make_capture(
+            motion,
+            placement=synthetic.CameraPlacement(azimuth_deg=30.0, width=width, height=height),
+        )
         t0 = time.perf_counter()
         renderer = Renderer(capture.motion, capture.camera, capture.joint_map)
         t1 = time.perf_counter()

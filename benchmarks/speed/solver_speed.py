@@ -77,7 +77,9 @@ def _treadmill(motion: bvh.Motion) -> bvh.Motion:
 
 def _capture(frames: int) -> synthetic.SyntheticCapture:
     motion = _treadmill(synthetic.builtin_motion("walk", duration=frames / 30.0, fps=30.0))
-    return synthetic.make_capture(motion, azimuth_deg=45.0, noise=setting("realistic").noise, name="walk")
+    return synthetic.make_capture(
+        motion, placement=synthetic.CameraPlacement(azimuth_deg=45.0), noise=setting("realistic").noise, name="walk"
+    )
 
 
 def _mpjpe_mm(motion: bvh.Motion, cap: synthetic.SyntheticCapture, frames: int | None = None) -> float:

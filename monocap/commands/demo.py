@@ -82,7 +82,9 @@ def run_demo(out: Path, *, force: bool = False, bars: Bars = quiet_bars) -> Demo
     try:
         out.mkdir(parents=True, exist_ok=True)
         motion = synthetic.builtin_motion(MOTION, duration=DURATION_S, fps=FPS)
-        cap = synthetic.make_capture(motion, width=SIZE[0], height=SIZE[1], name=MOTION)
+        cap = synthetic.make_capture(
+            motion, placement=synthetic.CameraPlacement(width=SIZE[0], height=SIZE[1]), name=MOTION
+        )
         with bars("render", motion.num_frames) as advance:
             synthetic.write_capture(cap, capture_dir, video=True, progress=advance)
         job = VideoJob(

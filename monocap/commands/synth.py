@@ -84,10 +84,10 @@ def _film_people(motions: list[bvh.Motion], names: list[str], out: Path, *, scen
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", synthetic.SyntheticWarning)
-        capture = make_people_capture(
-            motions, names=names, scene=scene, spacing_m=spacing, layout=layout, azimuth_deg=azimuth,
-            distance=distance, camera_height=camera_height, fov_deg=fov, width=width, height=height, noise=config,
-        )  # fmt: skip
+        placement = synthetic.CameraPlacement(azimuth_deg=azimuth, distance=distance, camera_height=camera_height,
+                                              fov_deg=fov, width=width, height=height)  # fmt: skip
+        capture = make_people_capture(motions, names=names, scene=scene, spacing_m=spacing, layout=layout,
+                                      placement=placement, noise=config)  # fmt: skip
     for w in caught:
         print(f"monocap: warning: {w.message}", file=sys.stderr)
     if video:
@@ -242,12 +242,14 @@ def register(app: typer.Typer) -> None:
                 source,
                 layout=lay,
                 joint_map=joint_map,
-                azimuth_deg=azimuth,
-                distance=None if distance is None else distance * per_metre,
-                camera_height=None if camera_height is None else camera_height * per_metre,
-                fov_deg=horizontal_fov(fov, width, height_px) if 1.0 <= fov <= 179.0 else fov,
-                width=width,
-                height=height_px,
+                placement=synthetic.CameraPlacement(
+                    azimuth_deg=azimuth,
+                    distance=None if distance is None else distance * per_metre,
+                    camera_height=None if camera_height is None else camera_height * per_metre,
+                    fov_deg=horizontal_fov(fov, width, height_px) if 1.0 <= fov <= 179.0 else fov,
+                    width=width,
+                    height=height_px,
+                ),
                 noise=config,
                 name=name,
                 proportions=body,
