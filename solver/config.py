@@ -113,7 +113,7 @@ class FitConfig:
         slow_error: a keypoint detector's slow error (per axis, as a fraction of the body's size in the image):
             the part of its error that lingers over many frames, which no low-pass removes and which the per-frame
             fits absorb as depth, so the noise the prefilter measures misses it. The prior's weights grow by the
-            ratio of the two errors' variances to the measured noise's (`solver.prior_term.data_error_gain`).
+            ratio of the two errors' variances to the measured noise's (`solver.prior_term.slow_gain`).
             The default is a learned detector's (chosen on the validation subject's detector-noise captures);
             0 for keypoints without it (markers, synthetic projections with white noise only).
         prefilter_hz: cutoff of a zero-phase Butterworth low-pass applied to the 2D keypoints before the fit
