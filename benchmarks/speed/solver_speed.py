@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 
 import _report
 import numpy as np
-from _common import add_set_option, fit_config, fmt, jsonable, set_config, setting, table
+from _common import add_set_option, fit_config, fmt, jsonable, set_config, setting, table, told
 
 import bvh
 import synthetic
@@ -99,7 +99,7 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
     from solver.observations import prepare
     from solver.prior_term import prior_directions
 
-    config = solver.FitConfig()
+    config = told(cap, solver.FitConfig())
     track, truth = cap.noisy.slice(0, frames), cap.motion.slice(0, frames)
     skeleton = truth.skeleton
     model = solver.build_model(skeleton, track.layout)
@@ -178,7 +178,7 @@ def _child(frames: int, started: float) -> None:
     imported = time.perf_counter()
     cap = _capture(frames)
     t0 = time.perf_counter()
-    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=fit_config())
+    res = solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=told(cap, fit_config()))
     done = time.perf_counter()
     stages = {"imports": imported - started, "capture": t0 - imported, "fit": done - t0}
     print(json.dumps({**stages, **{f"fit.{k}": v for k, v in res.diagnostics.timings.items()}}), flush=True)
@@ -248,7 +248,7 @@ def _measure(
     runs, results = [], []
     for _ in range(3):
         t0 = time.perf_counter()
-        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=fit_config()))
+        results.append(solver.fit(cap.noisy, cap.motion.skeleton, camera=cap.camera, config=told(cap, fit_config())))
         runs.append(time.perf_counter() - t0)
     steady = min(runs[1:])
     res = results[-1]
