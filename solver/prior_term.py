@@ -7,12 +7,12 @@ The prior (`solver.prior.lift`) sees the track's COCO-17 keypoints through the f
 `MIN_PRIOR_SIGMA_RAD`^2): the objective (`solver.objective`) pulls the fitted direction toward it.
 
 The whole-sequence solve weighs the prior once more by how well the skeleton explains the track (`residual_gain`):
-the per-frame solutions' reprojection error (px per axis) against the noise the prefilter measured (at least
-`REFERENCE_NOISE_PX`, what the weights are set for). Where the error is larger than the noise, the keypoints hold
-errors that white noise does not explain (a detector's slow drift, surface landmarks against joint centres, bone
-lengths that are not the subject's), and the data's variance is that error's, not the noise's: the prior's pull
-grows by the ratio of the two variances (clipped to `RESIDUAL_GAIN_RANGE`). Tracks that the skeleton explains to
-within their noise (every clean or white-noise capture) keep the prior's weight as it is.
+the per-frame solutions' reprojection error (its robust spread, px per axis) against the noise the prefilter
+measured (at least `REFERENCE_NOISE_PX`, what the weights are set for). Where the error is larger than the noise,
+the keypoints hold errors that white noise does not explain (a detector's slow drift, surface landmarks against
+joint centres, bone lengths that are not the subject's), and the data's variance is that error's, not the noise's:
+the prior's pull grows by the ratio of the two variances (clipped to `RESIDUAL_GAIN_RANGE`). Tracks that the
+skeleton explains to within their noise (every clean or white-noise capture) keep the prior's weight as it is.
 
 A learned detector's error has a slow part too (`FitConfig.slow_error`, a fraction of the body's size in the image,
 `slow_error_px`): it lingers over many frames, so the prefilter's noise misses it and the per-frame fits absorb it as
@@ -99,10 +99,14 @@ def residual_gain(
     """The whole-sequence solve's factor on the prior's weights (module docstring): ``projected [frames, n, 2]``, the
     per-frame solutions' keypoints in the image, against the cleaned track's ``xy [frames, n, 2]`` (px; NaN where
     missing) where ``weight [frames, n] > 0``; ``noise_px``: the measured noise (px per axis); ``slow_px``: the slow
-    error (`slow_error_px`), whose variance adds to the residual's."""
+    error (`slow_error_px`), whose variance adds to the residual's. The residual's spread is read robustly (from
+    the median absolute error), so that a few outliers do not count as a misfit of the whole track."""
     e = projected - xy
     ok = (weight > 0) & np.all(np.isfinite(e), axis=-1)
     if not np.any(ok):
         return slow_gain(noise_px, slow_px)
-    ms = float(np.mean(e[ok] ** 2))  # px^2 per axis
-    return float(np.clip((ms + slow_px**2) / max(noise_px, REFERENCE_NOISE_PX) ** 2, *RESIDUAL_GAIN_RANGE))
+    # the error's spread per axis, robust to outliers (1.4826 x the median absolute error: the RMS of Gaussian
+    # errors): a detector's few wild keypoints, which the robust loss already discounts, are not an error the
+    # skeleton cannot explain, and must not raise the prior over the whole clip
+    spread = 1.4826 * float(np.median(np.abs(e[ok])))
+    return float(np.clip((spread**2 + slow_px**2) / max(noise_px, REFERENCE_NOISE_PX) ** 2, *RESIDUAL_GAIN_RANGE))

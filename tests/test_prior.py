@@ -233,9 +233,10 @@ HELD_OUT_BOUND_MM = 55.0
 
 
 def test_the_residual_gain_is_the_ratio_of_the_error_variance_to_the_noise_variance() -> None:
-    """`solver.prior_term.residual_gain`: per-axis RMS reprojection error over weighted keypoints against the
-    measured noise (at least the reference 2 px), squared, clipped to its range; unweighted or missing keypoints do
-    not count."""
+    """`solver.prior_term.residual_gain`: the reprojection error's spread per axis over weighted keypoints (read
+    robustly: 1.4826 x the median absolute error, the RMS of Gaussian errors) against the measured noise (at least
+    the reference 2 px), squared, clipped to its range; unweighted or missing keypoints do not count, nor do a few
+    wild ones (a detector's outliers)."""
     from solver.prior_term import RESIDUAL_GAIN_RANGE, residual_gain
 
     rng = np.random.default_rng(7)
@@ -248,11 +249,16 @@ def test_the_residual_gain_is_the_ratio_of_the_error_variance_to_the_noise_varia
     xy_nan = xy.copy()
     xy_nan[3, 4] = np.nan  # a missing keypoint with a huge error
     off[3, 4] = 1000.0
-    assert residual_gain(xy + off, xy_nan, w, 3.0) == pytest.approx((6.0 / 3.0) ** 2)
-    assert residual_gain(xy + off, xy_nan, w, 1.0) == pytest.approx((6.0 / 2.0) ** 2)  # noise floored at 2 px
-    assert residual_gain(xy + 0.25 * off, xy_nan, w, 1.0) == 1.0  # explained within the noise: no change
-    assert residual_gain(xy + 10 * off, xy_nan, w, 2.0) == RESIDUAL_GAIN_RANGE[1]
+    spread = 1.4826 * 6.0  # every counted error is 6 px per axis
+    assert residual_gain(xy + off, xy_nan, w, 5.0) == pytest.approx((spread / 5.0) ** 2)
+    assert residual_gain(xy + off, xy_nan, w, 1.0) == RESIDUAL_GAIN_RANGE[1]  # noise floored at 2 px: 19.8, clipped
+    assert residual_gain(xy + 0.2 * off, xy_nan, w, 1.0) == 1.0  # explained within the noise: no change
     assert residual_gain(xy + off, xy_nan, np.zeros_like(w), 2.0) == 1.0
+    wild = off.copy()
+    wild[::10, 5] = 300.0  # a tenth of the frames with one keypoint 300 px off
+    assert residual_gain(xy + wild, xy_nan, w, 5.0) == pytest.approx((spread / 5.0) ** 2)
+    gauss = rng.normal(0.0, 4.0, (30, 12, 2))  # Gaussian errors: the spread is their RMS
+    assert residual_gain(xy + gauss, xy, np.ones((30, 12)), 2.0) == pytest.approx(4.0, rel=0.15)
 
 
 def test_the_slow_error_adds_its_variance_to_the_data_s_in_every_stage() -> None:
@@ -281,7 +287,7 @@ def test_the_slow_error_adds_its_variance_to_the_data_s_in_every_stage() -> None
     assert slow_gain(2.0, 100.0) == 16.0  # clipped
     e = np.zeros((4, 3, 2))
     e[..., 0] = 3.0
-    e[..., 1] = -3.0  # 3 px per axis
+    e[..., 1] = -3.0  # 3 px per axis: a spread of 1.4826 x 3
     ok = np.ones((4, 3))
-    assert residual_gain(e, np.zeros_like(e), ok, 2.0, 4.0) == pytest.approx((9.0 + 16.0) / 4.0)
+    assert residual_gain(e, np.zeros_like(e), ok, 2.0, 4.0) == pytest.approx(((1.4826 * 3.0) ** 2 + 16.0) / 4.0)
     assert residual_gain(e, np.zeros_like(e), np.zeros_like(ok), 2.0, 4.0) == pytest.approx(slow_gain(2.0, 4.0))

@@ -153,7 +153,8 @@ def run_case(name: str, scene: str, motions: list[str], frames: int, work: Path)
         sub = work / f"{folder.name}_alone_{i + 1}"
         synthetic.write_capture(person, sub)
         for known in (False, True):
-            setup = FitSetup(camera=sub / "camera.json" if known else None)
+            # the built-in lengths, as the people fit has them (and the render's person is the built-in skeleton)
+            setup = FitSetup(camera=sub / "camera.json" if known else None, fit_proportions=False)
             job = VideoJob(sub / "video.mp4", sub / f"fit_{known}.bvh", model="markers", setup=setup)
             res = run_video(job).result
             alone[i, known] = synthetic.keypoint_positions(res.motion, person.joint_map) * 1000.0
