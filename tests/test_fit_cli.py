@@ -160,19 +160,15 @@ def test_camera_fov_and_focal_are_exclusive(cli, capture_dir, tmp_path):
     _no_outputs(tmp_path)
 
 
-@pytest.mark.parametrize("value", ["-1", "1000", "nan"])
-def test_smooth_out_of_range_is_one_line_error_and_no_output(cli, capture_dir, tmp_path, value):
-    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--smooth", value)
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--smooth", "-1"), ("--smooth", "1000"), ("--smooth", "nan"),
+     ("--slow-error", "-0.01"), ("--slow-error", "0.5"), ("--slow-error", "nan")],
+)  # fmt: skip
+def test_weights_out_of_range_are_one_line_errors_and_no_output(cli, capture_dir, tmp_path, option, value):
+    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", option, value)
     _one_line_error(code, err)
-    assert f"--smooth {value}" in err and "between 0" in err
-    _no_outputs(tmp_path)
-
-
-@pytest.mark.parametrize("value", ["-0.01", "0.5", "nan"])
-def test_slow_error_out_of_range_is_one_line_error_and_no_output(cli, capture_dir, tmp_path, value):
-    code, _, err = cli("fit", capture_dir / "keypoints.csv", "-o", tmp_path / "r.bvh", "--slow-error", value)
-    _one_line_error(code, err)
-    assert f"--slow-error {value}" in err and "between 0" in err
+    assert f"{option} {value}" in err and "between 0" in err
     _no_outputs(tmp_path)
 
 
