@@ -5,12 +5,13 @@ and the real clip's segment lengths against its 3D reference.
 1. Proportions: CMU trials re-proportioned by random factors (`synthetic.random_proportions`, every segment within
    +-15%, left and right alike), 3 s at 30 fps filmed at 1280x720 from 30 degrees with 1.5 px of noise and torso
    occlusion, the camera known. Each fitted three times: given the true skeleton (`solver.fit` on the truth file),
-   without it (`monocap.body.fit_body` with ``--fit-proportions --height`` the truth's stature: a single camera
-   cannot tell size), and on the built-in skeleton at that stature (``--height`` alone: what a user gets without
-   ``--fit-proportions``). Segment-length error: the median over the 8 segments of ``|measured / true - 1|`` (and
-   scale-free: each set over its own body scale); the built-in skeleton's, for comparison. MPJPE (mm) on the 12
-   limb keypoints, no alignment, and hip-aligned (each frame's mid-hip moved onto the truth's: the root's depth
-   taken out). Goals: lengths within 5%, MPJPE at most 1.2x the true skeleton's.
+   without it (`monocap.body.fit_body` with ``--fit-proportions --height`` the truth's stature as the built-in
+   hierarchy stands on the true segments, `built_in_stature`: a single camera cannot tell size), and on the
+   built-in skeleton at that stature (``--height`` alone: what a user gets without ``--fit-proportions``).
+   Segment-length error: the median over the 8 segments of ``|measured / true - 1|`` (and scale-free: each set
+   over its own body scale); the built-in skeleton's, for comparison. MPJPE (mm) on the 12 limb keypoints, no
+   alignment, and hip-aligned (each frame's mid-hip moved onto the truth's: the root's depth taken out). Goals:
+   lengths within 5%, MPJPE at most 1.2x the true skeleton's.
    ``--split test`` (default): CMU subject 7 (held out: figures only); ``--split validation``: subject 6 and the
    built-in motions (what choices may be made on).
 2. Retargeting: the first case's fit (on the measured proportions) onto each rig that a COCO-17 map reaches: the
@@ -145,6 +146,19 @@ def fit_subject(
     return fit_body(cap.noisy, setup, bvh.default_motion(), None, cam, config, None)
 
 
+def built_in_stature(lengths: dict[str, float]) -> float:
+    """The stature (m) the built-in hierarchy stands on the segment ``lengths`` (m): the ``--height`` a user of that
+    body gives. The truth file's own extent is not it: CMU's iClone hierarchy ends lower at the head than the built-in
+    one, and its extent is 9-14% under the built-in hierarchy's on the same segments, which as ``--height`` shrank
+    every measured segment by as much (and put the body 10% too near the camera)."""
+    import synthetic
+    from solver.proportions import with_lengths
+    from solver.target import stature
+
+    base = bvh.default_skeleton()
+    return stature(with_lengths(base, synthetic.default_joint_map(bvh.default_motion()), lengths))[0]
+
+
 def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
     import solver
     from solver.target import stature
@@ -157,7 +171,7 @@ def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
         truth = solver.segment_lengths(cap.motion.skeleton, jm, bvh.reference_rotations(cap.motion))
         metres = mm(cap.motion) / 1000.0
         truth = {k: v * metres for k, v in truth.items()}
-        height = stature(cap.motion.skeleton, bvh.reference_rotations(cap.motion))[0] * metres
+        height = built_in_stature(truth)
         t0 = time.perf_counter()
         given = solver.fit(cap.noisy, cap.motion, cap.camera, None, told(cap, solver.FitConfig()))
         t1 = time.perf_counter()
@@ -167,7 +181,8 @@ def proportions(split: str, quick: bool, rows: list, report: dict) -> Any:
         got = without.subject.as_dict()
         built_in = solver.segment_lengths(bvh.default_skeleton(), without.joint_map)
         err, free = length_errors(got, truth)
-        b_err, b_free = length_errors({k: v * height / 1.75 for k, v in built_in.items()}, truth)
+        b_err, b_free = length_errors({k: v * height / stature(bvh.default_skeleton())[0] for k, v in built_in.items()},
+                                      truth)  # fmt: skip
         e_given, e_without = limb_mpjpe(given, cap), limb_mpjpe(without, cap)
         r_given, r_without = limb_mpjpe(given, cap, True), limb_mpjpe(without, cap, True)
         e_plain, r_plain = limb_mpjpe(plain, cap), limb_mpjpe(plain, cap, True)
