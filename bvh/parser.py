@@ -209,7 +209,7 @@ def loads(text: str, *, strict: bool = True) -> Motion:
 
 
 _HEADER_END = re.compile(rb"^[ \t]*MOTION[ \t\r]*\n.*?^[ \t]*Frame[ \t]+Time[ \t]*:[^\n]*\n", re.I | re.M | re.S)
-HEADER_BYTES = 1 << 16  # read at a time until the header (through its Frame Time line) is in
+HEADER_BYTES = 1 << 16  # read first; then as much again each time, until the header (to its Frame Time line) is in
 MAX_HEADER_BYTES = 1 << 24  # beyond this without one, the file is read whole (and its error found there)
 
 
@@ -223,7 +223,7 @@ def load(path: str | os.PathLike[str], *, strict: bool = True) -> Motion:
         with open(p, "rb") as f:
             head = f.read(HEADER_BYTES)
             found = _HEADER_END.search(head) is not None
-            while not found and len(head) < MAX_HEADER_BYTES and (more := f.read(HEADER_BYTES)):
+            while not found and len(head) < MAX_HEADER_BYTES and (more := f.read(len(head))):  # doubling
                 head += more
                 found = _HEADER_END.search(head) is not None
             if not found:  # no header that the motion block could follow: the whole file, for the errors

@@ -213,9 +213,9 @@ def _fit(
         timings["focal"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, camera, config, prep.noise_px)
     slow_px = slow_error_px(prep.fit_xy, prep.cleaned.weight, config)
     prior_gain = slow_gain(prep.noise_px, slow_px) if config.learned_prior_weight > 0 else 1.0
+    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, camera, config, prior_gain)
     dir_w = np.where(prep.usable[:, None], dir_w, 0.0)
     problem = Problem(solves, model, config, camera, camera_arrays(camera),
                       observed(prep.xy, prep.w_track, obj.num_bones, dirs, dir_w), track.fps, prep.noise_px,

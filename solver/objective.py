@@ -130,21 +130,6 @@ class Objective:
         """The skeleton's lengths the residuals read: the model's, or within `using` (in that thread) the ones given."""
         return getattr(self._swapped, "lengths", None) or self._lengths
 
-    @property
-    def offsets(self) -> Any:
-        """Every joint's offset ``[joints, 3]`` (`Lengths.offsets`)."""
-        return self.lengths.offsets
-
-    @property
-    def kp_offset(self) -> Any:
-        """Each mapped keypoint's offset in its joint's frame ``[n, 3]`` (`Lengths.kp_offset`)."""
-        return self.lengths.kp_offset
-
-    @property
-    def trans_scale(self) -> Any:
-        """Per skeleton unit of root translation, the weight that makes it comparable to a radian: 1 / bone_scale."""
-        return 1.0 / self.lengths.bone_scale
-
     @contextmanager
     def using(self, lengths: Lengths) -> Iterator[None]:
         """Within the block, every residual and Jacobian this thread evaluates reads ``lengths`` (traced arrays while
@@ -160,7 +145,7 @@ class Objective:
     # --- kinematics ---------------------------------------------------------------------------------------------
     def pose(self, x: Any, anchor: Any, offsets: Any = None) -> tuple[Any, Any]:
         """World joint positions ``[joints, 3]`` and rotations ``[joints, 3, 3]`` of unknowns ``x`` (``offsets``:
-        the skeleton's, `Lengths.offsets`; None: `offsets`)."""
+        the skeleton's, `Lengths.offsets`; None: the current `lengths`)."""
         m = self.model
         t, omega = x[:3], x[3:6]
         delta = x[6:].reshape(-1, 3)
@@ -172,13 +157,13 @@ class Objective:
         slot = {int(j): n for n, j in enumerate(m.free)}
         rest = [self.reference[j] if self.has_reference else eye for j in range(len(m.parents))]
         local = [r_root if j == m.root else (r_free[slot[j]] if j in slot else rest[j]) for j in range(len(m.parents))]
-        trans = (self.offsets if offsets is None else offsets).at[m.root].set(t)
+        trans = (self.lengths.offsets if offsets is None else offsets).at[m.root].set(t)
         return forward_kinematics(m.parents, jnp.stack(local), trans)
 
     def keypoints_world(self, x: Any, anchor: Any) -> Any:
         """World positions of the mapped keypoints ``[n, 3]``."""
         pos, rot = self.pose(x, anchor)
-        return transform_points(pos, rot, self.model.kp_joint, self.kp_offset)
+        return transform_points(pos, rot, self.model.kp_joint, self.lengths.kp_offset)
 
     def project(self, x: Any, anchor: Any, cam: CameraArrays) -> tuple[Any, Any]:
         """Pixels ``[n, 2]`` and camera depth ``[n]`` of the mapped keypoints."""

@@ -44,7 +44,7 @@ def keypoints_world_jacobian(obj: Any, x: Any, anchor: Any, index: np.ndarray) -
     respect to ``x``, in closed form as in `jacobian` (the anchor held fixed)."""
     m = obj.model
     pos, rot = obj.pose(x, anchor)
-    kp = transform_points(pos, rot, m.kp_joint[index], obj.kp_offset[index])
+    kp = transform_points(pos, rot, m.kp_joint[index], obj.lengths.kp_offset[index])
     columns = jnp.swapaxes(obj._mover_jacobians(x, rot), -1, -2)
     return kp, _kp_jacobian(kp, pos[obj._movers], columns, obj._kp_under[index])
 

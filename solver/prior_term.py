@@ -41,13 +41,13 @@ def prior_directions(
     weight: np.ndarray,
     camera: Camera,
     config: FitConfig,
-    noise_px: float,
+    gain: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(directions [frames, bones, 3] world frame, weights [frames, bones])`` for ``obj``'s prior bones from the
     cleaned track's keypoints ``xy [frames, keypoints, 2]`` (every keypoint of its layout, NaN where missing) and
     weights ``[frames, keypoints]``; all weights 0 without the prior (`FitConfig.learned_prior_weight` 0, or a
-    layout without COCO-17's limbs); ``noise_px``: the noise the prefilter measured (px per axis), against which the
-    slow error raises the weights (`slow_gain`). SolverError when the prior's weights file is missing or corrupt."""
+    layout without COCO-17's limbs); ``gain``: the factor on every weight, the slow error's (`slow_gain` of
+    `slow_error_px`). SolverError when the prior's weights file is missing or corrupt."""
     from .prior.bones import bone_matrices
     from .prior.features import coco17_from
 
@@ -65,7 +65,6 @@ def prior_directions(
     length = np.linalg.norm(d_cam, axis=-1)
     sigma = np.sqrt(np.einsum("bk,fk->fb", rows**2, lifted.sigma**2)) / np.maximum(length, 1e-6)
     unit = (d_cam @ np.asarray(camera.R_cam_world)) / np.maximum(length, 1e-9)[..., None]  # R^T d per direction
-    gain = slow_gain(noise_px, slow_error_px(xy, weight, config))
     w = config.learned_prior_weight * gain / np.maximum(sigma, MIN_PRIOR_SIGMA_RAD) ** 2
     return unit, np.where(length > 1e-6, w, 0.0)
 

@@ -27,7 +27,7 @@ def objective_parts(capture: synthetic.SyntheticCapture):
     import jax.numpy as jnp
 
     from bvh.rotations import matrix_to_axis_angle
-    from solver.objective import FrameData, Objective, Observed, camera_arrays
+    from solver.objective import Objective, camera_arrays
 
     with jax.enable_x64(True):
         skeleton = capture.motion.skeleton
@@ -40,18 +40,7 @@ def objective_parts(capture: synthetic.SyntheticCapture):
         x_true[:3] = pos[0, model.root]
         x_true[6:] = matrix_to_axis_angle(local[model.free]).reshape(-1)
         rng = np.random.default_rng(3)
-        n = model.kp_index.size
-        data = FrameData(
-            obs=Observed(
-                xy=jnp.asarray(capture.clean.xy[10, model.kp_index] + rng.normal(0.0, 3.0, (n, 2))),
-                w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
-                dirs=jnp.asarray(_unit_rows(rng, obj.num_bones)),
-                dir_w=jnp.asarray(rng.uniform(5.0, 50.0, obj.num_bones)),
-            ),
-            anchor=jnp.asarray(rot[0, model.root]),
-            target=jnp.asarray(x_true + rng.normal(0.0, 0.05, obj.dim)),
-            pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
-        )
+        data = _frame_data(obj, rng, capture.clean.xy[10, model.kp_index], 3.0, rot[0, model.root], x_true)
         cam = camera_arrays(capture.camera, dtype=np.float64)
 
         def cost(x):
@@ -59,6 +48,27 @@ def objective_parts(capture: synthetic.SyntheticCapture):
             return jnp.sum(r * r)
 
         return jax.jit(cost), jax.jit(jax.grad(cost)), x_true
+
+
+def _frame_data(obj, rng: np.random.Generator, xy: np.ndarray, noise_px: float, anchor: np.ndarray, x: np.ndarray):
+    """One frame's `FrameData` for ``obj``: the keypoints ``xy [n, 2]`` with ``noise_px`` of noise, random weights,
+    prior directions and pulls, the ``anchor`` rotation and a target near the unknowns ``x``."""
+    import jax.numpy as jnp
+
+    from solver.objective import FrameData, Observed
+
+    n = xy.shape[0]
+    return FrameData(
+        obs=Observed(
+            xy=jnp.asarray(xy + rng.normal(0.0, noise_px, (n, 2))),
+            w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
+            dirs=jnp.asarray(_unit_rows(rng, obj.num_bones)),
+            dir_w=jnp.asarray(rng.uniform(5.0, 50.0, obj.num_bones)),
+        ),
+        anchor=jnp.asarray(anchor),
+        target=jnp.asarray(x + rng.normal(0.0, 0.05, obj.dim)),
+        pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
+    )
 
 
 def _unit_rows(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -137,7 +147,7 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
     import jax.numpy as jnp
 
     from bvh.rotations import axis_angle_to_matrix
-    from solver.objective import FrameData, Objective, Observed, camera_arrays
+    from solver.objective import Objective, camera_arrays
 
     rng = np.random.default_rng(8)
     skeleton = capture.motion.skeleton
@@ -149,17 +159,8 @@ def test_residual_jacobian_matches_finite_differences_with_a_reference_pose(capt
         x = np.concatenate([[0.1, 0.9, -0.2], rng.normal(0.0, 0.9, obj.dim - 3)])
         if where == "rest":
             x[3:] = 0.0
-        data = FrameData(
-            obs=Observed(
-                xy=jnp.asarray(capture.clean.xy[5, model.kp_index] + rng.normal(0.0, 20.0, (n, 2))),
-                w=jnp.asarray(rng.uniform(0.4, 1.0, n)),
-                dirs=jnp.asarray(_unit_rows(rng, obj.num_bones)),
-                dir_w=jnp.asarray(rng.uniform(5.0, 50.0, obj.num_bones)),
-            ),
-            anchor=jnp.asarray(axis_angle_to_matrix(rng.normal(0.0, 0.5, 3))),
-            target=jnp.asarray(x + rng.normal(0.0, 0.05, obj.dim)),
-            pull=jnp.asarray(rng.uniform(0.5, 2.0, obj.dim)),
-        )
+        anchor = axis_angle_to_matrix(rng.normal(0.0, 0.5, 3))
+        data = _frame_data(obj, rng, capture.clean.xy[5, model.kp_index], 20.0, anchor, x)
         cam = camera_arrays(capture.camera, dtype=np.float64)
 
         def residuals(v):

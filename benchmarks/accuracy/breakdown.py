@@ -97,7 +97,7 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     from solver.model import local_rotations
     from solver.objective import camera_arrays
     from solver.observations import prepare
-    from solver.prior_term import prior_directions
+    from solver.prior_term import prior_directions, slow_error_px, slow_gain
     from solver.target import target
 
     motion = named_motion(name, seconds)
@@ -145,7 +145,8 @@ def breakdown(name: str, azimuth: float, setting_name: str, seconds: float) -> d
     sk, model = target(cap.motion, cap.layout, None, config)
     obj, solves = solves_for(model, config, cap.layout.name)
     prep = prepare(cap.noisy, model, config)
-    dirs, dir_w = prior_directions(obj, cap.noisy, prep.fit_xy, prep.cleaned.weight, cap.camera, config, prep.noise_px)
+    gain = slow_gain(prep.noise_px, slow_error_px(prep.fit_xy, prep.cleaned.weight, config))
+    dirs, dir_w = prior_directions(obj, cap.noisy, prep.fit_xy, prep.cleaned.weight, cap.camera, config, gain)
     obs = observed(prep.xy, prep.w_track, obj.num_bones, dirs, np.where(prep.usable[:, None], dir_w, 0.0))
     cam = camera_arrays(cap.camera)
     x_true, r_true = parameters_from_motion(model, cap.motion)

@@ -97,7 +97,7 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
     from bvh.rotations import axis_angle_to_matrix, matrix_to_axis_angle
     from solver.objective import FrameData, Objective, Observed, camera_arrays
     from solver.observations import prepare
-    from solver.prior_term import prior_directions
+    from solver.prior_term import prior_directions, slow_error_px, slow_gain
 
     config = told(cap, solver.FitConfig())
     track, truth = cap.noisy.slice(0, frames), cap.motion.slice(0, frames)
@@ -107,7 +107,8 @@ def _baseline(cap: synthetic.SyntheticCapture, frames: int) -> dict[str, Any]:
     prep = prepare(track, model, config)  # what the fit fits: the track cleaned, low-passed, weighed
     xy = prep.xy.astype(np.float32)
     w = prep.w_track.astype(np.float32)
-    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, cap.camera, config, prep.noise_px)
+    gain = slow_gain(prep.noise_px, slow_error_px(prep.fit_xy, prep.cleaned.weight, config))
+    dirs, dir_w = prior_directions(obj, track, prep.fit_xy, prep.cleaned.weight, cap.camera, config, gain)
     dirs, dir_w = dirs.astype(np.float32), np.where(prep.usable[:, None], dir_w, 0.0).astype(np.float32)
     cam = camera_arrays(cap.camera)
     pull = jnp.full(obj.dim, np.sqrt(config.velocity_weight), jnp.float32)
